@@ -1,0 +1,121 @@
+"""Atomic `.npz` + JSON sidecar bundles (no pickle) for datasets and models."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rcnav.errors import FileFormatError
+
+
+def sidecar_path(path: str | Path) -> Path:
+    """The JSON sidecar that belongs to an `.npz` file."""
+    return Path(path).with_suffix(".json")
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write `data` to `path` through a temporary file and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_bundle(
+    path: str | Path, kind: str, version: int, arrays: dict[str, np.ndarray], meta: dict[str, Any]
+) -> Path:
+    """Save `arrays` to `path` (.npz, compressed) and `meta` to its JSON sidecar, atomically.
+
+    The sidecar records `kind`, `format_version` and the SHA-256 of the npz, so a pair that does not
+    belong together (an interrupted write, a copied file) is rejected on load.
+    """
+    path = Path(path)
+    if path.suffix != ".npz":
+        path = path.with_suffix(".npz")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp.npz")
+    os.close(fd)
+    try:
+        np.savez_compressed(tmp, **{k: np.asarray(v) for k, v in arrays.items()})
+        header = {"kind": kind, "format_version": version, "npz_sha256": _sha256(Path(tmp))}
+        text = json.dumps({**header, **meta}, indent=2, sort_keys=False, default=_json_default)
+        sidecar = sidecar_path(path)
+        side_sidecar_tmp = sidecar.with_name(f".{sidecar.name}.tmp")
+        side_sidecar_tmp.write_text(text)
+        os.replace(tmp, path)
+        os.replace(side_sidecar_tmp, sidecar)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating):
+        return float(obj)
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def load_bundle(
+    path: str | Path, kind: str, version: int, required: tuple[str, ...] = ()
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Load a bundle written by `save_bundle`, checking kind, version, hash and required arrays."""
+    path = Path(path)
+    sidecar = sidecar_path(path)
+    if not path.is_file():
+        raise FileFormatError(f"{path}: file not found")
+    if not sidecar.is_file():
+        raise FileFormatError(f"{sidecar}: JSON sidecar not found (needed beside {path.name})")
+    try:
+        meta = json.loads(sidecar.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise FileFormatError(f"{sidecar}: not valid JSON ({e})") from None
+    if not isinstance(meta, dict):
+        raise FileFormatError(f"{sidecar}: top level must be a JSON object")
+    if meta.get("kind") != kind:
+        raise FileFormatError(f"{sidecar}: field 'kind' is {meta.get('kind')!r}, expected {kind!r}")
+    if meta.get("format_version") != version:
+        raise FileFormatError(
+            f"{sidecar}: field 'format_version' is {meta.get('format_version')!r}, "
+            f"this rcnav reads version {version}"
+        )
+    if meta.get("npz_sha256") != _sha256(path):
+        raise FileFormatError(
+            f"{path}: contents do not match 'npz_sha256' in {sidecar.name} (corrupt or replaced file)"
+        )
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
+        raise FileFormatError(f"{path}: cannot read npz ({e})") from None
+    missing = [k for k in required if k not in arrays]
+    if missing:
+        raise FileFormatError(f"{path}: missing array(s) {', '.join(missing)}")
+    return arrays, meta
