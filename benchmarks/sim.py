@@ -1,0 +1,57 @@
+"""Robot-steps per second in E2 with sensors read every step, B = 1 and B = 64 (single-threaded).
+
+Last line: JSON {"robot_steps_per_s_b1": ..., "robot_steps_per_s_b64": ..., ...} (medians of repeats).
+"""
+
+import os
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    os.environ[_v] = "1"
+
+import json  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from rcnav.simulator import Simulator  # noqa: E402
+from rcnav.world import load_world  # noqa: E402
+
+# Braitenberg avoidance on [0, 1] readings (ps0..ps7 right to left): near obstacles on the right
+# slow the left wheel and speed the right one, and vice versa.
+W_AVOID = np.array(
+    [[-300, 300], [-250, 200], [-120, 80], [0, 0], [0, 0], [80, -120], [200, -250], [300, -300]],
+    dtype=float,
+)
+
+
+def run(world, n_robots: int, steps: int, seed: int) -> tuple[float, int]:
+    """Drive `n_robots` for `steps`; returns robot-steps/s and collisions."""
+    sim = Simulator(world, n_robots=n_robots, seed=seed)
+    r = sim.reset()
+    for _ in range(50):
+        r = sim.step(200.0 + r @ W_AVOID)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        r = sim.step(200.0 + r @ W_AVOID)
+    dt = time.perf_counter() - t0
+    return n_robots * steps / dt, int(sim.state.collisions.sum())
+
+
+def main() -> None:
+    world = load_world("e2")
+    out = {}
+    for b, steps in ((1, 20_000), (64, 2_000)):
+        rates, coll = [], 0
+        for rep in range(5):
+            rate, c = run(world, b, steps, seed=rep)
+            rates.append(rate)
+            coll += c
+        out[f"robot_steps_per_s_b{b}"] = float(np.median(rates))
+        out[f"collision_events_b{b}"] = coll
+        print(f"B={b}: median {np.median(rates):,.0f} robot-steps/s over {len(rates)} repeats")
+    out["world"] = "e2"
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,129 @@
+"""Matplotlib figures: worlds, robots, trajectories, localization traces. Kept out of the core."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
+
+from rcnav.fileio import atomic_write_bytes  # noqa: E402
+from rcnav.robot import RobotParams, SensorParams  # noqa: E402
+from rcnav.world import World  # noqa: E402
+
+
+def save_figure(fig: plt.Figure, path: str | Path) -> Path:
+    """Write a figure to PNG atomically and close it."""
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+    return Path(path)
+
+
+def draw_world(ax: plt.Axes, world: World, labels: bool = True) -> None:
+    """Walls, room boundaries (dashed), room numbers (goal rooms bold) and door centres."""
+    for room in world.rooms:
+        poly = np.vstack([room.polygon, room.polygon[:1]])
+        ax.plot(poly[:, 0], poly[:, 1], ls="--", lw=0.6, color="0.7", zorder=1)
+        if labels:
+            cx, cy = _label_point(room.polygon)
+            ax.text(cx, cy, str(room.id), ha="center", va="center", fontsize=14,
+                    fontweight="bold" if room.goal else "normal",
+                    color="tab:red" if room.goal else "0.35", zorder=3)
+    segs = world.segments
+    ax.add_collection(LineCollection(segs.reshape(-1, 2, 2), colors="k", linewidths=2.0, zorder=2))
+    if labels:
+        for d in world.doors:
+            ax.plot(*d.center, marker="o", ms=3, color="tab:orange", zorder=3)
+    ax.set_xlim(-2, world.size[0] + 2)
+    ax.set_ylim(-2, world.size[1] + 2)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (cm)")
+    ax.set_ylabel("y (cm)")
+
+
+def _label_point(poly: np.ndarray) -> tuple[float, float]:
+    """The grid point inside the polygon farthest from its edges (where a label reads best)."""
+    from rcnav.geometry import locate_points, min_distance_to_segments
+
+    verts = np.ascontiguousarray(poly, dtype=np.float64)
+    offs = np.array([0, len(poly)], dtype=np.int64)
+    lo, hi = poly.min(0), poly.max(0)
+    xs, ys = np.meshgrid(np.linspace(lo[0], hi[0], 31)[1:-1], np.linspace(lo[1], hi[1], 31)[1:-1])
+    pts = np.column_stack([xs.ravel(), ys.ravel()])
+    inside = pts[locate_points(pts, verts, offs) == 0]
+    edges = np.ascontiguousarray(np.hstack([verts, np.roll(verts, -1, axis=0)]))
+    k = int(np.argmax(min_distance_to_segments(inside, edges)))
+    return float(inside[k, 0]), float(inside[k, 1])
+
+
+def draw_robot(
+    ax: plt.Axes, world: World, pose: np.ndarray, robot: RobotParams | None = None,
+    sensors: SensorParams | None = None,
+) -> None:
+    """The robot body at pose (3,) with its sensor rays out to the first wall (or full range)."""
+    from rcnav.simulator import SimParams, read_sensors
+
+    robot = robot or RobotParams()
+    sensors = sensors or SensorParams()
+    params = SimParams(world, robot, replace_noise_off(sensors))
+    x, y, th = pose
+    ax.add_patch(plt.Circle((x, y), robot.radius, fc="tab:blue", ec="k", alpha=0.6, zorder=4))
+    ax.plot([x, x + robot.radius * np.cos(th)], [y, y + robot.radius * np.sin(th)], "k-", zorder=5)
+    vals = read_sensors(params, np.asarray(pose)[None, :])[0]
+    t = sensors.table_array()
+    for a, v in zip(np.deg2rad(sensors.angles_deg), vals, strict=True):
+        d = np.interp(v, t[::-1, 1], t[::-1, 0]) if v > 0 else sensors.max_range
+        e0 = np.array([x, y]) + robot.radius * np.array([np.cos(th + a), np.sin(th + a)])
+        e1 = e0 + d * np.array([np.cos(th + a), np.sin(th + a)])
+        ax.plot([e0[0], e1[0]], [e0[1], e1[1]], color="tab:red", lw=0.8, zorder=4)
+        ax.text(e1[0], e1[1], f"{v:.2f}", fontsize=6, color="tab:red", zorder=5)
+
+
+def replace_noise_off(sensors: SensorParams) -> SensorParams:
+    """The same sensors without noise."""
+    from dataclasses import replace
+
+    return replace(sensors, noise=False)
+
+
+def world_figure(world: World, pose: np.ndarray | None = None) -> plt.Figure:
+    """A figure of the world with a robot and its 8 sensor rays (at a default pose if none)."""
+    fig, ax = plt.subplots(figsize=(6, 6 * world.size[1] / world.size[0] + 0.3))
+    draw_world(ax, world)
+    if pose is None:
+        from rcnav.simulator import SimParams, sample_poses
+
+        pose = sample_poses(SimParams(world), world.goal_rooms[:1], np.random.default_rng(0))[0]
+    draw_robot(ax, world, pose)
+    ax.set_title(f"world {world.name}: {world.n_rooms} rooms, goal rooms in red")
+    return fig
+
+
+def trajectories_figure(
+    world: World, paths: list[np.ndarray], title: str = "", markers: bool = True
+) -> plt.Figure:
+    """Trajectories (each (T, 2+)) coloured green -> blue by progress, start circle, end cross."""
+    fig, ax = plt.subplots(figsize=(6, 6 * world.size[1] / world.size[0] + 0.3))
+    draw_world(ax, world)
+    cmap = matplotlib.colors.LinearSegmentedColormap.from_list("gb", ["#00b000", "#0000ff"])
+    for p in paths:
+        p = np.asarray(p)[:, :2]
+        if len(p) < 2:
+            continue
+        seg = np.stack([p[:-1], p[1:]], axis=1)
+        lc = LineCollection(seg, cmap=cmap, linewidths=1.2, zorder=3)
+        lc.set_array(np.linspace(0, 1, len(seg)))
+        ax.add_collection(lc)
+        if markers:
+            ax.plot(*p[0], "o", mfc="none", mec="k", ms=8, zorder=6)
+            ax.plot(*p[-1], "x", color="k", ms=8, mew=2, zorder=6)
+    ax.set_title(title)
+    return fig

@@ -1,0 +1,359 @@
+"""Batched 2-D simulator: B differential-drive robots with IR sensors in one world.
+
+The layout follows gymnax: `SimParams` (world geometry and robot/sensor settings, fixed), `SimState`
+(arrays of shape (B, ...)), and a step function over them; `Simulator` bundles the three with a
+seeded noise generator for everyday use (a Gymnasium-like `reset` / `step`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+from rcnav.errors import ConfigError
+from rcnav.geometry import (
+    closest_on_segment,
+    locate_point,
+    min_distance_to_segments,
+    ray_distance,
+    segments_within,
+)
+from rcnav.robot import RobotParams, SensorParams
+from rcnav.world import World
+
+_PUSH_ITERS = 4
+_NOISE_BLOCK = 256
+
+
+@dataclass(frozen=True, eq=False)
+class SimParams:
+    """Everything fixed during a simulation: world geometry, robot body, sensors."""
+
+    world: World
+    robot: RobotParams = field(default_factory=RobotParams)
+    sensors: SensorParams = field(default_factory=SensorParams)
+
+    def __post_init__(self) -> None:
+        segs = self.world.segments
+        verts, offsets = self.world.polygon_arrays
+        object.__setattr__(self, "segments", segs)
+        object.__setattr__(self, "verts", verts)
+        object.__setattr__(self, "offsets", offsets)
+        object.__setattr__(self, "ray_angles", self.sensors.ray_angles())
+        object.__setattr__(self, "table", self.sensors.table_array())
+
+
+@dataclass
+class SimState:
+    """Per-robot state, batch-first: pose (B, 3) [x cm, y cm, heading rad], rooms, contacts."""
+
+    pose: np.ndarray
+    room: np.ndarray
+    prev_room: np.ndarray
+    collisions: np.ndarray
+    in_contact: np.ndarray
+
+    @property
+    def n_robots(self) -> int:
+        """Batch size B."""
+        return self.pose.shape[0]
+
+    def copy(self) -> SimState:
+        """A deep copy."""
+        return SimState(*(np.array(getattr(self, f)) for f in self.__dataclass_fields__))
+
+
+@nb.njit(cache=True, nogil=True)
+def _resolve_contacts(x: float, y: float, segs: np.ndarray, radius: float) -> tuple[float, float, bool, bool]:
+    """Push a disc at (x, y) out of every segment; returns new x, y, touched, still penetrating."""
+    touched = False
+    for _ in range(_PUSH_ITERS):
+        moved = False
+        for s in range(segs.shape[0]):
+            cx, cy = closest_on_segment(x, y, segs[s])
+            dx, dy = x - cx, y - cy
+            d = math.hypot(dx, dy)
+            if d < radius:
+                touched = True
+                if d > 1e-12:
+                    k = (radius - d) / d * (1.0 + 1e-9)
+                    x += dx * k
+                    y += dy * k
+                    moved = True
+        if not moved:
+            break
+    bad = False
+    if not touched:
+        return x, y, touched, bad
+    for s in range(segs.shape[0]):
+        cx, cy = closest_on_segment(x, y, segs[s])
+        if math.hypot(x - cx, y - cy) < radius * (1.0 - 1e-9):
+            bad = True
+    return x, y, touched, bad
+
+
+@nb.njit(cache=True, nogil=True)
+def _read_sensors(
+    x: float, y: float, th: float, segs: np.ndarray, ray_angles: np.ndarray, table: np.ndarray,
+    radius: float, max_range: float, noise: np.ndarray, use_noise: bool, out: np.ndarray
+) -> None:
+    """Normalised readings of one robot's sensors into out (n_sensors,)."""
+    n_s, n_r = ray_angles.shape
+    n_t = table.shape[0]
+    idx = np.empty(segs.shape[0], dtype=np.int64)
+    n_near = segments_within(x, y, segs, radius + max_range, idx)
+    for i in range(n_s):
+        acc = 0.0
+        sd = 0.0
+        for j in range(n_r):
+            a = th + ray_angles[i, j]
+            t = ray_distance(x, y, math.cos(a), math.sin(a), segs, idx, n_near, radius + max_range)
+            t -= radius
+            t = max(0.0, min(t, max_range))
+            k = 0
+            while k < n_t - 2 and table[k + 1, 0] < t:
+                k += 1
+            d0, d1 = table[k, 0], table[k + 1, 0]
+            w = min(1.0, max(0.0, (t - d0) / (d1 - d0)))
+            v = table[k, 1] + w * (table[k + 1, 1] - table[k, 1])
+            acc += v
+            sd += v * (table[k, 2] + w * (table[k + 1, 2] - table[k, 2]))
+        v = acc / n_r
+        if use_noise:
+            v += sd / n_r * noise[i]
+        out[i] = min(1.0, max(0.0, v))
+
+
+@nb.njit(cache=True, nogil=True)
+def _step_kernel(
+    pose, room, prev_room, collisions, in_contact, commands, segs, verts, offsets, room_ids,
+    ray_angles, table, radius, axle, cm_per_step, max_speed, dt, max_range, noise, use_noise,
+    readings,
+):
+    """Advance every robot one control step in place and read its sensors."""
+    for b in range(pose.shape[0]):
+        x, y, th = pose[b, 0], pose[b, 1], pose[b, 2]
+        vl = min(max_speed, max(-max_speed, commands[b, 0])) * cm_per_step
+        vr = min(max_speed, max(-max_speed, commands[b, 1])) * cm_per_step
+        v = 0.5 * (vl + vr)
+        w = (vr - vl) / axle
+        if abs(w) * dt > 1e-9:
+            nth = th + w * dt
+            nx = x + v / w * (math.sin(nth) - math.sin(th))
+            ny = y - v / w * (math.cos(nth) - math.cos(th))
+        else:
+            nth = th + w * dt
+            nx = x + v * dt * math.cos(th + 0.5 * w * dt)
+            ny = y + v * dt * math.sin(th + 0.5 * w * dt)
+        nx, ny, touched, bad = _resolve_contacts(nx, ny, segs, radius)
+        if bad:
+            nx, ny = x, y
+            touched = True
+        nth = math.atan2(math.sin(nth), math.cos(nth))
+        pose[b, 0], pose[b, 1], pose[b, 2] = nx, ny, nth
+        if touched and not in_contact[b]:
+            collisions[b] += 1
+        in_contact[b] = touched
+        r = locate_point(nx, ny, verts, offsets)
+        if r >= 0:
+            rid = room_ids[r]
+            if rid != room[b]:
+                if room[b] > 0:
+                    prev_room[b] = room[b]
+                room[b] = rid
+        _read_sensors(
+            nx, ny, nth, segs, ray_angles, table, radius, max_range, noise[b], use_noise, readings[b]
+        )
+
+
+@nb.njit(cache=True, nogil=True)
+def _read_kernel(pose, segs, ray_angles, table, radius, max_range, noise, use_noise, readings):
+    """Sensor readings of every robot without moving, (B, n_sensors) in place."""
+    for b in range(pose.shape[0]):
+        _read_sensors(
+            pose[b, 0], pose[b, 1], pose[b, 2], segs, ray_angles, table, radius, max_range,
+            noise[b], use_noise, readings[b],
+        )
+
+
+def step_inplace(
+    params: SimParams, state: SimState, commands: np.ndarray, noise: np.ndarray, out: np.ndarray
+) -> np.ndarray:
+    """Advance `state` one control step under wheel commands (B, 2) steps/s; readings into out (B, 8).
+
+    `noise` holds standard normals (B, n_sensors) for the sensor noise (ignored when it is off).
+    """
+    r, s = params.robot, params.sensors
+    _step_kernel(
+        state.pose, state.room, state.prev_room, state.collisions, state.in_contact,
+        commands, params.segments, params.verts, params.offsets, params.world.room_ids,
+        params.ray_angles, params.table, r.radius, r.axle, r.cm_per_step, r.max_speed, r.dt,
+        s.max_range, noise, s.noise, out,
+    )
+    return out
+
+
+def step(
+    params: SimParams, state: SimState, commands: np.ndarray, noise: np.ndarray
+) -> tuple[SimState, np.ndarray]:
+    """Pure step: a new state and the readings (B, n_sensors); `state` is left untouched."""
+    new = state.copy()
+    out = np.empty((state.n_robots, params.sensors.n_sensors))
+    step_inplace(params, new, _as_commands(commands, state.n_robots), noise, out)
+    return new, out
+
+
+def read_sensors(params: SimParams, pose: np.ndarray, noise: np.ndarray | None = None) -> np.ndarray:
+    """Readings at poses (B, 3) -> (B, n_sensors); noise-free when `noise` is None."""
+    pose = np.ascontiguousarray(pose, dtype=np.float64).reshape(-1, 3)
+    out = np.empty((pose.shape[0], params.sensors.n_sensors))
+    use = noise is not None and params.sensors.noise
+    nz = np.zeros_like(out) if noise is None else np.ascontiguousarray(noise, dtype=np.float64)
+    _read_kernel(pose, params.segments, params.ray_angles, params.table, params.robot.radius,
+                 params.sensors.max_range, nz, use, out)
+    return out
+
+
+def initial_state(params: SimParams, pose: np.ndarray) -> SimState:
+    """State at poses (B, 3): current room from geometry, previous room undefined (0)."""
+    pose = np.array(pose, dtype=np.float64).reshape(-1, 3)
+    clearance = min_distance_to_segments(np.ascontiguousarray(pose[:, :2]), params.segments)
+    if np.any(clearance < params.robot.radius):
+        b = int(np.argmin(clearance))
+        raise ConfigError(
+            f"pose[{b}] = {pose[b].tolist()}: the body overlaps a wall ({clearance[b]:.2f} cm from "
+            f"its centre, radius {params.robot.radius:g})"
+        )
+    room = params.world.locate(pose[:, :2]).astype(np.int64)
+    if np.any(room == 0):
+        raise ConfigError(f"pose[{int(np.argmin(room))}]: not inside any room")
+    B = pose.shape[0]
+    return SimState(
+        pose=pose,
+        room=room,
+        prev_room=np.zeros(B, dtype=np.int64),
+        collisions=np.zeros(B, dtype=np.int64),
+        in_contact=np.zeros(B, dtype=np.bool_),
+    )
+
+
+def sample_poses(
+    params: SimParams, rooms: np.ndarray, rng: np.random.Generator, margin: float = 3.0
+) -> np.ndarray:
+    """Uniform random poses (B, 3) inside the given room ids (B,), at least `margin` cm off walls."""
+    world = params.world
+    rooms = np.asarray(rooms, dtype=np.int64).reshape(-1)
+    out = np.empty((rooms.size, 3))
+    need = params.robot.radius + margin
+    for b, rid in enumerate(rooms):
+        poly = world.room(int(rid)).polygon
+        lo, hi = poly.min(0), poly.max(0)
+        for _ in range(10_000):
+            p = rng.uniform(lo, hi, size=(64, 2))
+            ok = (world.locate(p) == rid) & (min_distance_to_segments(p, params.segments) > need)
+            if ok.any():
+                out[b, :2] = p[np.argmax(ok)]
+                break
+        else:
+            raise ConfigError(f"room {rid}: no free pose {need:g} cm from the walls")
+        out[b, 2] = rng.uniform(-np.pi, np.pi)
+    return out
+
+
+def _as_commands(commands: np.ndarray, n_robots: int) -> np.ndarray:
+    c = np.ascontiguousarray(commands, dtype=np.float64)
+    if c.shape != (n_robots, 2):
+        raise ConfigError(f"commands: expected shape ({n_robots}, 2), got {c.shape}")
+    return c
+
+
+class Simulator:
+    """B robots in one world with seeded sensor noise; `reset` and `step` return readings (B, 8)."""
+
+    def __init__(
+        self,
+        world: World,
+        n_robots: int = 1,
+        robot: RobotParams | None = None,
+        sensors: SensorParams | None = None,
+        seed: int | np.random.SeedSequence = 0,
+    ):
+        if not (isinstance(n_robots, int | np.integer) and n_robots >= 1):
+            raise ConfigError(f"n_robots: must be a positive integer, got {n_robots!r}")
+        self.params = SimParams(world, robot or RobotParams(), sensors or SensorParams())
+        self.n_robots = int(n_robots)
+        ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+        pose_ss, noise_ss = ss.spawn(2)
+        self.pose_rng = np.random.default_rng(pose_ss)
+        self.noise_rng = np.random.default_rng(noise_ss)
+        self._noise = np.empty((0,))
+        self._noise_pos = _NOISE_BLOCK
+        self._readings = np.empty((self.n_robots, self.params.sensors.n_sensors))
+        self.state: SimState | None = None
+
+    @property
+    def world(self) -> World:
+        """The world."""
+        return self.params.world
+
+    def _next_noise(self) -> np.ndarray:
+        if self._noise_pos >= _NOISE_BLOCK:
+            n_s = self.params.sensors.n_sensors
+            self._noise = self.noise_rng.standard_normal((_NOISE_BLOCK, self.n_robots, n_s))
+            self._noise_pos = 0
+        z = self._noise[self._noise_pos]
+        self._noise_pos += 1
+        return z
+
+    def reset(self, pose: np.ndarray | None = None, rooms: np.ndarray | None = None) -> np.ndarray:
+        """Place the robots at `pose` (B, 3), or at random poses in `rooms` (B,) / random goal rooms."""
+        if pose is None:
+            if rooms is None:
+                rooms = self.pose_rng.choice(self.world.goal_rooms, size=self.n_robots)
+            pose = sample_poses(self.params, rooms, self.pose_rng)
+        pose = np.asarray(pose, dtype=np.float64)
+        if pose.shape != (self.n_robots, 3):
+            raise ConfigError(f"pose: expected shape ({self.n_robots}, 3), got {pose.shape}")
+        self.state = initial_state(self.params, pose)
+        return self.observe()
+
+    def observe(self) -> np.ndarray:
+        """Fresh (noisy) readings at the current poses, (B, 8); draws noise."""
+        return read_sensors(self.params, self._state().pose, self._next_noise())
+
+    def _state(self) -> SimState:
+        if self.state is None:
+            raise RuntimeError("call reset() before step()")
+        return self.state
+
+    def step(self, commands: np.ndarray) -> np.ndarray:
+        """Apply wheel commands (B, 2) in steps/s (clipped to the limit) for one 32 ms step."""
+        state = self._state()
+        c = commands
+        if not (isinstance(c, np.ndarray) and c.dtype == np.float64 and c.flags.c_contiguous
+                and c.shape == (self.n_robots, 2)):
+            c = _as_commands(commands, self.n_robots)
+        step_inplace(self.params, state, c, self._next_noise(), self._readings)
+        return self._readings.copy()
+
+    def teleport(self, index: np.ndarray, pose: np.ndarray) -> None:
+        """Move robots `index` (K,) to poses (K, 3) (kidnapping); room labels follow the geometry."""
+        state = self._state()
+        index = np.asarray(index, dtype=np.int64).reshape(-1)
+        moved = initial_state(self.params, np.asarray(pose).reshape(-1, 3))
+        for k, b in enumerate(index):
+            new_room = moved.room[k]
+            if new_room != state.room[b]:
+                state.prev_room[b] = state.room[b]
+                state.room[b] = new_room
+            state.pose[b] = moved.pose[k]
+            state.in_contact[b] = False
+
+
+__all__ = [
+    "SimParams", "SimState", "Simulator", "initial_state", "read_sensors",
+    "sample_poses", "step", "step_inplace",
+]

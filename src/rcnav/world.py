@@ -1,0 +1,438 @@
+"""Room worlds as TOML files: walls, rooms that tile the free space, doors, and the door graph."""
+
+from __future__ import annotations
+
+import hashlib
+import tomllib
+from dataclasses import dataclass, field
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components, shortest_path
+
+from rcnav.errors import WorldError
+
+BUILTIN_WORLDS = ("e1", "e2")
+#: Smallest distance (cm) from a door centre to any wall: the robot (radius 5 cm) must fit through.
+MIN_DOOR_CLEARANCE = 6.0
+_ON_BOUNDARY_TOL = 0.5
+_GRID_STEP = 1.0
+
+
+@dataclass(frozen=True)
+class Room:
+    """One room: a unique positive id, a simple polygon (n, 2) in cm, and whether it may be a goal."""
+
+    id: int
+    polygon: np.ndarray = field(repr=False)
+    goal: bool = False
+
+
+@dataclass(frozen=True)
+class Door:
+    """A doorway joining two rooms, with a point `center` inside the opening."""
+
+    rooms: tuple[int, int]
+    center: tuple[float, float]
+
+
+@dataclass(frozen=True, eq=False)
+class World:
+    """A validated world; build it with `load_world` (a name or a path) or `parse_world`."""
+
+    name: str
+    size: tuple[float, float]
+    walls: tuple[np.ndarray, ...] = field(repr=False)
+    rooms: tuple[Room, ...] = field(repr=False)
+    doors: tuple[Door, ...] = field(repr=False)
+    source: str = ""
+    sha256: str = ""
+
+    @cached_property
+    def segments(self) -> np.ndarray:
+        """All wall segments, the outer boundary included, as (S, 4) rows [x0, y0, x1, y1]."""
+        w, h = self.size
+        segs = [[0, 0, w, 0], [w, 0, w, h], [w, h, 0, h], [0, h, 0, 0]]
+        for pts in self.walls:
+            segs.extend(np.hstack([pts[:-1], pts[1:]]).tolist())
+        return np.ascontiguousarray(segs, dtype=np.float64)
+
+    @cached_property
+    def room_ids(self) -> np.ndarray:
+        """Room ids in file order, (R,) int64; room index i has id room_ids[i]."""
+        return np.array([r.id for r in self.rooms], dtype=np.int64)
+
+    @cached_property
+    def goal_rooms(self) -> np.ndarray:
+        """Ids of the rooms that may be navigation starts and goals, (G,) int64."""
+        return np.array([r.id for r in self.rooms if r.goal], dtype=np.int64)
+
+    @property
+    def n_rooms(self) -> int:
+        """Number of rooms R."""
+        return len(self.rooms)
+
+    def room_index(self, room_id: int | np.ndarray) -> np.ndarray:
+        """Index (0..R-1) of room ids; -1 for 0 (no room)."""
+        lut = np.full(int(self.room_ids.max()) + 1, -1, dtype=np.int64)
+        lut[self.room_ids] = np.arange(self.n_rooms)
+        return lut[np.asarray(room_id)]
+
+    def room(self, room_id: int) -> Room:
+        """The room with this id."""
+        for r in self.rooms:
+            if r.id == room_id:
+                return r
+        raise KeyError(f"world {self.name!r} has no room {room_id}")
+
+    @cached_property
+    def polygon_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """Room polygons packed for kernels: vertices (V, 2) and offsets (R + 1,)."""
+        verts = np.concatenate([r.polygon for r in self.rooms]).astype(np.float64)
+        offsets = np.cumsum([0] + [len(r.polygon) for r in self.rooms]).astype(np.int64)
+        return np.ascontiguousarray(verts), offsets
+
+    def locate(self, xy: np.ndarray) -> np.ndarray:
+        """Room id of each point, (..., 2) -> (...,) int64; 0 outside every room."""
+        from rcnav.geometry import locate_points
+
+        verts, offsets = self.polygon_arrays
+        pts = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
+        idx = locate_points(pts, verts, offsets)
+        out = np.where(idx >= 0, self.room_ids[np.maximum(idx, 0)], 0)
+        return out.reshape(np.shape(xy)[:-1])
+
+    @cached_property
+    def adjacency(self) -> np.ndarray:
+        """Door graph as an (R, R) boolean matrix over room indices."""
+        a = np.zeros((self.n_rooms, self.n_rooms), dtype=bool)
+        for d in self.doors:
+            i, j = self.room_index(np.array(d.rooms))
+            a[i, j] = a[j, i] = True
+        return a
+
+    @cached_property
+    def hops(self) -> np.ndarray:
+        """Shortest-path lengths in doors between room indices, (R, R) int64."""
+        dist = shortest_path(csr_matrix(self.adjacency.astype(float)), unweighted=True)
+        return dist.astype(np.int64)
+
+    @cached_property
+    def next_room(self) -> np.ndarray:
+        """Next room id on the planned route, (R, R) indexed [current index, goal index].
+
+        Among the neighbours one door closer to the goal, the smallest id is taken, so the same
+        junction and goal always give the same decision; next_room[g, g] is the goal itself.
+        """
+        nxt = np.zeros((self.n_rooms, self.n_rooms), dtype=np.int64)
+        for g in range(self.n_rooms):
+            for c in range(self.n_rooms):
+                if c == g:
+                    nxt[c, g] = self.room_ids[g]
+                    continue
+                cands = [n for n in np.flatnonzero(self.adjacency[c]) if self.hops[n, g] == self.hops[c, g] - 1]
+                nxt[c, g] = min(self.room_ids[n] for n in cands)
+        return nxt
+
+    def route(self, start: int, goal: int) -> list[int]:
+        """The planned sequence of room ids from `start` to `goal` (both included)."""
+        path = [start]
+        while path[-1] != goal:
+            c, g = self.room_index(np.array([path[-1], goal]))
+            path.append(int(self.next_room[c, g]))
+        return path
+
+    def is_shortest(self, rooms: list[int] | np.ndarray) -> bool:
+        """Whether a visited room sequence (no repeats of consecutive ids) is a shortest path."""
+        seq = [int(r) for r in rooms]
+        if len(seq) < 1:
+            return False
+        idx = self.room_index(np.array(seq))
+        if np.any(idx < 0):
+            return False
+        for a, b in zip(idx[:-1], idx[1:], strict=True):
+            if not self.adjacency[a, b]:
+                return False
+        return len(seq) - 1 == self.hops[idx[0], idx[-1]]
+
+    def door_between(self, a: int, b: int) -> Door:
+        """The door joining rooms a and b (first one in file order)."""
+        for d in self.doors:
+            if set(d.rooms) == {a, b}:
+                return d
+        raise KeyError(f"world {self.name!r} has no door between rooms {a} and {b}")
+
+    @cached_property
+    def routes(self) -> list[tuple[int, int]]:
+        """All (start, goal) pairs of distinct goal rooms."""
+        g = self.goal_rooms.tolist()
+        return [(a, b) for a in g for b in g if a != b]
+
+    def summary(self) -> str:
+        """A one-paragraph description."""
+        w, h = self.size
+        rooms = ", ".join(
+            f"{r.id}{'*' if r.goal else ''} ({polygon_area(r.polygon):.0f} cm2)" for r in self.rooms
+        )
+        doors = ", ".join(f"{a}-{b}" for a, b in (d.rooms for d in self.doors))
+        return (
+            f"World {self.name!r} ({self.source}): {w:g} x {h:g} cm, {len(self.segments)} wall "
+            f"segments, {self.n_rooms} rooms [{rooms}] (* = goal room), {len(self.doors)} doors "
+            f"[{doors}], {len(self.routes)} routes between goal rooms, longest shortest path "
+            f"{int(self.hops.max())} doors. OK."
+        )
+
+
+def polygon_area(poly: np.ndarray) -> float:
+    """Absolute area of a simple polygon (n, 2)."""
+    x, y = poly[:, 0], poly[:, 1]
+    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+
+def _segments_cross(p1, p2, p3, p4) -> bool:
+    """Whether closed segments p1p2 and p3p4 intersect (touching counts)."""
+
+    def orient(a, b, c):
+        v = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+        return 0 if abs(v) < 1e-12 else (1 if v > 0 else -1)
+
+    def on_seg(a, b, c):
+        return min(a[0], b[0]) - 1e-12 <= c[0] <= max(a[0], b[0]) + 1e-12 and min(
+            a[1], b[1]
+        ) - 1e-12 <= c[1] <= max(a[1], b[1]) + 1e-12
+
+    o1, o2, o3, o4 = orient(p1, p2, p3), orient(p1, p2, p4), orient(p3, p4, p1), orient(p3, p4, p2)
+    if o1 != o2 and o3 != o4:
+        return True
+    return (
+        (o1 == 0 and on_seg(p1, p2, p3))
+        or (o2 == 0 and on_seg(p1, p2, p4))
+        or (o3 == 0 and on_seg(p3, p4, p1))
+        or (o4 == 0 and on_seg(p3, p4, p2))
+    )
+
+
+def _self_intersecting(poly: np.ndarray) -> bool:
+    n = len(poly)
+    for i in range(n):
+        for j in range(i + 1, n):
+            if j == i + 1 or (i == 0 and j == n - 1):
+                continue
+            if _segments_cross(poly[i], poly[(i + 1) % n], poly[j], poly[(j + 1) % n]):
+                return True
+    return False
+
+
+def _point_segment_distance(p: np.ndarray, segs: np.ndarray) -> np.ndarray:
+    """Distances from point p (2,) to each segment (S, 4)."""
+    a, b = segs[:, :2], segs[:, 2:]
+    ab = b - a
+    denom = np.maximum((ab**2).sum(1), 1e-300)
+    t = np.clip(((p - a) * ab).sum(1) / denom, 0.0, 1.0)
+    return np.hypot(*(a + t[:, None] * ab - p).T)
+
+
+def _polygon_edges(poly: np.ndarray) -> np.ndarray:
+    return np.hstack([poly, np.roll(poly, -1, axis=0)])
+
+
+class _Reader:
+    """Typed access to parsed TOML that names the file and the field in every error."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, where: str, msg: str) -> WorldError:
+        return WorldError(f"{self.source}: {where}: {msg}")
+
+    def number(self, value, where: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.fail(where, f"expected a number, got {value!r}")
+        v = float(value)
+        if not np.isfinite(v):
+            raise self.fail(where, f"must be finite, got {value!r}")
+        return v
+
+    def points(self, value, where: str, min_len: int) -> np.ndarray:
+        if not isinstance(value, list) or len(value) < min_len:
+            raise self.fail(where, f"expected a list of at least {min_len} [x, y] points")
+        out = []
+        for k, p in enumerate(value):
+            if not isinstance(p, list) or len(p) != 2:
+                raise self.fail(f"{where}[{k}]", f"expected [x, y], got {p!r}")
+            out.append([self.number(p[0], f"{where}[{k}]"), self.number(p[1], f"{where}[{k}]")])
+        return np.array(out, dtype=np.float64)
+
+    def table_list(self, doc: dict, key: str) -> list:
+        value = doc.get(key, [])
+        if not isinstance(value, list) or not all(isinstance(t, dict) for t in value):
+            raise self.fail(key, f"expected an array of tables [[{key}]]")
+        return value
+
+
+def parse_world(text: str, source: str = "<string>") -> World:
+    """Parse and validate world TOML text; raises WorldError naming `source` and the field."""
+    r = _Reader(source)
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise WorldError(f"{source}: bad TOML: {e}") from None
+
+    name = doc.get("name")
+    if not isinstance(name, str) or not name:
+        raise r.fail("name", "expected a non-empty string")
+    size_raw = doc.get("size")
+    if not isinstance(size_raw, list) or len(size_raw) != 2:
+        raise r.fail("size", "expected [width, height]")
+    size = (r.number(size_raw[0], "size[0]"), r.number(size_raw[1], "size[1]"))
+    if min(size) <= 0:
+        raise r.fail("size", f"width and height must be positive, got {list(size)}")
+    w, h = size
+
+    def check_inside(pts: np.ndarray, where: str) -> None:
+        bad = np.flatnonzero((pts[:, 0] < 0) | (pts[:, 0] > w) | (pts[:, 1] < 0) | (pts[:, 1] > h))
+        if bad.size:
+            p = pts[bad[0]]
+            raise r.fail(f"{where}[{bad[0]}]", f"point ({p[0]:g}, {p[1]:g}) outside size {w:g} x {h:g}")
+
+    walls = []
+    for i, wall in enumerate(r.table_list(doc, "walls")):
+        pts = r.points(wall.get("points"), f"walls[{i}].points", 2)
+        check_inside(pts, f"walls[{i}].points")
+        if np.any(np.hypot(*np.diff(pts, axis=0).T) == 0):
+            raise r.fail(f"walls[{i}].points", "zero-length segment")
+        walls.append(pts)
+
+    rooms: list[Room] = []
+    seen: set[int] = set()
+    for i, room in enumerate(r.table_list(doc, "rooms")):
+        rid = room.get("id")
+        if isinstance(rid, bool) or not isinstance(rid, int) or rid <= 0:
+            raise r.fail(f"rooms[{i}].id", f"expected a positive integer, got {rid!r}")
+        if rid in seen:
+            raise r.fail(f"rooms[{i}].id", f"duplicate room id {rid}")
+        seen.add(rid)
+        poly = r.points(room.get("polygon"), f"rooms[{i}].polygon", 3)
+        check_inside(poly, f"rooms[{i}].polygon")
+        if polygon_area(poly) <= 0:
+            raise r.fail(f"rooms[{i}].polygon", "zero area")
+        if _self_intersecting(poly):
+            raise r.fail(f"rooms[{i}].polygon", "self-intersecting")
+        goal = room.get("goal", False)
+        if not isinstance(goal, bool):
+            raise r.fail(f"rooms[{i}].goal", f"expected true or false, got {goal!r}")
+        rooms.append(Room(id=rid, polygon=poly, goal=goal))
+    if len(rooms) < 2:
+        raise r.fail("rooms", f"need at least 2 rooms, got {len(rooms)}")
+    n_goal = sum(room.goal for room in rooms)
+    if n_goal < 2:
+        raise r.fail("rooms", f"need at least two goal rooms (goal = true), got {n_goal}")
+
+    doors = []
+    for i, door in enumerate(r.table_list(doc, "doors")):
+        pair = door.get("rooms")
+        if (
+            not isinstance(pair, list)
+            or len(pair) != 2
+            or not all(isinstance(x, int) and not isinstance(x, bool) for x in pair)
+        ):
+            raise r.fail(f"doors[{i}].rooms", f"expected two room ids, got {pair!r}")
+        for x in pair:
+            if x not in seen:
+                raise r.fail(f"doors[{i}].rooms", f"unknown room id {x}")
+        if pair[0] == pair[1]:
+            raise r.fail(f"doors[{i}].rooms", f"a door joins two different rooms, got {pair}")
+        c = r.points([door.get("center")], f"doors[{i}].center", 1)[0]
+        doors.append(Door(rooms=(pair[0], pair[1]), center=(float(c[0]), float(c[1]))))
+
+    world = World(
+        name=name,
+        size=size,
+        walls=tuple(walls),
+        rooms=tuple(rooms),
+        doors=tuple(doors),
+        source=source,
+        sha256=hashlib.sha256(text.encode()).hexdigest(),
+    )
+    _validate_geometry(world, r)
+    return world
+
+
+def _validate_geometry(world: World, r: _Reader) -> None:
+    """Coverage, overlaps, doors on both boundaries and clear of walls, connected door graph."""
+    by_id = {room.id: k for k, room in enumerate(world.rooms)}
+    for i, d in enumerate(world.doors):
+        c = np.array(d.center)
+        for rid in d.rooms:
+            dist = _point_segment_distance(c, _polygon_edges(world.rooms[by_id[rid]].polygon)).min()
+            if dist > _ON_BOUNDARY_TOL:
+                raise r.fail(
+                    f"doors[{i}].center",
+                    f"({c[0]:g}, {c[1]:g}) is not on the boundary of room {rid} ({dist:.2f} cm away)",
+                )
+        clearance = _point_segment_distance(c, world.segments).min()
+        if clearance < MIN_DOOR_CLEARANCE:
+            raise r.fail(
+                f"doors[{i}].center",
+                f"({c[0]:g}, {c[1]:g}) is {clearance:.1f} cm from a wall; the robot needs "
+                f">= {MIN_DOOR_CLEARANCE:g} cm",
+            )
+
+    # Sample the world on a grid of cell centres; skip samples on or near a room edge.
+    w, h = world.size
+    xs = np.arange(_GRID_STEP / 2, w, _GRID_STEP) + 0.013
+    ys = np.arange(_GRID_STEP / 2, h, _GRID_STEP) + 0.017
+    gx, gy = np.meshgrid(xs[xs < w], ys[ys < h])
+    pts = np.column_stack([gx.ravel(), gy.ravel()])
+    from rcnav.geometry import count_containing, min_distance_to_segments
+
+    verts, offsets = world.polygon_arrays
+    edges = np.concatenate([_polygon_edges(room.polygon) for room in world.rooms])
+    near = min_distance_to_segments(pts, np.ascontiguousarray(edges)) < 0.05
+    counts, first, second = count_containing(pts, verts, offsets)
+    over = np.flatnonzero((counts > 1) & ~near)
+    if over.size:
+        k = over[0]
+        a, b = world.rooms[first[k]].id, world.rooms[second[k]].id
+        j = [room.id for room in world.rooms].index(b)
+        raise r.fail(
+            f"rooms[{j}].polygon",
+            f"room {b} overlaps room {a} near ({pts[k, 0]:.1f}, {pts[k, 1]:.1f})",
+        )
+    gap = np.flatnonzero((counts == 0) & ~near)
+    if gap.size:
+        k = gap[0]
+        raise r.fail(
+            "rooms",
+            f"rooms do not cover the free space: ({pts[k, 0]:.1f}, {pts[k, 1]:.1f}) is in no room",
+        )
+
+    n_comp, _ = connected_components(csr_matrix(world.adjacency.astype(float)), directed=False)
+    if n_comp > 1:
+        raise r.fail("doors", f"the door graph is not connected ({n_comp} separate groups of rooms)")
+
+
+def builtin_world_path(name: str) -> Path:
+    """Path of a built-in world file by name ("e1", "e2")."""
+    return Path(str(resources.files("rcnav") / "worlds" / f"{name}.toml"))
+
+
+def load_world(spec: str | Path) -> World:
+    """Load a world by built-in name (e1, e2) or by path to a TOML file."""
+    spec_s = str(spec)
+    if spec_s in BUILTIN_WORLDS:
+        path = builtin_world_path(spec_s)
+        return parse_world(path.read_text(), source=spec_s)
+    path = Path(spec_s)
+    if not path.is_file():
+        raise WorldError(
+            f"{spec_s}: no such world file (built-in worlds: {', '.join(BUILTIN_WORLDS)})"
+        )
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise WorldError(f"{spec_s}: cannot read ({e})") from None
+    return parse_world(text, source=str(path))
