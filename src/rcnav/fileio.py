@@ -28,6 +28,12 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+def _umask_mode() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Write `data` to `path` through a temporary file and a rename."""
     path = Path(path)
@@ -36,6 +42,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
+        os.chmod(tmp, _umask_mode())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -63,6 +70,7 @@ def save_bundle(
         sidecar = sidecar_path(path)
         side_sidecar_tmp = sidecar.with_name(f".{sidecar.name}.tmp")
         side_sidecar_tmp.write_text(text)
+        os.chmod(tmp, _umask_mode())
         os.replace(tmp, path)
         os.replace(side_sidecar_tmp, sidecar)
     except BaseException:

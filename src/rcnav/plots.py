@@ -127,3 +127,13 @@ def trajectories_figure(
             ax.plot(*p[-1], "x", color="k", ms=8, mew=2, zorder=6)
     ax.set_title(title)
     return fig
+
+
+def dataset_figure(world: World, data, n_sequences: int = 2, n_steps: int = 6000) -> plt.Figure:
+    """A sample of recorded trajectories (like the paper's Fig. 4), coloured by time."""
+    paths = [data.pose[b, :n_steps] for b in range(min(n_sequences, data.n_sequences))]
+    seconds = min(n_steps, data.n_steps) * data.meta.get("robot", {}).get("dt", 0.032)
+    return trajectories_figure(
+        world, paths, title=f"{len(paths)} recorded drives in {world.name}, {seconds:.0f} s each "
+        "(green -> blue: time)"
+    )

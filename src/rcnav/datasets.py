@@ -1,0 +1,176 @@
+"""Recorded supervisor drives: batched recording, `.npz` + JSON storage, and validated loading."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from rcnav.errors import ConfigError, FileFormatError
+from rcnav.fileio import load_bundle, save_bundle
+from rcnav.robot import RobotParams, SensorParams
+from rcnav.simulator import Simulator
+from rcnav.supervisor import Supervisor, SupervisorConfig
+from rcnav.world import World
+
+DATASET_KIND = "rcnav-dataset"
+DATASET_VERSION = 1
+#: The paper's dataset sizes in control steps (Section III): E1 and, to the same order, E2.
+PAPER_SIZES = {"loc_train": 500_000, "nav_train": 100_000, "loc_test": 50_000}
+
+# name -> (dtype, trailing shape given n_sensors); every array is (B, T, ...).
+_FIELDS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "sensors": ("float64", ("n_sensors",)),
+    "goal": ("int64", ()),
+    "room": ("int64", ()),
+    "prev_room": ("int64", ()),
+    "command": ("float64", ("2",)),
+    "executed": ("float64", ("2",)),
+    "perturbed": ("bool", ()),
+    "pose": ("float64", ("3",)),
+    "segment": ("int64", ()),
+}
+
+
+@dataclass(eq=False)
+class Dataset:
+    """B sequences of T control steps, batch-first.
+
+    sensors (B, T, 8) readings in [0, 1]; goal, room, prev_room (B, T) room ids (prev_room 0 = not
+    yet defined, before the first room change); command (B, T, 2) the supervisor's wheel speeds,
+    executed (B, T, 2) what was applied (differs where perturbed (B, T) is true); pose (B, T, 3);
+    segment (B, T) route segment counter (a new goal starts a new segment). Each sequence is one
+    robot's continuous drive (an episode).
+    """
+
+    sensors: np.ndarray
+    goal: np.ndarray
+    room: np.ndarray
+    prev_room: np.ndarray
+    command: np.ndarray
+    executed: np.ndarray
+    perturbed: np.ndarray
+    pose: np.ndarray
+    segment: np.ndarray
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_sequences(self) -> int:
+        """B."""
+        return self.sensors.shape[0]
+
+    @property
+    def n_steps(self) -> int:
+        """T."""
+        return self.sensors.shape[1]
+
+    @property
+    def n_samples(self) -> int:
+        """B * T."""
+        return self.n_sequences * self.n_steps
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The arrays by name."""
+        return {k: getattr(self, k) for k in _FIELDS}
+
+    def validate(self, source: str = "dataset") -> None:
+        """Check dtypes and shapes; raises FileFormatError naming `source` and the field."""
+        if self.sensors.ndim != 3:
+            raise FileFormatError(f"{source}: sensors: expected (B, T, n_sensors), got {self.sensors.shape}")
+        B, T, n_s = self.sensors.shape
+        for name, (dtype, trail) in _FIELDS.items():
+            a = getattr(self, name)
+            want = (B, T) + tuple(n_s if t == "n_sensors" else int(t) for t in trail)
+            if a.shape != want:
+                raise FileFormatError(f"{source}: {name}: expected shape {want}, got {a.shape}")
+            if a.dtype != np.dtype(dtype):
+                raise FileFormatError(f"{source}: {name}: expected dtype {dtype}, got {a.dtype}")
+        if not np.all(np.isfinite(self.sensors)) or self.sensors.min() < 0 or self.sensors.max() > 1:
+            raise FileFormatError(f"{source}: sensors: readings must be finite and in [0, 1]")
+
+
+def record(
+    world: World,
+    n_samples: int,
+    n_robots: int = 32,
+    seed: int = 0,
+    perturb: bool = True,
+    supervisor: SupervisorConfig | None = None,
+    robot: RobotParams | None = None,
+    sensors: SensorParams | None = None,
+    progress: bool = False,
+    desc: str = "recording",
+) -> Dataset:
+    """Drive `n_robots` robots under the supervisor until at least `n_samples` steps are recorded.
+
+    Each robot starts at a random pose in a random goal room; the T = ceil(n_samples / n_robots)
+    steps of every robot form one sequence.
+    """
+    if not (isinstance(n_samples, int | np.integer) and n_samples >= 1):
+        raise ConfigError(f"samples: must be a positive integer, got {n_samples!r}")
+    if not (isinstance(n_robots, int | np.integer) and n_robots >= 1):
+        raise ConfigError(f"robots: must be a positive integer, got {n_robots!r}")
+    n_robots = int(min(n_robots, n_samples))
+    T = -(-int(n_samples) // n_robots)
+    sim_ss, sup_ss = np.random.SeedSequence(seed).spawn(2)
+    sim = Simulator(world, n_robots, robot, sensors, seed=sim_ss)
+    sup = Supervisor(sim.params, supervisor, seed=sup_ss)
+    readings = sim.reset()
+    sup.reset(sim.state)
+    B, n_s = n_robots, sim.params.sensors.n_sensors
+    out = {
+        name: np.empty((T, B) + tuple(n_s if t == "n_sensors" else int(t) for t in trail), dtype)
+        for name, (dtype, trail) in _FIELDS.items()
+    }
+    for t in tqdm(range(T), desc=desc, disable=not progress, unit="step", mininterval=0.5):
+        cmd, executed, perturbed = sup.act(sim.state, readings, perturb=perturb)
+        out["sensors"][t] = readings
+        out["goal"][t] = sup.state.goal
+        out["room"][t] = sim.state.room
+        out["prev_room"][t] = sim.state.prev_room
+        out["pose"][t] = sim.state.pose
+        out["segment"][t] = sup.state.segment
+        out["command"][t] = cmd
+        out["executed"][t] = executed
+        out["perturbed"][t] = perturbed
+        readings = sim.step(executed)
+    arrays = {k: np.ascontiguousarray(np.swapaxes(v, 0, 1)) for k, v in out.items()}
+    meta = {
+        "world": {"name": world.name, "source": world.source, "sha256": world.sha256},
+        "seed": int(seed),
+        "n_robots": B,
+        "n_steps": T,
+        "requested_samples": int(n_samples),
+        "perturb": bool(perturb),
+        "collisions": int(sim.state.collisions.sum()),
+        "collisions_per_robot": sim.state.collisions.tolist(),
+        "supervisor": dataclasses.asdict(sup.config),
+        "robot": dataclasses.asdict(sim.params.robot),
+        "sensors": dataclasses.asdict(sim.params.sensors),
+    }
+    return Dataset(**arrays, meta=meta)
+
+
+def save_dataset(path: str | Path, data: Dataset) -> Path:
+    """Write a dataset atomically as `path` (.npz) + JSON sidecar."""
+    data.validate(str(path))
+    return save_bundle(path, DATASET_KIND, DATASET_VERSION, data.arrays(), data.meta)
+
+
+def load_dataset(path: str | Path, world: World | None = None) -> Dataset:
+    """Load and check a dataset (version, shapes, dtypes; the world's hash if `world` is given)."""
+    arrays, meta = load_bundle(path, DATASET_KIND, DATASET_VERSION, required=tuple(_FIELDS))
+    data = Dataset(**{k: arrays[k] for k in _FIELDS}, meta=meta)
+    data.validate(str(path))
+    if world is not None:
+        w = meta.get("world", {})
+        if not isinstance(w, dict) or w.get("sha256") != world.sha256:
+            raise FileFormatError(
+                f"{path}: field 'world.sha256' does not match world {world.name!r} ({world.source}): "
+                f"the dataset was recorded in {w.get('name') if isinstance(w, dict) else w!r}"
+            )
+    return data

@@ -1,0 +1,300 @@
+"""The teacher: a door-graph route planner steering a Braitenberg obstacle avoidance, batched.
+
+Route: the next room comes from `World.next_room[current, goal]` (shortest paths on the door graph,
+ties broken by the smallest room id), so the same junction and goal always give the same decision.
+Steering: inside the current room the robot follows the descent direction of a geodesic distance
+field towards a point just beyond the next doorway (fields are computed once per world on a grid,
+costlier near walls), blended with a linear Braitenberg avoidance on the 8 IR readings. In the goal
+room it drives to a random interior point, then a new goal room is drawn.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import gaussian_filter
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from rcnav.errors import ConfigError
+from rcnav.geometry import min_distance_to_segments
+from rcnav.simulator import SimParams, SimState
+
+
+@dataclass(frozen=True)
+class SupervisorConfig:
+    """Supervisor settings (speeds in steps/s, lengths in cm)."""
+
+    speed: float = 220.0
+    turn_gain: float = 160.0
+    avoid_gain: float = 250.0
+    front_slowdown: float = 0.6
+    smoothing: float = 0.6
+    grid: float = 2.0
+    wall_margin: float = 10.0
+    wall_cost: float = 12.0
+    door_depth: float = 18.0
+    interior_clearance: float = 15.0
+    interior_points: int = 12
+    arrive_radius: float = 8.0
+    max_segment_steps: int = 6000
+    noise_start_prob: float = 0.003
+    noise_min_len: int = 15
+    noise_max_len: int = 60
+    noise_turn: float = 150.0
+    noise_speed: float = 80.0
+
+    def __post_init__(self) -> None:
+        positive = ("speed", "grid", "wall_margin", "door_depth", "arrive_radius", "interior_clearance")
+        for name in positive:
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"SupervisorConfig.{name}: must be positive, got {v!r}")
+        if not 0 <= self.smoothing < 1:
+            raise ConfigError(f"SupervisorConfig.smoothing: must be in [0, 1), got {self.smoothing}")
+        if not 0 <= self.noise_start_prob < 1:
+            raise ConfigError(
+                f"SupervisorConfig.noise_start_prob: must be in [0, 1), got {self.noise_start_prob}"
+            )
+        if not 1 <= self.noise_min_len <= self.noise_max_len:
+            raise ConfigError("SupervisorConfig.noise_min_len/noise_max_len: need 1 <= min <= max")
+        if self.interior_points < 1 or self.max_segment_steps < 1:
+            raise ConfigError("SupervisorConfig.interior_points/max_segment_steps: must be >= 1")
+
+
+@dataclass(frozen=True, eq=False)
+class SteeringFields:
+    """Unit descent directions of geodesic distance fields on a grid: dirs (F, ny, nx, 2)."""
+
+    dirs: np.ndarray
+    grid: float
+    door_field: np.ndarray  # (R, R) field index for current index -> next index, -1 if no door
+    interior_field: np.ndarray  # (R, K) field indices of interior targets of each room, -1 if none
+    interior_xy: np.ndarray  # (R, K, 2) the interior target points
+
+    def direction(self, field: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        """Bilinearly interpolated unit direction of field (B,) at points (B, 2) -> (B, 2)."""
+        _, ny, nx, _ = self.dirs.shape
+        gx = np.clip(xy[:, 0] / self.grid - 0.5, 0, nx - 1.000001)
+        gy = np.clip(xy[:, 1] / self.grid - 0.5, 0, ny - 1.000001)
+        i0, j0 = gy.astype(np.int64), gx.astype(np.int64)
+        i1, j1 = np.minimum(i0 + 1, ny - 1), np.minimum(j0 + 1, nx - 1)
+        fy, fx = (gy - i0)[:, None], (gx - j0)[:, None]
+        d = self.dirs
+        v = (d[field, i0, j0] * (1 - fx) * (1 - fy) + d[field, i0, j1] * fx * (1 - fy)
+             + d[field, i1, j0] * (1 - fx) * fy + d[field, i1, j1] * fx * fy)
+        n = np.hypot(v[:, 0], v[:, 1])[:, None]
+        return v / np.maximum(n, 1e-9)
+
+
+def _door_normal(params: SimParams, door_center: np.ndarray, into_room: int) -> np.ndarray:
+    """Unit normal of the doorway at door_center pointing into room `into_room`."""
+    world = params.world
+    best, normal = np.inf, None
+    for room in world.rooms:
+        poly = room.polygon
+        for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
+            e = b - a
+            t = np.clip(np.dot(door_center - a, e) / np.dot(e, e), 0, 1)
+            d = np.linalg.norm(a + t * e - door_center)
+            if d < best - 1e-9:
+                best, normal = d, np.array([-e[1], e[0]]) / np.linalg.norm(e)
+    probe = door_center + 2.0 * normal
+    if world.locate(probe[None])[0] != into_room:
+        normal = -normal
+    return normal
+
+
+def build_fields(params: SimParams, config: SupervisorConfig, rng: np.random.Generator) -> SteeringFields:
+    """Geodesic steering fields for every (room, next room) doorway and room-interior targets."""
+    world, g = params.world, config.grid
+    nx, ny = int(math.ceil(world.size[0] / g)), int(math.ceil(world.size[1] / g))
+    xs, ys = (np.arange(nx) + 0.5) * g, (np.arange(ny) + 0.5) * g
+    cx, cy = np.meshgrid(xs, ys)
+    cells = np.column_stack([cx.ravel(), cy.ravel()])
+    wall_d = min_distance_to_segments(cells, params.segments)
+    room_of = world.room_index(world.locate(cells))
+    usable = wall_d >= g * 0.75  # no edge of the 8-neighbour grid can then cross a wall
+    reach = params.robot.radius + config.wall_margin
+    cost = 1.0 + config.wall_cost * np.clip((reach - wall_d) / config.wall_margin, 0, None) ** 2
+
+    rows, cols, w = [], [], []
+    idx = np.arange(nx * ny).reshape(ny, nx)
+    for di, dj in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        a = idx[max(0, -di): ny - max(0, di), max(0, -dj): nx - max(0, dj)]
+        b = idx[max(0, di): ny + min(0, di) or None, max(0, dj): nx + min(0, dj) or None]
+        a, b = a.ravel(), b.ravel()
+        ok = usable[a] & usable[b]
+        length = g * math.hypot(di, dj)
+        rows.append(a[ok])
+        cols.append(b[ok])
+        w.append(length * 0.5 * (cost[a[ok]] + cost[b[ok]]))
+    rows, cols, w = np.concatenate(rows), np.concatenate(cols), np.concatenate(w)
+
+    def field(allowed_rooms: list[int], target: np.ndarray) -> np.ndarray:
+        allowed = usable & np.isin(room_of, allowed_rooms)
+        keep = allowed[rows] & allowed[cols]
+        graph = coo_matrix((w[keep], (rows[keep], cols[keep])), shape=(nx * ny, nx * ny)).tocsr()
+        cand = np.flatnonzero(allowed)
+        src = cand[np.argmin(((cells[cand] - target) ** 2).sum(1))]
+        dist = dijkstra(graph, directed=False, indices=src)
+        finite = np.isfinite(dist)
+        big = dist[finite].max() + 50.0 * g
+        dist = np.where(finite, dist, big).reshape(ny, nx)
+        dy_, dx_ = np.gradient(dist, g)
+        v = -np.stack([dx_, dy_], axis=-1)
+        v = np.stack([gaussian_filter(v[..., k], 1.0, mode="nearest") for k in range(2)], -1)
+        return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
+
+    R, K = world.n_rooms, config.interior_points
+    dirs, door_field = [], np.full((R, R), -1, dtype=np.int64)
+    for d in world.doors:
+        for a, b in (d.rooms, d.rooms[::-1]):
+            ia, ib = world.room_index(np.array([a, b]))
+            if door_field[ia, ib] >= 0:
+                continue
+            c = np.array(d.center)
+            target = c + config.door_depth * _door_normal(params, c, b)
+            door_field[ia, ib] = len(dirs)
+            dirs.append(field([ia, ib], target))
+    interior_field = np.full((R, K), -1, dtype=np.int64)
+    interior_xy = np.zeros((R, K, 2))
+    for r in np.flatnonzero([room.goal for room in world.rooms]):
+        good = cells[(room_of == r) & (wall_d > params.robot.radius + config.interior_clearance)]
+        if len(good) == 0:
+            good = cells[(room_of == r) & usable]
+        pick = good[rng.choice(len(good), size=K, replace=len(good) < K)]
+        for k, p in enumerate(pick):
+            interior_field[r, k] = len(dirs)
+            interior_xy[r, k] = p
+            dirs.append(field([r], p))
+    return SteeringFields(np.stack(dirs).astype(np.float64), g, door_field, interior_field, interior_xy)
+
+
+# Braitenberg turn weights per sensor (ps0..ps7): obstacles on the right (negative angles) turn left.
+def _avoid_weights(angles_deg: np.ndarray) -> np.ndarray:
+    a = np.deg2rad(np.asarray(angles_deg, dtype=float))
+    return -np.sign(a) * np.clip(np.cos(a), 0.0, None) ** 0.5 * (np.abs(a) < np.pi / 2 + 0.1)
+
+
+@dataclass
+class SupervisorState:
+    """Per-robot supervisor state (B,): goal, interior target, burst counters, last command."""
+
+    goal: np.ndarray
+    interior: np.ndarray
+    segment_steps: np.ndarray
+    burst_left: np.ndarray
+    burst_offset: np.ndarray
+    last_command: np.ndarray
+    segment: np.ndarray
+
+
+class Supervisor:
+    """Batched teacher: `act(sim_state, readings)` -> (target commands, executed commands, perturbed)."""
+
+    def __init__(
+        self, params: SimParams, config: SupervisorConfig | None = None,
+        seed: int | np.random.SeedSequence = 0, fields: SteeringFields | None = None,
+    ):
+        self.params = params
+        self.config = config or SupervisorConfig()
+        ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+        field_ss, self._ss = ss.spawn(2)
+        self.fields = fields or build_fields(params, self.config, np.random.default_rng(field_ss))
+        self.rng = np.random.default_rng(self._ss)
+        s = params.sensors
+        self._w_avoid = _avoid_weights(np.asarray(s.angles_deg))
+        self._front = np.abs(np.asarray(s.angles_deg)) < 60
+        self.state: SupervisorState | None = None
+
+    def reset(self, sim_state: SimState, goals: np.ndarray | None = None) -> None:
+        """Start an episode: goals (B,) given or drawn among the goal rooms other than the current."""
+        B = sim_state.n_robots
+        self.state = SupervisorState(
+            goal=np.zeros(B, dtype=np.int64),
+            interior=np.zeros(B, dtype=np.int64),
+            segment_steps=np.zeros(B, dtype=np.int64),
+            burst_left=np.zeros(B, dtype=np.int64),
+            burst_offset=np.zeros((B, 2)),
+            last_command=np.zeros((B, 2)),
+            segment=np.zeros(B, dtype=np.int64),
+        )
+        if goals is None:
+            self._new_goal(np.ones(B, dtype=bool), sim_state.room)
+        else:
+            self.state.goal[:] = goals
+            self.state.interior[:] = self.rng.integers(0, self.config.interior_points, B)
+
+    def _new_goal(self, which: np.ndarray, current: np.ndarray) -> None:
+        st, goals = self.state, self.params.world.goal_rooms
+        for b in np.flatnonzero(which):
+            options = goals[goals != current[b]]
+            st.goal[b] = self.rng.choice(options)
+            st.interior[b] = self.rng.integers(0, self.config.interior_points)
+            st.segment_steps[b] = 0
+            st.segment[b] += 1
+
+    def set_goal(self, index: np.ndarray, goals: np.ndarray) -> None:
+        """Give robots `index` new goal rooms (a new route segment each)."""
+        st = self.state
+        st.goal[index] = goals
+        st.segment[index] += 1
+        st.segment_steps[index] = 0
+
+    def steer(self, sim_state: SimState, readings: np.ndarray) -> np.ndarray:
+        """The supervisor's wheel commands (B, 2) for the current states and readings."""
+        cfg, world, f, st = self.config, self.params.world, self.fields, self.state
+        ci = world.room_index(sim_state.room)
+        gi = world.room_index(st.goal)
+        at_goal = ci == gi
+        ni = world.room_index(world.next_room[ci, gi])
+        field = np.where(at_goal, f.interior_field[gi, st.interior], f.door_field[ci, ni])
+        xy, th = sim_state.pose[:, :2], sim_state.pose[:, 2]
+        d = f.direction(field, xy)
+        err = np.arctan2(d[:, 1], d[:, 0]) - th
+        err = (err + np.pi) % (2 * np.pi) - np.pi
+        front = readings[:, self._front].max(axis=1)
+        v = cfg.speed * np.clip(np.cos(err), 0.0, None) * (1.0 - cfg.front_slowdown * front)
+        turn = cfg.turn_gain * err + cfg.avoid_gain * (readings @ self._w_avoid)
+        cmd = np.column_stack([v - turn, v + turn])
+        cmd = cfg.smoothing * st.last_command + (1.0 - cfg.smoothing) * cmd
+        lim = self.params.robot.max_speed
+        return np.clip(cmd, -lim, lim)
+
+    def act(
+        self, sim_state: SimState, readings: np.ndarray, perturb: bool = True
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Supervisor commands (B, 2), executed commands (B, 2) and the perturbation mask (B,)."""
+        cfg, st = self.config, self.state
+        self._advance_goals(sim_state)
+        cmd = self.steer(sim_state, readings)
+        st.last_command = cmd
+        executed = cmd
+        perturbed = np.zeros(sim_state.n_robots, dtype=bool)
+        if perturb and cfg.noise_start_prob > 0:
+            start = (st.burst_left == 0) & (self.rng.random(sim_state.n_robots) < cfg.noise_start_prob)
+            n = int(start.sum())
+            if n:
+                st.burst_left[start] = self.rng.integers(cfg.noise_min_len, cfg.noise_max_len + 1, n)
+                turn = self.rng.choice([-1.0, 1.0], n) * self.rng.uniform(0.5, 1.0, n) * cfg.noise_turn
+                speed = self.rng.uniform(-1.0, 1.0, n) * cfg.noise_speed
+                st.burst_offset[start] = np.column_stack([speed - turn, speed + turn])
+            perturbed = st.burst_left > 0
+            lim = self.params.robot.max_speed
+            executed = np.where(perturbed[:, None], np.clip(cmd + st.burst_offset, -lim, lim), cmd)
+            st.burst_left[perturbed] -= 1
+        return cmd, executed, perturbed
+
+    def _advance_goals(self, sim_state: SimState) -> None:
+        """Draw a new goal for robots that reached their goal room's interior target (or timed out)."""
+        cfg, st, f, world = self.config, self.state, self.fields, self.params.world
+        st.segment_steps += 1
+        gi = world.room_index(st.goal)
+        target = f.interior_xy[gi, st.interior]
+        near = np.hypot(*(sim_state.pose[:, :2] - target).T) < cfg.arrive_radius
+        done = ((sim_state.room == st.goal) & near) | (st.segment_steps > cfg.max_segment_steps)
+        if done.any():
+            self._new_goal(done, sim_state.room)
