@@ -1,0 +1,315 @@
+"""The supervisor (teacher): routes on the door graph, smooth bounded commands, noise bursts."""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+import pytest
+
+from rcnav.errors import ConfigError
+from rcnav.simulator import Simulator
+from rcnav.supervisor import Supervisor, SupervisorConfig
+
+MAX_SPEED = 300.0
+STARTS_PER_ROUTE = 3
+ROUTE_STEP_LIMIT = 5000
+
+
+# --------------------------------------------------------------------------- independent helpers
+
+
+def door_graph(world) -> dict[int, set[int]]:
+    """Neighbours of each room id, built from world.doors only."""
+    g: dict[int, set[int]] = {r.id: set() for r in world.rooms}
+    for d in world.doors:
+        a, b = d.rooms
+        g[a].add(b)
+        g[b].add(a)
+    return g
+
+
+def bfs_hops(graph: dict[int, set[int]], start: int) -> dict[int, int]:
+    dist = {start: 0}
+    q = deque([start])
+    while q:
+        u = q.popleft()
+        for v in sorted(graph[u]):
+            if v not in dist:
+                dist[v] = dist[u] + 1
+                q.append(v)
+    return dist
+
+
+def expected_next(graph: dict[int, set[int]], current: int, goal: int) -> int:
+    """The smallest-id neighbour one door closer to the goal (the documented tie-break)."""
+    if current == goal:
+        return goal
+    to_goal = bfs_hops(graph, goal)
+    return min(n for n in graph[current] if to_goal[n] == to_goal[current] - 1)
+
+
+def dedup(seq) -> list[int]:
+    out: list[int] = []
+    for r in seq:
+        if not out or out[-1] != r:
+            out.append(int(r))
+    return out
+
+
+def drive_routes(world, seed: int):
+    """Every route from STARTS_PER_ROUTE random starts, one batch, no perturbation.
+
+    Returns starts, goals, room history (T, B) up to the step each robot reached its goal,
+    the step it arrived (-1 if never), collisions (B,), commands and executed (T, B, 2).
+    """
+    starts = np.repeat([a for a, _ in world.routes], STARTS_PER_ROUTE)
+    goals = np.repeat([b for _, b in world.routes], STARTS_PER_ROUTE)
+    B = len(starts)
+    sim = Simulator(world, n_robots=B, seed=seed)
+    sup = Supervisor(sim.params, seed=seed + 1)
+    readings = sim.reset(rooms=starts)
+    assert np.array_equal(sim.state.room, starts)
+    sup.reset(sim.state, goals=goals)
+    rooms, cmds, execs = [sim.state.room.copy()], [], []
+    arrived = np.full(B, -1)
+    for t in range(ROUTE_STEP_LIMIT):
+        cmd, executed, perturbed = sup.act(sim.state, readings, perturb=False)
+        assert not perturbed.any()
+        cmds.append(cmd.copy())
+        execs.append(executed.copy())
+        readings = sim.step(executed)
+        rooms.append(sim.state.room.copy())
+        newly = (arrived < 0) & (sim.state.room == goals)
+        arrived[newly] = t + 1
+        if (arrived >= 0).all():
+            break
+    return starts, goals, np.array(rooms), arrived, sim.state.collisions.copy(), cmds, execs
+
+
+@pytest.fixture(scope="module", params=["e1", "e2"])
+def route_run(request):
+    world = request.getfixturevalue(request.param)
+    return world, drive_routes(world, seed=100 + len(request.param))
+
+
+# --------------------------------------------------------------------------- routes
+
+
+def test_route_counts(e1, e2):
+    assert len(e1.routes) == 6
+    assert len(e2.routes) == 12
+
+
+def test_every_route_completed_on_a_shortest_path(route_run):
+    world, (starts, goals, rooms, arrived, collisions, _, _) = route_run
+    graph = door_graph(world)
+    assert (arrived > 0).all(), f"robots that never reached the goal: {np.flatnonzero(arrived < 0)}"
+    assert collisions.sum() == 0, f"collisions per robot: {collisions.tolist()}"
+    for b, (s, g) in enumerate(zip(starts, goals, strict=True)):
+        visited = dedup(rooms[: arrived[b] + 1, b])
+        assert visited[0] == s and visited[-1] == g
+        # consecutive rooms share a door and the length is the BFS distance
+        for u, v in zip(visited[:-1], visited[1:], strict=True):
+            assert v in graph[u], f"robot {b}: {u} -> {v} without a door ({visited})"
+        assert len(visited) - 1 == bfs_hops(graph, s)[g], f"robot {b} {s}->{g}: {visited}"
+        assert world.is_shortest(visited)
+        assert visited == world.route(int(s), int(g)), f"robot {b} {s}->{g}: {visited}"
+
+
+def test_same_junction_same_decision(route_run):
+    world, (starts, goals, rooms, arrived, *_rest) = route_run
+    graph = door_graph(world)
+    decisions: dict[tuple[int, int], set[int]] = {}
+    for b, g in enumerate(goals):
+        visited = dedup(rooms[: arrived[b] + 1, b])
+        for u, v in zip(visited[:-1], visited[1:], strict=True):
+            decisions.setdefault((u, int(g)), set()).add(v)
+    assert decisions, "no room changes observed"
+    for (u, g), nxt in decisions.items():
+        assert nxt == {expected_next(graph, u, g)}, f"at room {u} for goal {g}: went to {nxt}"
+
+
+def test_next_room_table_matches_bfs(e1, e2):
+    for world in (e1, e2):
+        graph = door_graph(world)
+        for c in world.room_ids:
+            for g in world.room_ids:
+                ci, gi = world.room_index(np.array([c, g]))
+                assert world.next_room[ci, gi] == expected_next(graph, int(c), int(g))
+    # E2 has equal-length alternatives (1 -> 9 via 2 or via 4): the tie-break must pick one
+    assert e2.route(1, 9) == [1, 2, 5, 8, 9]
+
+
+def test_route_commands_bounded_and_smooth(route_run):
+    _, (_, _, _, arrived, _, cmds, execs) = route_run
+    cmd, ex = np.array(cmds), np.array(execs)
+    assert np.abs(cmd).max() <= MAX_SPEED and np.abs(ex).max() <= MAX_SPEED
+    assert np.array_equal(cmd, ex)
+    delta = np.abs(np.diff(cmd, axis=0)).max(-1)  # (T - 1, B)
+    # only up to each robot's arrival (afterwards new goals are drawn: see the long-run test)
+    steps = np.arange(delta.shape[0])[:, None]
+    mask = steps + 1 < arrived[None, :]
+    # measured about 112 steps/s per 32 ms step at the worst room change
+    assert delta[mask].max() < 160, delta[mask].max()
+
+
+# --------------------------------------------------------------------------- long runs, noise
+
+
+def long_run(world, n_robots: int, n_steps: int, seed: int, perturb: bool = True):
+    sim = Simulator(world, n_robots=n_robots, seed=seed)
+    sup = Supervisor(sim.params, seed=seed + 1)
+    readings = sim.reset()
+    sup.reset(sim.state)
+    out = {k: [] for k in ("cmd", "exec", "pert", "room", "segment", "offset")}
+    starts = []  # (t, b, length) of every burst started
+    for t in range(n_steps):
+        left_before = sup.state.burst_left.copy()
+        cmd, executed, perturbed = sup.act(sim.state, readings, perturb=perturb)
+        for b in np.flatnonzero(perturbed & (left_before == 0)):
+            starts.append((t, int(b), int(sup.state.burst_left[b]) + 1))
+        out["cmd"].append(cmd.copy())
+        out["exec"].append(executed.copy())
+        out["pert"].append(perturbed.copy())
+        out["room"].append(sim.state.room.copy())
+        out["segment"].append(sup.state.segment.copy())
+        out["offset"].append(sup.state.burst_offset.copy())
+        readings = sim.step(executed)
+    res = {k: np.array(v) for k, v in out.items()}
+    res["bursts"] = starts
+    res["collisions"] = sim.state.collisions.copy()
+    res["config"] = sup.config
+    return res
+
+
+@pytest.fixture(scope="module")
+def noisy_e1(e1):
+    return long_run(e1, n_robots=16, n_steps=4000, seed=21)
+
+
+@pytest.fixture(scope="module")
+def noisy_e2(e2):
+    return long_run(e2, n_robots=16, n_steps=4000, seed=22)
+
+
+@pytest.mark.parametrize("which", ["noisy_e1", "noisy_e2"])
+def test_noise_bursts(which, request):
+    r = request.getfixturevalue(which)
+    cfg = r["config"]
+    pert, cmd, ex = r["pert"], r["cmd"], r["exec"]
+    frac = pert.mean()
+    # p = 0.003 per free step, mean burst 37.5 steps -> about 10 % (measured 10-12.5 %)
+    assert 0.05 <= frac <= 0.16, frac
+    # every burst that started has a drawn length within the limits
+    lengths = np.array([n for _, _, n in r["bursts"]])
+    assert len(lengths) > 50
+    assert lengths.min() >= cfg.noise_min_len and lengths.max() <= cfg.noise_max_len
+    # each burst is perturbed for exactly its length (or until the run ends)
+    T = pert.shape[0]
+    for t, b, n in r["bursts"]:
+        assert pert[t : t + n, b].all()
+    # runs of perturbed steps are one or more back-to-back bursts
+    for b in range(pert.shape[1]):
+        x = np.diff(np.concatenate([[0], pert[:, b].astype(int), [0]]))
+        for s, e in zip(np.flatnonzero(x == 1), np.flatnonzero(x == -1), strict=True):
+            if e == T:
+                continue
+            n = e - s
+            k = np.arange(1, n // cfg.noise_min_len + 1)
+            assert np.any((k * cfg.noise_min_len <= n) & (n <= k * cfg.noise_max_len)), n
+    # the executed command differs only where perturbed, and is the clipped offset command there
+    differs = np.any(ex != cmd, axis=-1)
+    assert not np.any(differs & ~pert)
+    want = np.clip(cmd + r["offset"], -MAX_SPEED, MAX_SPEED)
+    assert np.allclose(ex[pert], want[pert])
+    # where perturbed but equal, both wheels were pushed against the limit
+    same = pert & ~differs
+    assert np.all(np.abs(cmd[same]) == MAX_SPEED)
+    assert np.abs(ex[pert] - cmd[pert]).mean() > 30  # the bursts are real deviations
+    # the supervisor still avoids walls (measured 0 collisions over 64,000 steps)
+    assert r["collisions"].sum() <= 3, r["collisions"].tolist()
+
+
+@pytest.mark.parametrize("which", ["noisy_e1", "noisy_e2"])
+def test_long_run_commands_bounded_and_smooth(which, request):
+    r = request.getfixturevalue(which)
+    cmd, ex, room, seg = r["cmd"], r["exec"], r["room"], r["segment"]
+    assert np.abs(cmd).max() <= MAX_SPEED and np.abs(ex).max() <= MAX_SPEED
+    assert np.all(np.isfinite(cmd)) and np.all(np.isfinite(ex))
+    delta = np.abs(np.diff(cmd, axis=0)).max(-1)  # (T - 1, B)
+    # A new goal (often behind the robot) gives the largest jumps, measured ~290 steps/s.
+    assert delta.max() < 330, delta.max()
+    assert np.percentile(delta[4:], 99.5) < 25  # measured about 13
+    # Away from room and goal changes (and the start) the command is smooth: measured <= 54.
+    T, B = room.shape
+    quiet = np.zeros((T, B), dtype=bool)
+    quiet[4:] = True
+    for t in range(1, T):
+        change = (room[t] != room[t - 1]) | (seg[t] != seg[t - 1])
+        if change.any():
+            quiet[t : t + 4, change] = False
+    m = quiet[1:] & quiet[:-1]
+    assert delta[m].max() < 80, delta[m].max()
+
+
+# --------------------------------------------------------------------------- determinism
+
+
+def test_same_seed_same_commands(e2):
+    a = long_run(e2, n_robots=4, n_steps=500, seed=5)
+    b = long_run(e2, n_robots=4, n_steps=500, seed=5)
+    for k in ("cmd", "exec", "pert", "room", "segment"):
+        assert np.array_equal(a[k], b[k]), k
+    c = long_run(e2, n_robots=4, n_steps=500, seed=6)
+    assert not np.array_equal(a["cmd"], c["cmd"])
+
+
+def test_goals_given_or_drawn(e2):
+    sim = Simulator(e2, n_robots=8, seed=3)
+    sup = Supervisor(sim.params, seed=4)
+    sim.reset()
+    sup.reset(sim.state)
+    assert np.isin(sup.state.goal, e2.goal_rooms).all()
+    assert np.all(sup.state.goal != sim.state.room)
+    goals = np.array([1, 3, 7, 9, 1, 3, 7, 9])
+    sup.reset(sim.state, goals=goals)
+    assert np.array_equal(sup.state.goal, goals)
+    seg = sup.state.segment.copy()
+    sup.set_goal(np.array([0, 2]), np.array([9, 1]))
+    assert sup.state.goal[0] == 9 and sup.state.goal[2] == 1
+    assert np.array_equal(sup.state.segment - seg, [1, 0, 1, 0, 0, 0, 0, 0])
+
+
+# --------------------------------------------------------------------------- config
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"speed": -1.0},
+        {"speed": 0.0},
+        {"speed": float("nan")},
+        {"speed": float("inf")},
+        {"smoothing": 1.5},
+        {"smoothing": 1.0},
+        {"smoothing": -0.1},
+        {"grid": 0.0},
+        {"arrive_radius": -2.0},
+        {"noise_start_prob": 1.0},
+        {"noise_start_prob": -0.01},
+        {"noise_min_len": 0},
+        {"noise_min_len": 70, "noise_max_len": 60},
+        {"interior_points": 0},
+        {"max_segment_steps": 0},
+    ],
+)
+def test_config_rejects_nonsense(kwargs):
+    field = next(iter(kwargs))
+    with pytest.raises(ConfigError, match=field):
+        SupervisorConfig(**kwargs)
+
+
+def test_config_accepts_defaults_and_edges():
+    SupervisorConfig()
+    SupervisorConfig(smoothing=0.0, noise_start_prob=0.0, noise_min_len=5, noise_max_len=5)
