@@ -114,11 +114,6 @@ def test_dataset_show_wrong_world(tmp_path, generated, capsys):
     assert not out.exists()
 
 
-@pytest.mark.xfail(
-    reason="cli._dataset_show reads data.meta['world']['source'] unchecked: a sidecar without "
-    "'world' gives a KeyError traceback instead of exit code 2",
-    strict=True,
-)
 def test_dataset_show_sidecar_without_world(tmp_path, generated, capsys):
     data = load_dataset(generated)
     meta = {k: v for k, v in data.meta.items()

@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 
-from rcnav.errors import RcnavError
+from rcnav.errors import FileFormatError, RcnavError
 
 
 def _world_check(args: argparse.Namespace) -> int:
@@ -45,7 +45,15 @@ def _dataset_show(args: argparse.Namespace) -> int:
     from rcnav.world import load_world
 
     data = load_dataset(args.dataset)
-    world = load_world(args.world or data.meta["world"]["source"])
+    spec = args.world
+    if spec is None:
+        w = data.meta.get("world")
+        if not isinstance(w, dict) or not isinstance(w.get("source"), str):
+            raise FileFormatError(
+                f"{args.dataset}: field 'world.source' is missing; pass --world"
+            )
+        spec = w["source"]
+    world = load_world(spec)
     data = load_dataset(args.dataset, world)
     path = save_figure(dataset_figure(world, data, args.sequences, args.steps), args.out)
     print(f"wrote {path}")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -13,7 +14,7 @@ from tqdm.auto import tqdm
 from rcnav.errors import ConfigError, FileFormatError
 from rcnav.fileio import load_bundle, save_bundle
 from rcnav.robot import RobotParams, SensorParams
-from rcnav.simulator import Simulator
+from rcnav.simulator import Simulator, SimState
 from rcnav.supervisor import Supervisor, SupervisorConfig
 from rcnav.world import World
 
@@ -82,6 +83,15 @@ class Dataset:
         if self.sensors.ndim != 3:
             raise FileFormatError(f"{source}: sensors: expected (B, T, n_sensors), got {self.sensors.shape}")
         B, T, n_s = self.sensors.shape
+        if B == 0 or T == 0:
+            raise FileFormatError(f"{source}: sensors: empty dataset (shape {self.sensors.shape})")
+        want_s = self.meta.get("sensors", {}).get("angles_deg") if isinstance(
+            self.meta.get("sensors"), dict) else None
+        if want_s is not None and len(want_s) != n_s:
+            raise FileFormatError(
+                f"{source}: sensors: {n_s} readings per step, but 'sensors.angles_deg' in the "
+                f"metadata lists {len(want_s)} sensors"
+            )
         for name, (dtype, trail) in _FIELDS.items():
             a = getattr(self, name)
             want = (B, T) + tuple(n_s if t == "n_sensors" else int(t) for t in trail)
@@ -104,11 +114,14 @@ def record(
     sensors: SensorParams | None = None,
     progress: bool = False,
     desc: str = "recording",
+    driver: Callable[[np.ndarray, np.ndarray, SimState], np.ndarray] | None = None,
 ) -> Dataset:
     """Drive `n_robots` robots under the supervisor until at least `n_samples` steps are recorded.
 
     Each robot starts at a random pose in a random goal room; the T = ceil(n_samples / n_robots)
-    steps of every robot form one sequence.
+    steps of every robot form one sequence. With `driver(readings (B, 8), goal (B,), sim_state)
+    -> commands (B, 2)`, the driver's commands are executed instead of the supervisor's (which are
+    still recorded as `command`, the labels): data aggregation (DAgger) rounds.
     """
     if not (isinstance(n_samples, int | np.integer) and n_samples >= 1):
         raise ConfigError(f"samples: must be a positive integer, got {n_samples!r}")
@@ -122,12 +135,15 @@ def record(
     readings = sim.reset()
     sup.reset(sim.state)
     B, n_s = n_robots, sim.params.sensors.n_sensors
+    lim = sim.params.robot.max_speed
     out = {
         name: np.empty((T, B) + tuple(n_s if t == "n_sensors" else int(t) for t in trail), dtype)
         for name, (dtype, trail) in _FIELDS.items()
     }
     for t in tqdm(range(T), desc=desc, disable=not progress, unit="step", mininterval=0.5):
         cmd, executed, perturbed = sup.act(sim.state, readings, perturb=perturb)
+        if driver is not None:
+            executed = np.clip(driver(readings, sup.state.goal, sim.state), -lim, lim)
         out["sensors"][t] = readings
         out["goal"][t] = sup.state.goal
         out["room"][t] = sim.state.room
@@ -146,6 +162,7 @@ def record(
         "n_steps": T,
         "requested_samples": int(n_samples),
         "perturb": bool(perturb),
+        "driver": "supervisor" if driver is None else getattr(driver, "name", "external"),
         "collisions": int(sim.state.collisions.sum()),
         "collisions_per_robot": sim.state.collisions.tolist(),
         "supervisor": dataclasses.asdict(sup.config),

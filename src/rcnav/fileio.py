@@ -7,6 +7,7 @@ import json
 import os
 import tempfile
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -66,15 +67,17 @@ def save_bundle(
     try:
         np.savez_compressed(tmp, **{k: np.asarray(v) for k, v in arrays.items()})
         header = {"kind": kind, "format_version": version, "npz_sha256": _sha256(Path(tmp))}
-        text = json.dumps({**header, **meta}, indent=2, sort_keys=False, default=_json_default)
+        body = {k: v for k, v in meta.items() if k not in header}
+        text = json.dumps({**header, **body}, indent=2, sort_keys=False, default=_json_default)
         sidecar = sidecar_path(path)
-        side_sidecar_tmp = sidecar.with_name(f".{sidecar.name}.tmp")
-        side_sidecar_tmp.write_text(text)
+        sidecar_tmp = sidecar.with_name(f".{sidecar.name}.tmp")
+        sidecar_tmp.write_text(text)
         os.chmod(tmp, _umask_mode())
         os.replace(tmp, path)
-        os.replace(side_sidecar_tmp, sidecar)
+        os.replace(sidecar_tmp, sidecar)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
+        sidecar_path(path).with_name(f".{sidecar_path(path).name}.tmp").unlink(missing_ok=True)
         raise
     return path
 
@@ -121,7 +124,7 @@ def load_bundle(
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
+    except (zipfile.BadZipFile, zlib.error, ValueError, OSError, EOFError) as e:
         raise FileFormatError(f"{path}: cannot read npz ({e})") from None
     missing = [k for k in required if k not in arrays]
     if missing:

@@ -1,0 +1,269 @@
+"""Evaluation: localization accuracy on datasets, and closed-loop navigation and kidnapping runs.
+
+Closed-loop protocol (the same for every evaluation): each robot starts at a random pose in a
+random goal room and first drives one *warm-up segment* to a random other goal room, which is not
+scored (the slow localization reservoir needs ~1,000 steps of driving). On reaching a goal room
+the robot keeps its goal for `dwell` steps (it drives into the room), then gets a new goal room,
+drawn at random among the other goal rooms: each such route segment is one scored run. A run is
+*completed* if the robot reaches the goal room within its time limit (3x the doorway-to-doorway
+path length at 70 % of top speed, plus 20 s), *shortest* if the rooms it visited form a shortest
+path of the door graph, and its collisions are the contact events during the run. In kidnapping
+runs the robot is moved, `kidnap_delay` steps after its new goal was given, to a random pose in a
+random room that is neither its current room nor the goal; the run counts as recovered if the
+robot then reaches the goal within the limit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from rcnav.datasets import Dataset
+from rcnav.hierarchy import RCHC, Controller
+from rcnav.simulator import Simulator, sample_poses
+
+
+@dataclass
+class Run:
+    """One scored route segment."""
+
+    robot: int
+    start_room: int
+    goal: int
+    rooms: list[int]
+    completed: bool
+    shortest: bool
+    collisions: int
+    steps: int
+    limit: int
+    kidnapped_to: int = 0
+    start_step: int = 0
+
+    def category(self) -> str:
+        """'ok', 'detour' (completed, not shortest), 'timeout' or 'collision'."""
+        if self.collisions:
+            return "collision"
+        if not self.completed:
+            return "timeout"
+        return "ok" if self.shortest else "detour"
+
+
+@dataclass
+class ClosedLoopResult:
+    """Scored runs, closed-loop localization counts and the full trajectories (B, T, 3)."""
+
+    runs: list[Run]
+    loc_current_correct: int = 0
+    loc_previous_correct: int = 0
+    loc_current_total: int = 0
+    loc_previous_total: int = 0
+    poses: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
+    predicted: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 2), dtype=np.int64))
+
+    def summary(self) -> dict:
+        """Counts for the report."""
+        runs = self.runs
+        cats: dict[str, int] = {}
+        for r in runs:
+            cats[r.category()] = cats.get(r.category(), 0) + 1
+        return {
+            "runs": len(runs),
+            "completed": sum(r.completed for r in runs),
+            "shortest_path": sum(r.completed and r.shortest for r in runs),
+            "collisions": sum(r.collisions for r in runs),
+            "runs_with_collision": sum(r.collisions > 0 for r in runs),
+            "failure_categories": cats,
+            "closed_loop_localization": {
+                "current_accuracy": self.loc_current_correct / max(self.loc_current_total, 1),
+                "previous_accuracy": self.loc_previous_correct / max(self.loc_previous_total, 1),
+            },
+            "per_route": _per_route(runs),
+        }
+
+
+def _per_route(runs: list[Run]) -> dict[str, dict[str, int]]:
+    out: dict[str, dict[str, int]] = {}
+    for r in runs:
+        key = f"{r.start_room}->{r.goal}"
+        d = out.setdefault(key, {"runs": 0, "completed": 0, "shortest": 0})
+        d["runs"] += 1
+        d["completed"] += int(r.completed)
+        d["shortest"] += int(r.completed and r.shortest)
+    return dict(sorted(out.items()))
+
+
+def localization_accuracy(model: RCHC, data: Dataset, washout: int | None = None) -> dict:
+    """Accuracy of the predicted current / previous room on a dataset (at the localization rate).
+
+    The first `washout` localization steps of each sequence (default: the module's) are skipped;
+    previous-room accuracy counts only steps where the previous room is defined. Also reports how
+    many errors fall within 50 control steps of a true room change.
+    """
+    d = model.config.loc.d_t
+    washout = model.config.loc.washout if washout is None else washout
+    pred = model.predict_rooms(data.sensors)
+    n = pred.shape[1]
+    room = data.room[:, d - 1 :: d][:, :n]
+    prev = data.prev_room[:, d - 1 :: d][:, :n]
+    sl = slice(min(washout, n - 1), None)
+    pred, room, prev = pred[:, sl], room[:, sl], prev[:, sl]
+    cur_ok = pred[..., 0] == room
+    prev_def = prev > 0
+    prev_ok = (pred[..., 1] == prev) & prev_def
+    # distance (in control steps) to the nearest room change, per localization sample
+    change = np.zeros_like(data.room, dtype=bool)
+    change[:, 1:] = data.room[:, 1:] != data.room[:, :-1]
+    near = np.zeros_like(change)
+    for b in range(change.shape[0]):
+        idx = np.flatnonzero(change[b])
+        if idx.size:
+            t = np.arange(change.shape[1])
+            k = np.searchsorted(idx, t)
+            dist = np.minimum(
+                np.abs(t - idx[np.clip(k - 1, 0, idx.size - 1)]), np.abs(idx[np.clip(k, 0, idx.size - 1)] - t)
+            )
+            near[b] = dist <= 50
+    near_s = near[:, d - 1 :: d][:, :n][:, sl]
+    err = ~cur_ok
+    return {
+        "current_accuracy": float(cur_ok.mean()),
+        "previous_accuracy": float(prev_ok.sum() / max(prev_def.sum(), 1)),
+        "samples": int(cur_ok.size),
+        "current_errors": int(err.sum()),
+        "current_errors_near_transition": int((err & near_s).sum()),
+        "trace": {"true": room[0], "pred": pred[0, :, 0], "true_prev": prev[0], "pred_prev": pred[0, :, 1]},
+    }
+
+
+def _time_limit(sim: Simulator, start_xy: np.ndarray, rooms: list[int]) -> int:
+    """Steps allowed for a route: 3x the doorway polyline length at 70 % top speed, + 20 s."""
+    world, robot = sim.world, sim.params.robot
+    pts = [np.asarray(start_xy)]
+    for a, b in zip(rooms[:-1], rooms[1:], strict=True):
+        pts.append(np.asarray(world.door_between(a, b).center))
+    goal_poly = world.room(rooms[-1]).polygon
+    pts.append(goal_poly.mean(0))
+    length = float(sum(np.linalg.norm(q - p) for p, q in zip(pts[:-1], pts[1:], strict=True)))
+    per_step = 0.7 * robot.max_cm_s * robot.dt
+    return int(3 * length / per_step + 20 / robot.dt)
+
+
+def closed_loop(
+    model: RCHC,
+    n_runs: int,
+    seed: int = 0,
+    n_robots: int | None = None,
+    oracle: bool = False,
+    kidnap: bool = False,
+    dwell: int = 150,
+    kidnap_delay: int = 30,
+    progress: bool = False,
+    desc: str = "closed loop",
+) -> ClosedLoopResult:
+    """Drive robots with the trained RC-HC until `n_runs` route segments are scored."""
+    world = model.world
+    B = int(n_robots or min(n_runs, 16))
+    quota = np.full(B, n_runs // B)
+    quota[: n_runs % B] += 1
+    ss_sim, ss_goal = np.random.SeedSequence(seed).spawn(2)
+    rng = np.random.default_rng(ss_goal)
+    sim = Simulator(world, B, seed=ss_sim)
+    readings = sim.reset()
+    ctrl = Controller(model, B, oracle=oracle)
+    goals_all = world.goal_rooms
+
+    def draw_goal(current: int) -> int:
+        return int(rng.choice(goals_all[goals_all != current]))
+
+    goal = np.array([draw_goal(r) for r in sim.state.room])
+    scored = np.zeros(B, dtype=bool)  # False during the warm-up segment
+    done = np.zeros(B, dtype=np.int64)
+    seg_start = np.zeros(B, dtype=np.int64)
+    seg_rooms = [[int(r)] for r in sim.state.room]
+    seg_coll = sim.state.collisions.copy()
+    limit = np.array([_time_limit(sim, sim.state.pose[b, :2], world.route(seg_rooms[b][0], goal[b]))
+                      for b in range(B)])
+    dwell_left = np.full(B, -1)
+    kidnap_at = np.full(B, -1)
+    kidnapped_to = np.zeros(B, dtype=np.int64)
+    runs: list[Run] = []
+    poses, preds = [], []
+    cur_ok = prev_ok = cur_n = prev_n = 0
+    max_steps = int(limit.max() * (n_runs // B + 3) + 10_000)
+    bar = tqdm(total=n_runs, desc=desc, disable=not progress, unit="run")
+    dl = model.config.loc.d_t
+    t = 0
+    while (done < quota).any() and t < max_steps:
+        true_rooms = np.column_stack([sim.state.room, sim.state.prev_room])
+        cmd = ctrl.act(readings, goal, true_rooms)
+        readings = sim.step(cmd)
+        t += 1
+        poses.append(sim.state.pose.copy())
+        if t % dl == 0:
+            pr = ctrl.predicted_rooms()
+            preds.append(pr)
+            live = scored & (done < quota)
+            cur_ok += int(((pr[:, 0] == sim.state.room) & live).sum())
+            cur_n += int(live.sum())
+            pdef = live & (sim.state.prev_room > 0)
+            prev_ok += int(((pr[:, 1] == sim.state.prev_room) & pdef).sum())
+            prev_n += int(pdef.sum())
+        for b in range(B):
+            r = int(sim.state.room[b])
+            if r != seg_rooms[b][-1] and dwell_left[b] < 0:
+                seg_rooms[b].append(r)
+            if kidnap_at[b] >= 0 and t - seg_start[b] == kidnap_at[b]:
+                options = [x for x in world.room_ids if x != r and x != goal[b]]
+                dest = int(rng.choice(options))
+                sim.teleport([b], sample_poses(sim.params, [dest], rng))
+                kidnapped_to[b] = dest
+                kidnap_at[b] = -1
+                seg_rooms[b] = [dest]
+                limit[b] = (t - seg_start[b]) + _time_limit(
+                    sim, sim.state.pose[b, :2], world.route(dest, int(goal[b])))
+                continue
+            if dwell_left[b] > 0:
+                dwell_left[b] -= 1
+                continue
+            arrived = dwell_left[b] < 0 and r == goal[b]
+            timeout = dwell_left[b] < 0 and t - seg_start[b] >= limit[b]
+            if arrived or timeout:
+                if scored[b] and done[b] < quota[b]:
+                    runs.append(Run(
+                        robot=b, start_room=seg_rooms[b][0] if not kidnapped_to[b] else int(kidnapped_to[b]),
+                        goal=int(goal[b]), rooms=list(seg_rooms[b]), completed=bool(arrived),
+                        shortest=bool(arrived and world.is_shortest(seg_rooms[b])),
+                        collisions=int(sim.state.collisions[b] - seg_coll[b]),
+                        steps=int(t - seg_start[b]), limit=int(limit[b]),
+                        kidnapped_to=int(kidnapped_to[b]), start_step=int(seg_start[b]),
+                    ))
+                    done[b] += 1
+                    bar.update(1)
+                scored[b] = True
+                dwell_left[b] = dwell if arrived else 0
+            if dwell_left[b] == 0:
+                dwell_left[b] = -1
+                goal[b] = draw_goal(r)
+                seg_start[b] = t
+                seg_rooms[b] = [r]
+                seg_coll[b] = sim.state.collisions[b]
+                kidnapped_to[b] = 0
+                limit[b] = _time_limit(sim, sim.state.pose[b, :2], world.route(r, int(goal[b])))
+                if kidnap:
+                    kidnap_at[b] = kidnap_delay
+    bar.close()
+    runs.sort(key=lambda run: (run.robot, run.start_step))
+    return ClosedLoopResult(
+        runs=runs,
+        loc_current_correct=cur_ok, loc_previous_correct=prev_ok,
+        loc_current_total=cur_n, loc_previous_total=prev_n,
+        poses=np.stack(poses, axis=1) if poses else np.zeros((B, 0, 3)),
+        predicted=np.stack(preds, axis=1) if preds else np.zeros((B, 0, 2), dtype=np.int64),
+    )
+
+
+def run_to_dict(run: Run) -> dict:
+    """JSON-able dict of a run."""
+    return asdict(run)

@@ -1,0 +1,341 @@
+"""RC-HC: the localization and navigation reservoirs, their two-stage training, and the controller.
+
+Timing (control steps of 32 ms, t = 0, 1, ...): the localization reservoir consumes the readings of
+every step with t % d_loc == d_loc - 1 (decimation by d_loc = 10) and its winner-take-all outputs
+are held until its next update; the navigation reservoir consumes u = [sensors, predicted current
+room, predicted previous room, goal] at every t % d_nav == d_nav - 1 (d_nav = 5) and its wheel
+speeds are applied from that step on, for d_nav steps. Before the first localization update the
+predicted rooms are all zeros. Training uses exactly these samples and this causal hold, so the
+closed loop sees what the readouts were fitted on.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rcnav.datasets import Dataset
+from rcnav.errors import ConfigError, FileFormatError
+from rcnav.readout import Readout, RidgeAccumulator, group_argmax, winner_take_all
+from rcnav.reservoir import Reservoir, ReservoirConfig, load_modules, save_modules
+from rcnav.world import World
+
+MODEL_FORMAT = "rc-hc"
+
+
+@dataclass(frozen=True)
+class ModuleConfig:
+    """One reservoir module (Table I); `n_inputs` follows from the world."""
+
+    n_units: int = 400
+    leak_rate: float = 1.0
+    spectral_radius: float = 0.98
+    input_density: float = 0.5
+    input_scaling: float = 1.0
+    bias_scaling: float = 0.2
+    leak_form: str = "paper"
+    d_t: int = 5
+    ridge: float = 1e-4
+    washout: int = 20
+    dtype: str = "float64"
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.d_t, int) and self.d_t >= 1):
+            raise ConfigError(f"d_t: must be an integer >= 1, got {self.d_t!r}")
+        if not (self.ridge >= 0 and np.isfinite(self.ridge)):
+            raise ConfigError(f"ridge: must be finite and >= 0, got {self.ridge!r}")
+        if not (isinstance(self.washout, int) and self.washout >= 0):
+            raise ConfigError(f"washout: must be an integer >= 0, got {self.washout!r}")
+
+    def reservoir_config(self, n_inputs: int, seed: int, scaling: Any = None) -> ReservoirConfig:
+        """The ReservoirConfig for this module (validates the reservoir fields)."""
+        return ReservoirConfig(
+            n_inputs=n_inputs, n_units=self.n_units, leak_rate=self.leak_rate,
+            spectral_radius=self.spectral_radius, input_density=self.input_density,
+            input_scaling=self.input_scaling if scaling is None else scaling,
+            bias_scaling=self.bias_scaling, leak_form=self.leak_form, seed=seed, dtype=self.dtype,
+        )
+
+
+def _loc_default() -> ModuleConfig:
+    return ModuleConfig(leak_rate=0.01, input_density=0.3, input_scaling=30.0, d_t=10,
+                        bias_scaling=0.2, ridge=1e-4, washout=100)
+
+
+def _nav_default() -> ModuleConfig:
+    return ModuleConfig(leak_rate=1.0, input_density=0.5, input_scaling=1.0, d_t=5,
+                        spectral_radius=0.5, bias_scaling=0.2, ridge=1e-4, washout=20)
+
+
+@dataclass(frozen=True)
+class HierarchyConfig:
+    """RC-HC settings: the two modules (Table I defaults) and the navigation input scalings."""
+
+    loc: ModuleConfig = field(default_factory=_loc_default)
+    nav: ModuleConfig = field(default_factory=_nav_default)
+    sensor_scaling: float = 3.0
+    room_scaling: float = 1.0
+    goal_scaling: float = 3.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("sensor_scaling", "room_scaling", "goal_scaling"):
+            v = getattr(self, name)
+            if not np.isfinite(v):
+                raise ConfigError(f"HierarchyConfig.{name}: must be finite, got {v!r}")
+        if self.loc.d_t % 1 or self.nav.d_t < 1:
+            raise ConfigError("HierarchyConfig: d_t must be positive integers")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able dict."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> HierarchyConfig:
+        """Inverse of to_dict."""
+        d = dict(d)
+        return cls(loc=ModuleConfig(**d.pop("loc")), nav=ModuleConfig(**d.pop("nav")), **d)
+
+
+def one_hot_pm(ids: np.ndarray, choices: np.ndarray) -> np.ndarray:
+    """+1 at the position of each id in `choices`, -1 elsewhere: (...,) -> (..., len(choices)).
+
+    An id not in `choices` (0: undefined) gives an all -1 row.
+    """
+    ids = np.asarray(ids)
+    return np.where(ids[..., None] == np.asarray(choices), 1.0, -1.0)
+
+
+@dataclass(eq=False)
+class RCHC:
+    """A trained (or untrained) RC-HC model for one world."""
+
+    world: World
+    config: HierarchyConfig
+    loc: Reservoir
+    nav: Reservoir
+    loc_readout: Readout | None = None
+    nav_readout: Readout | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def create(cls, world: World, config: HierarchyConfig | None = None) -> RCHC:
+        """Fresh random reservoirs sized for `world` (no readouts yet)."""
+        config = config or HierarchyConfig()
+        ss = np.random.SeedSequence(config.seed)
+        seed_loc, seed_nav = (int(s.generate_state(1)[0]) for s in ss.spawn(2))
+        R, G = world.n_rooms, len(world.goal_rooms)
+        n_nav = world_sensor_count() + 2 * R + G
+        scaling = (
+            [config.sensor_scaling] * world_sensor_count()
+            + [config.room_scaling] * (2 * R)
+            + [config.goal_scaling] * G
+        )
+        scaling = [s * config.nav.input_scaling for s in scaling]
+        loc = Reservoir(config.loc.reservoir_config(world_sensor_count(), seed_loc))
+        nav = Reservoir(config.nav.reservoir_config(n_nav, seed_nav, tuple(scaling)))
+        return cls(world, config, loc, nav)
+
+    @property
+    def room_groups(self) -> tuple[int, int]:
+        """Winner-take-all group sizes of the localization readout (current, previous)."""
+        return (self.world.n_rooms, self.world.n_rooms)
+
+    # ---- localization ----
+    def loc_targets(self, room: np.ndarray, prev_room: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Targets (..., 2R) in {-1, +1} and a per-output mask (previous room undefined -> False)."""
+        ids = self.world.room_ids
+        Y = np.concatenate([one_hot_pm(room, ids), one_hot_pm(prev_room, ids)], axis=-1)
+        R = self.world.n_rooms
+        mask = np.ones(Y.shape, dtype=bool)
+        mask[..., R:] = (np.asarray(prev_room) > 0)[..., None]
+        return Y, mask
+
+    def loc_inputs(self, sensors: np.ndarray) -> np.ndarray:
+        """Sensors (B, T, 8) -> the localization rate samples (B, T // d_loc, 8)."""
+        d = self.config.loc.d_t
+        return sensors[:, d - 1 :: d][:, : sensors.shape[1] // d]
+
+    def loc_outputs(self, sensors: np.ndarray) -> np.ndarray:
+        """Raw localization readout outputs (B, T // d_loc, 2R) for full-rate sensors (B, T, 8)."""
+        states = self.loc.run(self.loc_inputs(sensors))
+        return self._readout(self.loc_readout, "localization").predict(states)
+
+    def predict_rooms(self, sensors: np.ndarray) -> np.ndarray:
+        """Predicted (current, previous) room ids (B, T // d_loc, 2) for sensors (B, T, 8)."""
+        idx = group_argmax(self.loc_outputs(sensors), self.room_groups)
+        return self.world.room_ids[idx]
+
+    def held_loc(self, sensors: np.ndarray) -> np.ndarray:
+        """Winner-take-all localization outputs at full rate with the causal hold, (B, T, 2R)."""
+        d = self.config.loc.d_t
+        B, T = sensors.shape[:2]
+        wta = winner_take_all(self.loc_outputs(sensors), self.room_groups)
+        out = np.zeros((B, T, wta.shape[-1]))
+        t = np.arange(T)
+        j = (t - (d - 1)) // d
+        ok = j >= 0
+        out[:, ok] = wta[:, j[ok]]
+        return out
+
+    def fit_localization(self, datasets: Sequence[Dataset], progress: bool = False) -> dict:
+        """Train the localization readout on datasets (states from the zero state, washout)."""
+        cfg = self.config.loc
+        acc = RidgeAccumulator(self.loc.n_units, 2 * self.world.n_rooms)
+        d = cfg.d_t
+        for data in datasets:
+            states = self.loc.run(self.loc_inputs(data.sensors))
+            n = states.shape[1]
+            Y, mask = self.loc_targets(data.room[:, d - 1 :: d][:, :n], data.prev_room[:, d - 1 :: d][:, :n])
+            acc.add(states, Y, mask=mask, washout=min(cfg.washout, max(n - 1, 0)))
+        self.loc_readout = acc.solve(cfg.ridge)
+        return {"samples": int(acc.n_rows)}
+
+    # ---- navigation ----
+    def nav_inputs(self, sensors: np.ndarray, loc: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """u = [sensors, rooms (WTA +-1, or zeros), goal one-hot +-1] (..., n_nav) at any rate."""
+        return np.concatenate([sensors, loc, one_hot_pm(goal, self.world.goal_rooms)], axis=-1)
+
+    def fit_navigation(
+        self, datasets: Sequence[Dataset], oracle: bool = False, progress: bool = False
+    ) -> dict:
+        """Train the navigation readout on the localization module's own predictions.
+
+        Targets are the supervisor's commands / max speed at the navigation samples; perturbed
+        steps are masked out of the targets (their inputs still drive the reservoir).
+        """
+        cfg = self.config.nav
+        d = cfg.d_t
+        acc = RidgeAccumulator(self.nav.n_units, 2)
+        max_speed = self._max_speed(datasets[0])
+        for data in datasets:
+            loc = self.true_loc(data.room, data.prev_room) if oracle else self.held_loc(data.sensors)
+            sl = slice(d - 1, None, d)
+            u = self.nav_inputs(data.sensors[:, sl], loc[:, sl], data.goal[:, sl])
+            states = self.nav.run(u)
+            Y = data.command[:, sl] / max_speed
+            mask = ~data.perturbed[:, sl]
+            acc.add(states, Y, mask=mask, washout=min(cfg.washout, max(states.shape[1] - 1, 0)))
+        self.nav_readout = acc.solve(cfg.ridge)
+        self.info["max_speed"] = max_speed
+        return {"samples": int(acc.weight_sum[0])}
+
+    def true_loc(self, room: np.ndarray, prev_room: np.ndarray) -> np.ndarray:
+        """Ground-truth room code (..., 2R) in the localization output format (oracle input)."""
+        ids = self.world.room_ids
+        return np.concatenate([one_hot_pm(room, ids), one_hot_pm(prev_room, ids)], axis=-1)
+
+    @staticmethod
+    def _max_speed(data: Dataset) -> float:
+        return float(data.meta.get("robot", {}).get("max_speed", 300.0))
+
+    def _readout(self, ro: Readout | None, name: str) -> Readout:
+        if ro is None:
+            raise ConfigError(f"the {name} module is not trained yet")
+        return ro
+
+    # ---- persistence ----
+    def save(self, path: str | Path, extra: dict[str, Any] | None = None) -> Path:
+        """Save both modules and the settings as one `.npz` + JSON bundle."""
+        meta = {
+            "format": MODEL_FORMAT,
+            "world": {"name": self.world.name, "source": self.world.source, "sha256": self.world.sha256},
+            "config": self.config.to_dict(),
+            "info": self.info,
+            **(extra or {}),
+        }
+        return save_modules(
+            path,
+            {
+                "localization": (self.loc, self._readout(self.loc_readout, "localization")),
+                "navigation": (self.nav, self._readout(self.nav_readout, "navigation")),
+            },
+            meta,
+        )
+
+    @classmethod
+    def load(cls, path: str | Path, world: World) -> RCHC:
+        """Load a saved model; the world must be the one it was trained in (hash checked)."""
+        modules, meta = load_modules(path)
+        if meta.get("format") != MODEL_FORMAT:
+            raise FileFormatError(f"{path}: field 'extra.format' is {meta.get('format')!r}, expected {MODEL_FORMAT!r}")
+        for name in ("localization", "navigation"):
+            if name not in modules:
+                raise FileFormatError(f"{path}: module '{name}' is missing")
+        w = meta.get("world", {})
+        if not isinstance(w, dict) or w.get("sha256") != world.sha256:
+            raise FileFormatError(
+                f"{path}: field 'world.sha256' does not match world {world.name!r}; the model was "
+                f"trained in {w.get('name') if isinstance(w, dict) else w!r}"
+            )
+        try:
+            config = HierarchyConfig.from_dict(meta["config"])
+        except (KeyError, TypeError, ConfigError) as e:
+            raise FileFormatError(f"{path}: field 'config' is invalid ({e})") from None
+        loc, loc_ro = modules["localization"]
+        nav, nav_ro = modules["navigation"]
+        R, G = world.n_rooms, len(world.goal_rooms)
+        if loc_ro.n_outputs != 2 * R or nav.n_inputs != world_sensor_count() + 2 * R + G:
+            raise FileFormatError(f"{path}: module sizes do not fit world {world.name!r}")
+        return cls(world, config, loc, nav, loc_ro, nav_ro, dict(meta.get("info", {})))
+
+
+def world_sensor_count() -> int:
+    """Number of IR sensors the modules read (the robot's 8)."""
+    from rcnav.robot import SensorParams
+
+    return SensorParams().n_sensors
+
+
+class Controller:
+    """Closed-loop RC-HC for B robots: call `act` once per control step with the new readings."""
+
+    def __init__(self, model: RCHC, n_robots: int, oracle: bool = False):
+        if model.nav_readout is None or (model.loc_readout is None and not oracle):
+            raise ConfigError("the model is not trained")
+        self.model, self.n_robots, self.oracle = model, int(n_robots), oracle
+        dt = model.loc.dtype
+        self.x_loc = np.zeros((n_robots, model.loc.n_units), dt)
+        self.x_nav = np.zeros((n_robots, model.nav.n_units), model.nav.dtype)
+        self.loc_out = np.zeros((n_robots, 2 * model.world.n_rooms))
+        self.loc_raw = np.zeros((n_robots, 2 * model.world.n_rooms))
+        self.command = np.zeros((n_robots, 2))
+        self.max_speed = float(model.info.get("max_speed", 300.0))
+        self.t = 0
+
+    def predicted_rooms(self) -> np.ndarray:
+        """Latest predicted (current, previous) room ids (B, 2); 0 before the first update."""
+        if self.t < self.model.config.loc.d_t:
+            return np.zeros((self.n_robots, 2), dtype=np.int64)
+        return self.model.world.room_ids[group_argmax(self.loc_raw, self.model.room_groups)]
+
+    def act(
+        self, readings: np.ndarray, goal: np.ndarray, true_rooms: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Wheel commands (B, 2) for readings (B, 8) and goal room ids (B,).
+
+        With `oracle`, `true_rooms` (B, 2) (current, previous) replace the predicted rooms.
+        """
+        m, t = self.model, self.t
+        dl, dn = m.config.loc.d_t, m.config.nav.d_t
+        if t % dl == dl - 1 and m.loc_readout is not None:
+            self.x_loc = m.loc.step(self.x_loc, readings)
+            self.loc_raw = m.loc_readout.predict(self.x_loc)
+            self.loc_out = winner_take_all(self.loc_raw, m.room_groups)
+        if t % dn == dn - 1:
+            loc = self.loc_out
+            if self.oracle:
+                if true_rooms is None:
+                    raise ConfigError("oracle controller needs true_rooms")
+                loc = m.true_loc(true_rooms[:, 0], true_rooms[:, 1])
+            u = m.nav_inputs(readings, loc, goal)
+            self.x_nav = m.nav.step(self.x_nav, u)
+            y = m.nav_readout.predict(self.x_nav) * self.max_speed
+            self.command = np.clip(y, -self.max_speed, self.max_speed)
+        self.t += 1
+        return self.command
