@@ -1,0 +1,61 @@
+"""Shared fixtures and a modest hypothesis profile for the rcnav tests."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import HealthCheck, settings
+
+from rcnav.world import builtin_world_path, load_world
+
+settings.register_profile(
+    "rcnav",
+    deadline=None,
+    max_examples=25,
+    suppress_health_check=(HealthCheck.too_slow,),
+    print_blob=True,
+)
+settings.load_profile("rcnav")
+
+#: A small valid world: a 100 x 50 box split at x = 50 by a wall with a 30 cm doorway.
+TWO_ROOM_TOML = """\
+name = "two"
+size = [100.0, 50.0]
+
+[[walls]]
+points = [[50.0, 0.0], [50.0, 10.0]]
+[[walls]]
+points = [[50.0, 40.0], [50.0, 50.0]]
+
+[[rooms]]
+id = 1
+polygon = [[0.0, 0.0], [50.0, 0.0], [50.0, 50.0], [0.0, 50.0]]
+goal = true
+[[rooms]]
+id = 2
+polygon = [[50.0, 0.0], [100.0, 0.0], [100.0, 50.0], [50.0, 50.0]]
+goal = true
+
+[[doors]]
+rooms = [1, 2]
+center = [50.0, 25.0]
+"""
+
+
+@pytest.fixture(scope="session")
+def e1():
+    return load_world("e1")
+
+
+@pytest.fixture(scope="session")
+def e2():
+    return load_world("e2")
+
+
+@pytest.fixture(scope="session")
+def e1_text() -> str:
+    return builtin_world_path("e1").read_text()
+
+
+@pytest.fixture(scope="session")
+def two_room_text() -> str:
+    return TWO_ROOM_TOML
