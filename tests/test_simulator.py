@@ -24,10 +24,8 @@ from rcnav.world import load_world, parse_world
 
 ROBOT = RobotParams()
 QUIET = SensorParams(noise=False)
-#: What the contact solver guarantees today: it accepts a residual overlap below radius * 1e-9 after
-#: its fixed number of push iterations (see test_wedge_corner_penetration_below_1e_9 for the
-#: stricter radius - 1e-9 bound, which fails in corners between non-perpendicular walls).
-KERNEL_TOL = ROBOT.radius * 1e-9 + 1e-12
+#: The contact solver reverts any step that would leave the body more than 1e-10 cm in a wall.
+KERNEL_TOL = 1e-9
 
 
 # --------------------------------------------------------------------------- independent helpers
@@ -167,12 +165,6 @@ def test_no_wall_penetration_random_worlds(world, seed):
         assert np.all(np.isfinite(sim.state.pose))
 
 
-@pytest.mark.xfail(
-    reason="simulator._resolve_contacts stops after _PUSH_ITERS=4 alternating pushes and accepts "
-    "an overlap below radius * 1e-9 (5e-9 cm): in a wedge between non-perpendicular walls the "
-    "robot ends 4.1e-9 cm inside a wall, beyond the radius - 1e-9 bound",
-    strict=True,
-)
 def test_wedge_corner_penetration_below_1e_9():
     text = box_world_toml(100.0, 66.0, [[[45.0, 6.0], [1.0, 10.4]]], 41.0)
     world = parse_world(text, "wedge")

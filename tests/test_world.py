@@ -429,11 +429,6 @@ def test_is_shortest_examples(e1, e2):
     assert e2.is_shortest(np.array([9, 8, 5, 4]))
 
 
-@pytest.mark.xfail(
-    reason="World.room_index uses ids as raw lookup-table indices: -1 wraps to the largest id "
-    "(is_shortest([8, -1]) is True in e2) and ids above the largest raise IndexError",
-    strict=True,
-)
 def test_is_shortest_unknown_ids(e2):
     assert not e2.is_shortest([8, -1])
     assert not e2.is_shortest([1, 99])

@@ -90,7 +90,7 @@ def _resolve_contacts(x: float, y: float, segs: np.ndarray, radius: float) -> tu
         return x, y, touched, bad
     for s in range(segs.shape[0]):
         cx, cy = closest_on_segment(x, y, segs[s])
-        if math.hypot(x - cx, y - cy) < radius * (1.0 - 1e-9):
+        if math.hypot(x - cx, y - cy) < radius - 1e-10:
             bad = True
     return x, y, touched, bad
 
@@ -336,6 +336,8 @@ class Simulator:
         if not (isinstance(c, np.ndarray) and c.dtype == np.float64 and c.flags.c_contiguous
                 and c.shape == (self.n_robots, 2)):
             c = _as_commands(commands, self.n_robots)
+        if not np.isfinite(c).all():
+            raise ConfigError("commands: wheel speeds must be finite (got NaN or inf)")
         step_inplace(self.params, state, c, self._next_noise(), self._readings)
         return self._readings.copy()
 

@@ -79,7 +79,9 @@ class World:
         """Index (0..R-1) of room ids; -1 for 0 (no room)."""
         lut = np.full(int(self.room_ids.max()) + 1, -1, dtype=np.int64)
         lut[self.room_ids] = np.arange(self.n_rooms)
-        return lut[np.asarray(room_id)]
+        ids = np.asarray(room_id, dtype=np.int64)
+        valid = (ids >= 0) & (ids < lut.size)
+        return np.where(valid, lut[np.where(valid, ids, 0)], -1)
 
     def room(self, room_id: int) -> Room:
         """The room with this id."""
@@ -316,6 +318,8 @@ def parse_world(text: str, source: str = "<string>") -> World:
             raise r.fail(f"rooms[{i}].id", f"duplicate room id {rid}")
         seen.add(rid)
         poly = r.points(room.get("polygon"), f"rooms[{i}].polygon", 3)
+        if len(poly) > 3 and np.array_equal(poly[0], poly[-1]):
+            poly = poly[:-1]  # an explicitly closed ring
         check_inside(poly, f"rooms[{i}].polygon")
         if polygon_area(poly) <= 0:
             raise r.fail(f"rooms[{i}].polygon", "zero area")
