@@ -1,0 +1,479 @@
+"""Echo state network reservoir (Antonelo & Schrauwen, Section II-A) and ESN persistence.
+
+Two leaky-integrator forms are available (``ReservoirConfig.leak_form``), with leak rate ``a``,
+input ``u(t)``, state ``x(t)`` (``x(0) = 0``) and bias ``b``:
+
+- ``"paper"``, eq. (1) exactly as printed (tanh outside the leak)::
+
+      x(t+1) = tanh((1 - a) x(t) + a (W_in u(t) + W x(t) + b))
+
+- ``"standard"`` (reservoirpy, Oger)::
+
+      x(t+1) = (1 - a) x(t) + a tanh(W_in u(t) + W x(t) + b)
+
+Both are the plain ESN ``x(t+1) = tanh(W_in u(t) + W x(t) + b)`` when ``a = 1``. ``run(U)[t]`` is
+``x(t+1)``, the state after consuming ``u(t)``. The "paper" form is computed as
+``tanh(W' x + a W_in u + a b)`` with ``W' = a W + (1 - a) I`` (same equation, one matmul a step).
+
+Weights: ``W_in`` (n_units, n_inputs) has elements +1, -1, 0 with probabilities density/2,
+density/2, 1 - density, multiplied column-wise by ``input_scaling``; ``W`` (n_units, n_units) is
+dense N(0, 1) rescaled so that its largest absolute eigenvalue (``numpy.linalg.eigvals``) is
+``spectral_radius``; ``bias`` (n_units,) is uniform in [-1, 1] times ``bias_scaling``. The three
+are drawn in float64 from independent children (``Generator.spawn``) of
+``numpy.random.default_rng(seed)``, in that order, then cast to ``dtype``; so ``W`` depends only on
+(seed, n_units, spectral_radius), and float32 weights are the float64 ones rounded.
+
+Persistence stores the weight arrays themselves and loads them as they are (no regeneration), so a
+saved model does not depend on numpy's random streams; shapes and dtype are checked against the
+stored config.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import ArrayLike
+
+from rcnav.errors import ConfigError, FileFormatError
+from rcnav.fileio import load_bundle, save_bundle
+from rcnav.readout import Readout
+
+LEAK_FORMS = ("paper", "standard")
+DTYPES = {"float64": np.float64, "float32": np.float32}
+
+ESN_KIND = "rcnav.esn"
+ESN_FORMAT_VERSION = 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _leak_into(x: np.ndarray, h: np.ndarray, a: float, out: np.ndarray) -> None:
+    """out = (1 - a) x + a h on (B, N) arrays, in one call and without temporaries."""
+    B, N = x.shape
+    for b in range(B):
+        for i in range(N):
+            out[b, i] = x[b, i] + a * (h[b, i] - x[b, i])
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int | np.integer) and not isinstance(v, bool)
+
+
+def _is_real(v: Any) -> bool:
+    return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool)
+
+
+@dataclass(frozen=True)
+class ReservoirConfig:
+    """Every parameter of a reservoir; validated on construction (ConfigError naming the field).
+
+    n_inputs, n_units >= 1; leak_rate in (0, 1]; spectral_radius >= 0 (default 0.98, the paper's);
+    input_density in [0, 1] (default 0.3); input_scaling a number or one per input (a list or
+    array becomes a tuple); bias_scaling >= 0 (default 0.2: the paper gives no value, a prototype
+    found 0.2 better than 0.5 for navigation); leak_form "paper" or "standard"; seed >= 0;
+    dtype "float64" or "float32".
+
+    Table I: localization n_inputs 8, n_units 400, leak_rate 0.01, input_density 0.3; navigation
+    n_inputs 19, n_units 400, leak_rate 1, input_density 0.5.
+    """
+
+    n_inputs: int
+    n_units: int = 400
+    leak_rate: float = 1.0
+    spectral_radius: float = 0.98
+    input_density: float = 0.3
+    input_scaling: float | tuple[float, ...] = 1.0
+    bias_scaling: float = 0.2
+    leak_form: str = "paper"
+    seed: int = 0
+    dtype: str = "float64"
+
+    def __post_init__(self) -> None:
+        for name in ("n_inputs", "n_units"):
+            v = getattr(self, name)
+            if not _is_int(v) or v < 1:
+                raise ConfigError(f"{name} must be an integer >= 1, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        for name in ("leak_rate", "spectral_radius", "input_density", "bias_scaling"):
+            v = getattr(self, name)
+            if not _is_real(v) or not math.isfinite(v):
+                raise ConfigError(f"{name} must be a finite number, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        if not 0.0 < self.leak_rate <= 1.0:
+            raise ConfigError(f"leak_rate must be in (0, 1], got {self.leak_rate!r}")
+        if self.spectral_radius < 0:
+            raise ConfigError(f"spectral_radius must be >= 0, got {self.spectral_radius!r}")
+        if not 0.0 <= self.input_density <= 1.0:
+            raise ConfigError(f"input_density must be in [0, 1], got {self.input_density!r}")
+        if self.bias_scaling < 0:
+            raise ConfigError(f"bias_scaling must be >= 0, got {self.bias_scaling!r}")
+        s = self.input_scaling
+        if _is_real(s):
+            if not math.isfinite(s):
+                raise ConfigError(f"input_scaling must be finite, got {s!r}")
+            object.__setattr__(self, "input_scaling", float(s))
+        else:
+            try:
+                vec = tuple(float(v) for v in np.asarray(s, dtype=np.float64).ravel())
+                ok = np.ndim(s) == 1
+            except (TypeError, ValueError):
+                ok = False
+            if not ok or len(vec) != self.n_inputs or not all(map(math.isfinite, vec)):
+                raise ConfigError(
+                    f"input_scaling must be a finite number or a vector of length "
+                    f"n_inputs={self.n_inputs}, got {s!r}"
+                )
+            object.__setattr__(self, "input_scaling", vec)
+        if self.leak_form not in LEAK_FORMS:
+            raise ConfigError(f"leak_form must be one of {LEAK_FORMS}, got {self.leak_form!r}")
+        if self.dtype not in DTYPES:
+            raise ConfigError(f"dtype must be one of {tuple(DTYPES)}, got {self.dtype!r}")
+        if not _is_int(self.seed) or self.seed < 0:
+            raise ConfigError(f"seed must be an integer >= 0, got {self.seed!r}")
+        object.__setattr__(self, "seed", int(self.seed))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able dict (dataclasses.asdict; a vector input_scaling becomes a list)."""
+        d = dataclasses.asdict(self)
+        if isinstance(d["input_scaling"], tuple):
+            d["input_scaling"] = list(d["input_scaling"])
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> ReservoirConfig:
+        """Inverse of `to_dict`; ConfigError on unknown or missing fields."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ConfigError(f"unknown reservoir config field(s): {', '.join(unknown)}")
+        if "n_inputs" not in d:
+            raise ConfigError("reservoir config field 'n_inputs' is missing")
+        return cls(**d)
+
+
+class Reservoir:
+    """Fixed random reservoir; `run` for whole sequences (batched), `step` for closed loop.
+
+    Build with a config or with its fields as keywords: ``Reservoir(cfg)`` or
+    ``Reservoir(n_inputs=8, n_units=400, leak_rate=0.01)``. Weights are read-only.
+    """
+
+    def __init__(self, config: ReservoirConfig | None = None, **kwargs: Any) -> None:
+        """From `config`, or from ReservoirConfig keyword fields (not both)."""
+        if config is None:
+            config = ReservoirConfig(**kwargs)
+        elif kwargs:
+            raise ConfigError("give either a ReservoirConfig or keyword fields, not both")
+        elif not isinstance(config, ReservoirConfig):
+            raise ConfigError(f"config must be a ReservoirConfig, got {type(config).__name__}")
+        self.config = config
+        self._set_weights(*_generate_weights(config))
+
+    @classmethod
+    def from_config(cls, config: ReservoirConfig) -> Reservoir:
+        """Same as Reservoir(config)."""
+        return cls(config)
+
+    @classmethod
+    def from_weights(
+        cls, config: ReservoirConfig, W_in: ArrayLike, W: ArrayLike, bias: ArrayLike
+    ) -> Reservoir:
+        """Reservoir with given weights W_in (n_units, n_inputs), W (n_units, n_units), bias."""
+        self = cls.__new__(cls)
+        self.config = config
+        dt = DTYPES[config.dtype]
+        arrays = {"W_in": W_in, "W": W, "bias": bias}
+        for name, shape in self._shapes().items():
+            a = np.asarray(arrays[name])
+            if a.shape != shape:
+                raise ConfigError(f"{name} has shape {a.shape}, config needs {shape}")
+            arrays[name] = a.astype(dt)
+        self._set_weights(arrays["W_in"], arrays["W"], arrays["bias"])
+        return self
+
+    def _shapes(self) -> dict[str, tuple[int, ...]]:
+        c = self.config
+        return {"W_in": (c.n_units, c.n_inputs), "W": (c.n_units, c.n_units), "bias": (c.n_units,)}
+
+    def _set_weights(self, W_in: np.ndarray, W: np.ndarray, bias: np.ndarray) -> None:
+        dt = self.dtype
+        self.W_in = np.array(W_in, dtype=dt)
+        self.W = np.array(W, dtype=dt)
+        self.bias = np.array(bias, dtype=dt)
+        for a in (self.W_in, self.W, self.bias):
+            a.setflags(write=False)
+        a = self.config.leak_rate
+        W64, Win64, b64 = (x.astype(np.float64) for x in (self.W, self.W_in, self.bias))
+        if self.config.leak_form == "paper":
+            # eq. (1) rearranged: x' = tanh((a W + (1 - a) I) x + a W_in u + a b)
+            W64 = a * W64
+            W64[np.diag_indices_from(W64)] += 1.0 - a
+            Win64 = a * Win64
+            b64 = a * b64
+        # Transposed copies: states are rows, x' = x @ W.T
+        self._Wt = np.ascontiguousarray(W64.T, dtype=dt)
+        self._Win_t = np.ascontiguousarray(Win64.T, dtype=dt)
+        self._b = b64.astype(dt)
+        self._a = dt.type(a)
+
+    # config shortcuts
+    @property
+    def n_inputs(self) -> int:
+        """Number of inputs."""
+        return self.config.n_inputs
+
+    @property
+    def n_units(self) -> int:
+        """Number of reservoir units."""
+        return self.config.n_units
+
+    @property
+    def leak_rate(self) -> float:
+        """Leak rate a."""
+        return self.config.leak_rate
+
+    @property
+    def spectral_radius(self) -> float:
+        """Requested spectral radius of W."""
+        return self.config.spectral_radius
+
+    @property
+    def input_density(self) -> float:
+        """Fraction of non-zero input weights."""
+        return self.config.input_density
+
+    @property
+    def input_scaling(self) -> float | tuple[float, ...]:
+        """Input scale (scalar or per input)."""
+        return self.config.input_scaling
+
+    @property
+    def bias_scaling(self) -> float:
+        """Bias scale."""
+        return self.config.bias_scaling
+
+    @property
+    def leak_form(self) -> str:
+        """Leak form: 'paper' or 'standard'."""
+        return self.config.leak_form
+
+    @property
+    def seed(self) -> int:
+        """Seed of the weights."""
+        return self.config.seed
+
+    @property
+    def dtype(self) -> np.dtype:
+        """dtype of weights, states and outputs."""
+        return np.dtype(DTYPES[self.config.dtype])
+
+    def run(
+        self, U: ArrayLike, x0: ArrayLike | None = None, return_final: bool = False
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """U (T, n_inputs) -> states (T, n_units); U (B, T, n_inputs) -> (B, T, n_units).
+
+        Starts from x0 ((n_units,), or (B, n_units) for a batch; default zeros). With
+        `return_final`, also returns the last state ((n_units,) or (B, n_units)), which is x0 when
+        T = 0. Inputs are cast to the reservoir dtype.
+        """
+        dt = self.dtype
+        N = self.n_units
+        U = np.asarray(U, dtype=dt)
+        if U.ndim not in (2, 3) or U.shape[-1] != self.n_inputs:
+            raise ConfigError(
+                f"inputs must have shape (T, {self.n_inputs}) or (B, T, {self.n_inputs}), "
+                f"got {U.shape}"
+            )
+        state_shape = U.shape[:-2] + (N,)
+        if x0 is None:
+            x = np.zeros(state_shape, dt)
+        else:
+            x = np.asarray(x0, dtype=dt)
+            if x.shape == (N,) and U.ndim == 3:
+                x = np.broadcast_to(x, state_shape)
+            if x.shape != state_shape:
+                raise ConfigError(f"x0 must have shape {(N,)} or {state_shape}, got {x.shape}")
+        T = U.shape[-2]
+        X = np.matmul(U, self._Win_t)  # input drive for the whole sequence in one matmul
+        X += self._b
+        # Time-major (T, B, N) view, B = 1 for one sequence: Xt[t] becomes the state after step t.
+        Xt = X[:, None, :] if U.ndim == 2 else X.transpose(1, 0, 2)
+        x = x.reshape(Xt.shape[1:])
+        buf = np.empty(Xt.shape[1:], dt)
+        Wt = self._Wt
+        a = self._a
+        leaky = self.config.leak_form == "standard" and self.config.leak_rate != 1.0
+        for t in range(T):
+            xt = Xt[t]
+            np.dot(x, Wt, out=buf)  # gemv for B = 1, gemm otherwise
+            if leaky:
+                buf += xt
+                np.tanh(buf, out=buf)
+                _leak_into(x, buf, a, xt)
+            else:
+                xt += buf
+                np.tanh(xt, out=xt)
+            x = xt
+        if not return_final:
+            return X
+        return X, np.array(x.reshape(state_shape), dtype=dt)
+
+    def step(self, x: ArrayLike, u: ArrayLike) -> np.ndarray:
+        """One update: x (B, n_units), u (B, n_inputs) -> new x (B, n_units); also unbatched."""
+        u = np.asarray(u, dtype=self.dtype)
+        if u.ndim not in (1, 2):
+            raise ConfigError(f"u must have shape (n_inputs,) or (B, n_inputs), got {u.shape}")
+        return self.run(u[..., None, :], x0=x)[..., 0, :]
+
+    # persistence
+    def to_arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
+        """The weight arrays to store: {prefix + 'W_in', prefix + 'W', prefix + 'bias'}."""
+        return {prefix + "W_in": self.W_in, prefix + "W": self.W, prefix + "bias": self.bias}
+
+    def to_meta(self) -> dict[str, Any]:
+        """JSON-able config (every parameter, seed included)."""
+        return self.config.to_dict()
+
+    @classmethod
+    def from_arrays(
+        cls,
+        arrays: Mapping[str, np.ndarray],
+        meta: Mapping[str, Any],
+        prefix: str = "",
+        source: str = "",
+    ) -> Reservoir:
+        """Rebuild from `to_arrays`/`to_meta` output; FileFormatError naming `source` and field."""
+        where = f"{source}: " if source else ""
+        try:
+            config = ReservoirConfig.from_dict(meta)
+        except (ConfigError, TypeError) as e:
+            raise FileFormatError(f"{where}invalid reservoir config ({e})") from None
+        self = cls.__new__(cls)
+        self.config = config
+        dt = DTYPES[config.dtype]
+        got = {}
+        for name, shape in self._shapes().items():
+            key = prefix + name
+            if key not in arrays:
+                raise FileFormatError(f"{where}missing array '{key}'")
+            arr = arrays[key]
+            if arr.shape != shape:
+                raise FileFormatError(
+                    f"{where}array '{key}' has shape {arr.shape}, config expects {shape}"
+                )
+            if arr.dtype != dt:
+                raise FileFormatError(
+                    f"{where}array '{key}' has dtype {arr.dtype}, config expects {config.dtype}"
+                )
+            got[name] = arr
+        self._set_weights(got["W_in"], got["W"], got["bias"])
+        return self
+
+    def __repr__(self) -> str:
+        c = self.config
+        return (
+            f"Reservoir(n_inputs={c.n_inputs}, n_units={c.n_units}, leak_rate={c.leak_rate}, "
+            f"leak_form={c.leak_form!r}, dtype={c.dtype!r}, seed={c.seed})"
+        )
+
+
+def _generate_weights(c: ReservoirConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(W_in, W, bias) in float64 from the config's seed (see the module docstring)."""
+    rng_in, rng_w, rng_b = np.random.default_rng(c.seed).spawn(3)
+    r = rng_in.random((c.n_units, c.n_inputs))
+    d = c.input_density
+    W_in = np.where(r < d / 2, 1.0, np.where(r < d, -1.0, 0.0))
+    W_in *= np.asarray(c.input_scaling, dtype=np.float64)
+    W = rng_w.standard_normal((c.n_units, c.n_units))
+    radius = float(np.max(np.abs(np.linalg.eigvals(W))))
+    W *= c.spectral_radius / radius
+    bias = rng_b.uniform(-1.0, 1.0, c.n_units) * c.bias_scaling
+    return W_in, W, bias
+
+
+# ESN bundles: one or more named modules (reservoir + readout) in one .npz + JSON pair.
+
+_MODULE_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_-]*$")
+
+
+def save_modules(
+    path: str | Path,
+    modules: Mapping[str, tuple[Reservoir, Readout]],
+    extra_meta: Mapping[str, Any] | None = None,
+) -> Path:
+    """Save named (reservoir, readout) modules to one bundle; arrays are '<name>.W', ..."""
+    if not modules:
+        raise ConfigError("no modules to save")
+    arrays: dict[str, np.ndarray] = {}
+    meta_modules: dict[str, Any] = {}
+    for name, (res, ro) in modules.items():
+        if not _MODULE_NAME.match(name):
+            raise ConfigError(f"module name must match {_MODULE_NAME.pattern}, got {name!r}")
+        if ro.n_features != res.n_units:
+            raise ConfigError(
+                f"module {name!r}: readout has {ro.n_features} features, reservoir "
+                f"{res.n_units} units"
+            )
+        arrays.update(res.to_arrays(f"{name}."))
+        arrays.update(ro.to_arrays(f"{name}.readout."))
+        meta_modules[name] = {"reservoir": res.to_meta(), "readout": ro.to_meta()}
+    meta = {"modules": meta_modules, "extra": dict(extra_meta or {})}
+    return save_bundle(path, ESN_KIND, ESN_FORMAT_VERSION, arrays, meta)
+
+
+def load_modules(
+    path: str | Path,
+) -> tuple[dict[str, tuple[Reservoir, Readout]], dict[str, Any]]:
+    """Load a bundle from `save_modules`: ({name: (reservoir, readout)}, extra_meta)."""
+    arrays, meta = load_bundle(path, ESN_KIND, ESN_FORMAT_VERSION)
+    src = str(path)
+    modules_meta = meta.get("modules")
+    if not isinstance(modules_meta, dict) or not modules_meta:
+        raise FileFormatError(f"{src}: field 'modules' is missing or empty")
+    out: dict[str, tuple[Reservoir, Readout]] = {}
+    for name, m in modules_meta.items():
+        if not isinstance(m, dict) or not isinstance(m.get("reservoir"), dict):
+            raise FileFormatError(f"{src}: field 'modules.{name}.reservoir' is missing")
+        if not isinstance(m.get("readout"), dict):
+            raise FileFormatError(f"{src}: field 'modules.{name}.readout' is missing")
+        res = Reservoir.from_arrays(arrays, m["reservoir"], f"{name}.", f"{src} [{name}]")
+        ro = Readout.from_arrays(arrays, m["readout"], f"{name}.readout.", f"{src} [{name}]")
+        if ro.n_features != res.n_units:
+            raise FileFormatError(
+                f"{src} [{name}]: readout has {ro.n_features} features, reservoir "
+                f"{res.n_units} units"
+            )
+        out[name] = (res, ro)
+    extra = meta.get("extra", {})
+    if not isinstance(extra, dict):
+        raise FileFormatError(f"{src}: field 'extra' must be a JSON object")
+    return out, extra
+
+
+def save_esn(
+    path: str | Path,
+    reservoir: Reservoir,
+    readout: Readout,
+    extra_meta: Mapping[str, Any] | None = None,
+) -> Path:
+    """Save one reservoir + readout (a bundle with the single module 'esn')."""
+    return save_modules(path, {"esn": (reservoir, readout)}, extra_meta)
+
+
+def load_esn(path: str | Path) -> tuple[Reservoir, Readout, dict[str, Any]]:
+    """Load a bundle from `save_esn`: (reservoir, readout, extra_meta)."""
+    modules, extra = load_modules(path)
+    if list(modules) != ["esn"]:
+        raise FileFormatError(
+            f"{path}: holds modules {sorted(modules)}, expected the single module 'esn' "
+            "(use load_modules)"
+        )
+    res, ro = modules["esn"]
+    return res, ro, extra
