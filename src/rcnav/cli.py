@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 
-from rcnav.errors import FileFormatError, RcnavError
+from rcnav.errors import ConfigError, FileFormatError, RcnavError
 
 
 def _world_check(args: argparse.Namespace) -> int:
@@ -60,6 +60,84 @@ def _dataset_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _experiment_config(args: argparse.Namespace):
+    from rcnav.pipeline import ExperimentConfig
+
+    kw = {}
+    for name in ("dagger_rounds", "nav_runs", "kidnap_runs"):
+        v = getattr(args, name, None)
+        if v is not None:
+            kw[name] = v
+    kw["seed"] = args.seed
+    return ExperimentConfig.quick(**kw) if args.quick else ExperimentConfig(**kw)
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from rcnav.pipeline import reproduce
+    from rcnav.world import load_world
+
+    world = load_world(args.world)
+    cfg = _experiment_config(args)
+    rep = reproduce(world, args.out, cfg, n_seeds=args.seeds, progress=not args.quiet)
+    nav, loc = rep["navigation"], rep["localization"]
+    print(
+        f"{world.name}: localization {100 * loc['current_accuracy']:.2f} % current / "
+        f"{100 * loc['previous_accuracy']:.2f} % previous; navigation {nav['shortest_path']}/"
+        f"{nav['runs']} shortest, {nav['completed']}/{nav['runs']} completed, "
+        f"{nav['collisions']} collisions; wall time {rep['wall_time_s']:.1f} s -> {args.out}"
+    )
+    return 0
+
+
+def _load_model(args: argparse.Namespace):
+    from rcnav.hierarchy import RCHC
+    from rcnav.world import load_world
+
+    from pathlib import Path
+
+    world = load_world(args.world)
+    path = Path(args.model)
+    if path.is_dir():
+        path = path / "model.npz"
+    return RCHC.load(path, world), world
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    import json
+
+    from rcnav.pipeline import evaluate
+
+    model, world = _load_model(args)
+    cfg = _experiment_config(args)
+    rep, _ = evaluate(model, cfg, None, progress=not args.quiet, seed=args.seed)
+    for block in ("navigation", "kidnapping"):
+        if block in rep:
+            rep[block].pop("runs_detail", None)
+    print(json.dumps(rep, indent=2))
+    return 0
+
+
+def _drive(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from rcnav.evaluation import drive
+    from rcnav.plots import save_figure, trajectories_figure
+
+    model, world = _load_model(args)
+    for room in (args.start, args.goal):
+        if room not in world.room_ids:
+            raise ConfigError(f"--start/--goal: world {world.name!r} has no room {room}")
+    res = drive(model, args.start, args.goal, seed=args.seed, warmup=not args.no_warmup)
+    path = save_figure(trajectories_figure(world, [res["poses"]], title=(
+        f"RC-HC drive {args.start} -> {args.goal}: rooms {res['rooms']}, "
+        f"{'reached' if res['reached'] else 'not reached'} in {res['steps']} steps")), args.out)
+    print(f"rooms visited {res['rooms']}; goal {'reached' if res['reached'] else 'NOT reached'} "
+          f"after {res['steps']} steps ({res['steps'] * 0.032:.1f} s), "
+          f"{res['collisions']} collisions; wrote {path}")
+    del np
+    return 0 if res["reached"] else 1
+
+
 def _positive_int(text: str) -> int:
     try:
         v = int(text)
@@ -109,6 +187,39 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--sequences", type=_positive_int, default=2)
     d.add_argument("--steps", type=_positive_int, default=6000)
     d.set_defaults(func=_dataset_show)
+
+    def add_eval_options(q: argparse.ArgumentParser) -> None:
+        q.add_argument("--seed", type=int, default=0)
+        q.add_argument("--quick", action="store_true", help="a small smoke-sized run")
+        q.add_argument("--nav-runs", dest="nav_runs", type=_positive_int, default=None,
+                       help="scored navigation runs (default: 63 in e1, 24 in e2, else 10/route)")
+        q.add_argument("--kidnap-runs", dest="kidnap_runs", type=int, default=None)
+        q.add_argument("--quiet", action="store_true", help="no progress bars")
+
+    r = sub.add_parser("reproduce", help="datasets, training, evaluation, report and figures")
+    r.add_argument("--world", default="e1", help="built-in name or TOML path (default e1)")
+    r.add_argument("--out", required=True, help="output directory")
+    r.add_argument("--seeds", type=_positive_int, default=1, help="random reservoirs to try")
+    r.add_argument("--dagger-rounds", dest="dagger_rounds", type=int, default=None)
+    add_eval_options(r)
+    r.set_defaults(func=_reproduce)
+
+    e = sub.add_parser("evaluate", help="closed-loop evaluation of a saved model")
+    e.add_argument("--model", required=True, help="model directory (or its model.npz)")
+    e.add_argument("--world", required=True)
+    add_eval_options(e)
+    e.set_defaults(func=_evaluate)
+
+    dr = sub.add_parser("drive", help="drive one robot from a start room to a goal and plot it")
+    dr.add_argument("--model", required=True)
+    dr.add_argument("--world", required=True)
+    dr.add_argument("--start", type=int, required=True)
+    dr.add_argument("--goal", type=int, required=True)
+    dr.add_argument("--seed", type=int, default=0)
+    dr.add_argument("--no-warmup", action="store_true",
+                    help="start cold (the slow localization reservoir then needs time)")
+    dr.add_argument("--out", required=True, help="PNG file")
+    dr.set_defaults(func=_drive)
 
     for register in _EXTRA_COMMANDS:
         register(sub)

@@ -267,3 +267,57 @@ def closed_loop(
 def run_to_dict(run: Run) -> dict:
     """JSON-able dict of a run."""
     return asdict(run)
+
+
+def drive(
+    model: RCHC, start: int, goal: int, seed: int = 0, warmup: bool = True,
+    max_steps: int | None = None,
+) -> dict:
+    """One RC-HC drive from room `start` to room `goal`.
+
+    With `warmup`, the supervisor first drives the robot from another goal room into `start`
+    while the controller only listens (its reservoirs update, its commands are ignored), so the
+    slow localization reservoir is warm when RC-HC takes over. Returns poses (T, 3) from the
+    take-over, the rooms visited, whether the goal was reached, steps and collisions.
+    """
+    from rcnav.supervisor import Supervisor
+
+    world = model.world
+    ss_sim, ss_sup, ss_pick = np.random.SeedSequence(seed).spawn(3)
+    rng = np.random.default_rng(ss_pick)
+    sim = Simulator(world, 1, seed=ss_sim)
+    ctrl = Controller(model, 1)
+    if warmup:
+        others = world.goal_rooms[world.goal_rooms != start]
+        first = int(rng.choice(others)) if others.size else start
+        readings = sim.reset(rooms=[first])
+        sup = Supervisor(sim.params, seed=ss_sup)
+        sup.reset(sim.state, goals=np.array([start]))
+        for _ in range(20_000):
+            cmd, _, _ = sup.act(sim.state, readings, perturb=False)
+            if sup.state.goal[0] != start:  # reached start's interior target
+                break
+            ctrl.act(readings, np.array([goal]))
+            readings = sim.step(cmd)
+    else:
+        readings = sim.reset(rooms=[start])
+    rooms = [int(sim.state.room[0])]
+    limit = max_steps or _time_limit(sim, sim.state.pose[0, :2], world.route(rooms[0], goal))
+    c0 = int(sim.state.collisions[0])
+    poses = [sim.state.pose[0].copy()]
+    goal_arr = np.array([goal])
+    reached = rooms[0] == goal
+    steps = 0
+    while not reached and steps < limit:
+        readings = sim.step(ctrl.act(readings, goal_arr))
+        steps += 1
+        poses.append(sim.state.pose[0].copy())
+        r = int(sim.state.room[0])
+        if r != rooms[-1]:
+            rooms.append(r)
+        reached = r == goal
+    return {
+        "poses": np.array(poses), "rooms": rooms, "reached": bool(reached), "steps": steps,
+        "collisions": int(sim.state.collisions[0]) - c0,
+        "shortest": bool(reached and world.is_shortest(rooms)),
+    }

@@ -69,7 +69,7 @@ def _loc_default() -> ModuleConfig:
 
 def _nav_default() -> ModuleConfig:
     return ModuleConfig(leak_rate=1.0, input_density=0.5, input_scaling=1.0, d_t=5,
-                        spectral_radius=0.5, bias_scaling=0.2, ridge=1e-4, washout=20)
+                        spectral_radius=0.5, bias_scaling=0.2, ridge=10.0, washout=20)
 
 
 @dataclass(frozen=True)

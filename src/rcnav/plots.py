@@ -137,3 +137,58 @@ def dataset_figure(world: World, data, n_sequences: int = 2, n_steps: int = 6000
         world, paths, title=f"{len(paths)} recorded drives in {world.name}, {seconds:.0f} s each "
         "(green -> blue: time)"
     )
+
+
+def localization_figure(world: World, trace: dict, max_steps: int = 1500) -> plt.Figure:
+    """Like the paper's Fig. 5: predicted (dots) vs true room (line) over test time, mistakes x."""
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    for ax, (tkey, pkey, label) in zip(
+        axes, (("true", "pred", "current room"), ("true_prev", "pred_prev", "previous room")),
+        strict=True,
+    ):
+        true = np.asarray(trace[tkey])[:max_steps]
+        pred = np.asarray(trace[pkey])[:max_steps]
+        t = np.arange(len(true))
+        ok = (true == pred) | (true == 0)
+        ax.plot(t, true, color="0.6", lw=2.5, label="true", drawstyle="steps-post")
+        ax.plot(t[ok], pred[ok], "k.", ms=2.5, label="predicted")
+        ax.plot(t[~ok], pred[~ok], "kx", ms=5, label="mistake")
+        ax.set_ylabel(label)
+        ax.set_yticks(world.room_ids)
+        acc = ok[true > 0].mean() if (true > 0).any() else float("nan")
+        ax.set_title(f"{label}: {100 * acc:.1f} % correct in this window", fontsize=9)
+    axes[0].legend(loc="upper right", fontsize=7, ncol=3)
+    axes[-1].set_xlabel("localization time step (10 control steps = 0.32 s)")
+    fig.suptitle(f"Localization on held-out test data, world {world.name}")
+    fig.tight_layout()
+    return fig
+
+
+def runs_figure(world: World, result, title: str = "", max_runs: int = 4) -> plt.Figure:
+    """Like Fig. 6/7: a few closed-loop runs (one per start/goal pair where possible)."""
+    seen, picked = set(), []
+    for r in result.runs:
+        key = (r.start_room, r.goal)
+        if key not in seen and r.completed:
+            seen.add(key)
+            picked.append(r)
+        if len(picked) >= max_runs:
+            break
+    paths = [result.poses[r.robot, r.start_step : r.start_step + r.steps] for r in picked]
+    labels = ", ".join(f"{r.start_room}->{r.goal}" for r in picked)
+    return trajectories_figure(world, paths, title=f"{title} ({labels})")
+
+
+def kidnap_figure(world: World, result) -> plt.Figure:
+    """Like Fig. 6c: a kidnapping run; the jump is drawn dashed."""
+    run = next((r for r in result.runs if r.completed), result.runs[0])
+    p = result.poses[run.robot, max(0, run.start_step - 300) : run.start_step + run.steps]
+    jumps = np.flatnonzero(np.hypot(*np.diff(p[:, :2], axis=0).T) > 2.0)
+    parts = np.split(p, jumps + 1)
+    fig = trajectories_figure(world, parts, title=(
+        f"kidnapping: new goal {run.goal}, moved to room {run.kidnapped_to}, "
+        f"{'recovered' if run.completed else 'not recovered'}"))
+    ax = fig.axes[0]
+    for j in jumps:
+        ax.plot(p[j : j + 2, 0], p[j : j + 2, 1], "r--", lw=1)
+    return fig

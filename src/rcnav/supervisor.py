@@ -29,12 +29,19 @@ class SupervisorConfig:
 
     speed: float = 220.0
     turn_gain: float = 160.0
+    turn_back_angle: float = math.pi
+    min_speed: float = 0.0
+    front_route_damp: float = 0.0
+    front_bias: float = 0.0
+    max_turn: float = 1000.0
     avoid_gain: float = 250.0
     front_slowdown: float = 0.6
     smoothing: float = 0.6
     grid: float = 2.0
     wall_margin: float = 10.0
     wall_cost: float = 12.0
+    lane_distance: float = 0.0
+    lane_cost: float = 1.0
     door_depth: float = 18.0
     interior_clearance: float = 15.0
     interior_points: int = 12
@@ -119,6 +126,9 @@ def build_fields(params: SimParams, config: SupervisorConfig, rng: np.random.Gen
     usable = wall_d >= g * 0.75  # no edge of the 8-neighbour grid can then cross a wall
     reach = params.robot.radius + config.wall_margin
     cost = 1.0 + config.wall_cost * np.clip((reach - wall_d) / config.wall_margin, 0, None) ** 2
+    if config.lane_distance > 0:
+        # Prefer lanes near walls, where the IR readings say where the robot is.
+        cost += config.lane_cost * np.clip(wall_d - config.lane_distance, 0, None) / config.lane_distance
 
     rows, cols, w = [], [], []
     idx = np.arange(nx * ny).reshape(ny, nx)
@@ -256,9 +266,18 @@ class Supervisor:
         d = f.direction(field, xy)
         err = np.arctan2(d[:, 1], d[:, 0]) - th
         err = (err + np.pi) % (2 * np.pi) - np.pi
+        # Facing away from the route, always turn the same way (left): near +-pi the shorter turn
+        # flips sign, and an imitator averaging both answers would stop turning altogether.
+        err = np.where(err < -cfg.turn_back_angle, err + 2 * np.pi, err)
         front = readings[:, self._front].max(axis=1)
-        v = cfg.speed * np.clip(np.cos(err), 0.0, None) * (1.0 - cfg.front_slowdown * front)
-        turn = cfg.turn_gain * err + cfg.avoid_gain * (readings @ self._w_avoid)
+        align = cfg.min_speed + (1.0 - cfg.min_speed) * np.clip(np.cos(err), 0.0, None)
+        v = cfg.speed * align * (1.0 - cfg.front_slowdown * front)
+        # Near an obstacle ahead the sensors decide: route steering fades out, the Braitenberg
+        # term turns away, and a fixed left bias breaks the head-on symmetry (no deadlock).
+        route = np.clip(cfg.turn_gain * err, -cfg.max_turn, cfg.max_turn)
+        route *= 1.0 - cfg.front_route_damp * front
+        bias = cfg.front_bias * np.clip((front - 0.3) / 0.7, 0.0, 1.0)
+        turn = route + bias + cfg.avoid_gain * (readings @ self._w_avoid)
         cmd = np.column_stack([v - turn, v + turn])
         cmd = cfg.smoothing * st.last_command + (1.0 - cfg.smoothing) * cmd
         lim = self.params.robot.max_speed

@@ -1,0 +1,365 @@
+"""The paper's experiment end to end: datasets -> two-stage training -> evaluation -> report."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rcnav.datasets import PAPER_SIZES, Dataset, record
+from rcnav.errors import ConfigError
+from rcnav.evaluation import ClosedLoopResult, closed_loop, localization_accuracy
+from rcnav.fileio import atomic_write_bytes
+from rcnav.hierarchy import RCHC, Controller, HierarchyConfig
+from rcnav.world import World
+
+#: Table II and Section III of the paper, for the report.
+PAPER_RESULTS = {
+    "e1": {"current_accuracy": 0.975, "previous_accuracy": 0.978, "runs": 63, "shortest_path": 63,
+           "completed": 63, "collisions": 0},
+    "e2": {"current_accuracy": 0.9633, "previous_accuracy": 0.9363, "runs": 23, "shortest_path": 15,
+           "completed": 23, "collisions": None},
+}
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """Sizes and protocol of one reproduction (defaults: the paper's; `quick()` for smoke runs)."""
+
+    loc_samples: int = PAPER_SIZES["loc_train"]
+    nav_samples: int = PAPER_SIZES["nav_train"]
+    test_samples: int = PAPER_SIZES["loc_test"]
+    robots: int = 32
+    dagger_rounds: int = 0
+    dagger_samples: int = 100_000
+    dagger_localization: bool = True
+    nav_runs: int = 0
+    kidnap_runs: int = 12
+    oracle: bool = True
+    hierarchy: HierarchyConfig = field(default_factory=HierarchyConfig)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("loc_samples", "nav_samples", "test_samples", "robots", "dagger_samples"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and v >= 1):
+                raise ConfigError(f"ExperimentConfig.{name}: must be a positive integer, got {v!r}")
+        for name in ("dagger_rounds", "nav_runs", "kidnap_runs"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and v >= 0):
+                raise ConfigError(f"ExperimentConfig.{name}: must be an integer >= 0, got {v!r}")
+
+    @classmethod
+    def quick(cls, **kw: Any) -> ExperimentConfig:
+        """A smoke-sized run (seconds): small datasets, few runs."""
+        base = dict(loc_samples=40_000, nav_samples=20_000, test_samples=8_000, robots=16,
+                    dagger_rounds=0, dagger_samples=10_000, nav_runs=8, kidnap_runs=2, oracle=False)
+        base.update(kw)
+        return cls(**base)
+
+    def runs_for(self, world: World) -> int:
+        """Scored navigation runs: the paper's 63 (E1) / 23 (E2), else 10 per route."""
+        if self.nav_runs:
+            return self.nav_runs
+        return {"e1": 63, "e2": 24}.get(world.name, 10 * len(world.routes))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able dict."""
+        return dataclasses.asdict(self)
+
+
+class _ControllerDriver:
+    """Adapter: the RC-HC controller as a `record` driver (DAgger rounds)."""
+
+    name = "rc-hc"
+
+    def __init__(self, model: RCHC, n_robots: int):
+        self.ctrl = Controller(model, n_robots)
+
+    def __call__(self, readings: np.ndarray, goal: np.ndarray, sim_state: Any) -> np.ndarray:
+        return self.ctrl.act(readings, goal)
+
+
+@dataclass
+class TrainResult:
+    """A trained model, the datasets it saw and the stage timings (s)."""
+
+    model: RCHC
+    loc_sets: list[Dataset]
+    nav_sets: list[Dataset]
+    test_set: Dataset
+    timings: dict[str, float]
+    rounds: list[dict[str, Any]]
+
+
+def train(
+    world: World, cfg: ExperimentConfig, progress: bool = False,
+    evaluate_round: Callable[[RCHC], dict[str, Any]] | None = None,
+) -> TrainResult:
+    """Record the datasets and train localization then navigation (plus optional DAgger rounds)."""
+    timings: dict[str, float] = {}
+    ss = np.random.SeedSequence(cfg.seed)
+    s_loc, s_nav, s_test, s_dag = (int(s.generate_state(1)[0]) for s in ss.spawn(4))
+
+    t = time.perf_counter()
+    loc_set = record(world, cfg.loc_samples, cfg.robots, s_loc, progress=progress,
+                     desc="data: localization")
+    nav_set = record(world, cfg.nav_samples, cfg.robots, s_nav, progress=progress,
+                     desc="data: navigation")
+    # Few long test sequences, as in the paper's single 50,000-step test drive.
+    test_robots = int(np.clip(cfg.test_samples // 12_500, 1, cfg.robots))
+    test_set = record(world, cfg.test_samples, test_robots, s_test, progress=progress,
+                      desc="data: test")
+    timings["datasets"] = time.perf_counter() - t
+
+    model = RCHC.create(world, dataclasses.replace(cfg.hierarchy, seed=cfg.seed))
+    t = time.perf_counter()
+    model.fit_localization([loc_set])
+    timings["train_localization"] = time.perf_counter() - t
+    t = time.perf_counter()
+    model.fit_navigation([nav_set])
+    timings["train_navigation"] = time.perf_counter() - t
+
+    loc_sets, nav_sets, rounds = [loc_set], [nav_set], []
+    t = time.perf_counter()
+    for r in range(cfg.dagger_rounds):
+        if evaluate_round is not None:
+            rounds.append({"round": r, **evaluate_round(model)})
+        driver = _ControllerDriver(model, cfg.robots)
+        agg = record(world, cfg.dagger_samples, cfg.robots, s_dag + r, perturb=False,
+                     driver=driver, progress=progress, desc=f"data: DAgger round {r + 1}")
+        nav_sets.append(agg)
+        if cfg.dagger_localization:
+            loc_sets.append(agg)
+            model.fit_localization(loc_sets)
+        model.fit_navigation(nav_sets)
+    if cfg.dagger_rounds and evaluate_round is not None:
+        rounds.append({"round": cfg.dagger_rounds, **evaluate_round(model)})
+    timings["dagger"] = time.perf_counter() - t
+    model.info["datasets"] = {
+        "localization": [d.meta | {"collisions_per_robot": None} for d in loc_sets],
+        "navigation_samples": [d.n_samples for d in nav_sets],
+    }
+    return TrainResult(model, loc_sets, nav_sets, test_set, timings, rounds)
+
+
+def _nav_block(res: ClosedLoopResult) -> dict[str, Any]:
+    s = res.summary()
+    s["runs_detail"] = [dataclasses.asdict(r) for r in res.runs]
+    return s
+
+
+def evaluate(
+    model: RCHC, cfg: ExperimentConfig, test_set: Dataset | None = None, progress: bool = False,
+    seed: int = 0,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Localization accuracy, closed-loop navigation, oracle ablation and kidnapping.
+
+    Returns (report dict, raw results for figures).
+    """
+    world = model.world
+    out: dict[str, Any] = {}
+    raw: dict[str, Any] = {}
+    timings: dict[str, float] = {}
+    if test_set is not None:
+        t = time.perf_counter()
+        acc = localization_accuracy(model, test_set)
+        raw["loc_trace"] = acc.pop("trace")
+        out["localization"] = acc
+        timings["eval_localization"] = time.perf_counter() - t
+    t = time.perf_counter()
+    nav = closed_loop(model, cfg.runs_for(world), seed=seed + 1, progress=progress,
+                      desc="eval: navigation")
+    out["navigation"] = _nav_block(nav)
+    raw["navigation"] = nav
+    timings["eval_navigation"] = time.perf_counter() - t
+    if cfg.oracle:
+        t = time.perf_counter()
+        orc = closed_loop(model, cfg.runs_for(world), seed=seed + 1, oracle=True,
+                          progress=progress, desc="eval: oracle rooms")
+        out["navigation_oracle_rooms"] = {k: v for k, v in orc.summary().items()
+                                          if k != "closed_loop_localization"}
+        timings["eval_oracle"] = time.perf_counter() - t
+    if cfg.kidnap_runs:
+        t = time.perf_counter()
+        kid = closed_loop(model, cfg.kidnap_runs, seed=seed + 2, kidnap=True, progress=progress,
+                          desc="eval: kidnapping")
+        out["kidnapping"] = {
+            "runs": len(kid.runs),
+            "recovered": sum(r.completed for r in kid.runs),
+            "collisions": sum(r.collisions for r in kid.runs),
+            "runs_detail": [dataclasses.asdict(r) for r in kid.runs],
+        }
+        raw["kidnapping"] = kid
+        timings["eval_kidnapping"] = time.perf_counter() - t
+    out["timings"] = timings
+    return out, raw
+
+
+def markdown_report(report: dict[str, Any]) -> str:
+    """A table of our figures beside the paper's."""
+    world = report["world"]
+    paper = PAPER_RESULTS.get(world, {})
+    loc, nav = report.get("localization", {}), report["navigation"]
+
+    def pct(x: float | None) -> str:
+        return "-" if x is None else f"{100 * x:.2f} %"
+
+    def frac(a: int | None, b: int | None) -> str:
+        return "-" if a is None or b is None else f"{a} / {b}"
+
+    rows = [
+        ("Localization, current room (test set)", pct(loc.get("current_accuracy")),
+         pct(paper.get("current_accuracy"))),
+        ("Localization, previous room (test set)", pct(loc.get("previous_accuracy")),
+         pct(paper.get("previous_accuracy"))),
+        ("Navigation, shortest path", frac(nav["shortest_path"], nav["runs"]),
+         frac(paper.get("shortest_path"), paper.get("runs"))),
+        ("Navigation, task completion", frac(nav["completed"], nav["runs"]),
+         frac(paper.get("completed"), paper.get("runs"))),
+        ("Navigation, collisions (contact events)", str(nav["collisions"]),
+         "-" if paper.get("collisions") is None else str(paper["collisions"])),
+    ]
+    if "kidnapping" in report:
+        k = report["kidnapping"]
+        rows.append(("Kidnapping, recovered", frac(k["recovered"], k["runs"]), "shown (Fig. 6c)"))
+    cl = nav.get("closed_loop_localization", {})
+    rows.append(("Closed-loop localization, current / previous",
+                 f"{pct(cl.get('current_accuracy'))} / {pct(cl.get('previous_accuracy'))}", "-"))
+    if "navigation_oracle_rooms" in report:
+        o = report["navigation_oracle_rooms"]
+        rows.append(("Oracle rooms (ablation): shortest / completed",
+                     f"{o['shortest_path']} / {o['completed']} of {o['runs']}", "-"))
+    lines = [
+        f"# RC-HC reproduction in world `{world}`",
+        "",
+        f"seed {report['seed']}, wall time {report['wall_time_s']:.1f} s",
+        "",
+        "| measure | rcnav | paper |",
+        "|---|---|---|",
+        *[f"| {a} | {b} | {c} |" for a, b, c in rows],
+        "",
+        "Failure categories of the navigation runs: "
+        + ", ".join(f"{k}: {v}" for k, v in sorted(nav.get("failure_categories", {}).items())),
+        "",
+    ]
+    if "seeds" in report:
+        s = report["seeds"]
+        lines += ["## Across reservoir seeds", "", "| measure | mean | std | per seed |",
+                  "|---|---|---|---|"]
+        for key, vals in s["values"].items():
+            lines.append(f"| {key} | {np.mean(vals):.4g} | {np.std(vals):.3g} | "
+                         f"{', '.join(f'{v:.4g}' for v in vals)} |")
+        lines.append("")
+    if report.get("dagger_rounds"):
+        lines += ["## DAgger rounds (closed loop before each round)", "",
+                  "| round | shortest | completed | runs |", "|---|---|---|---|"]
+        for r in report["dagger_rounds"]:
+            lines.append(f"| {r['round']} | {r['shortest_path']} | {r['completed']} | {r['runs']} |")
+        lines.append("")
+    lines += ["## Protocol", "", _PROTOCOL, ""]
+    return "\n".join(lines)
+
+
+_PROTOCOL = (
+    "Each closed-loop robot starts at a random pose in a random goal room and first drives a "
+    "warm-up segment to another goal room, which is not scored (the slow localization reservoir "
+    "needs ~1,000 control steps). After reaching a goal room it keeps the goal for 150 steps, then "
+    "a new goal room is drawn; every such segment is one run. Completion: the goal room is reached "
+    "within 3x the doorway path length at 70 % top speed + 20 s. Shortest path: the rooms visited "
+    "form a shortest path of the door graph. Kidnapping: 30 steps after a new goal, the robot is "
+    "moved to a random room other than its current one and the goal."
+)
+
+
+def write_json(path: Path, obj: Any) -> None:
+    """Atomic JSON write."""
+    atomic_write_bytes(path, (json.dumps(obj, indent=2, default=_json_default) + "\n").encode())
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o).__name__)
+
+
+def reproduce(
+    world: World, out_dir: str | Path, cfg: ExperimentConfig, n_seeds: int = 1,
+    progress: bool = False, figures: bool = True,
+) -> dict[str, Any]:
+    """Run the whole experiment and write report.json, report.md, figures and the model to out_dir."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    per_seed = []
+    first: dict[str, Any] = {}
+    for k in range(n_seeds):
+        scfg = dataclasses.replace(cfg, seed=cfg.seed + k)
+        tr = train(world, scfg, progress=progress,
+                   evaluate_round=(lambda m: _round_eval(m, scfg)) if cfg.dagger_rounds else None)
+        rep, raw = evaluate(tr.model, scfg, tr.test_set, progress=progress, seed=scfg.seed)
+        rep["timings"] = {**tr.timings, **rep["timings"]}
+        rep["dagger_rounds"] = tr.rounds
+        per_seed.append(rep)
+        if k == 0:
+            first = {"train": tr, "raw": raw}
+    report = {
+        "world": world.name,
+        "world_source": world.source,
+        "seed": cfg.seed,
+        **per_seed[0],
+        "config": cfg.to_dict(),
+    }
+    if n_seeds > 1:
+        keys = {
+            "localization.current_accuracy": lambda r: r["localization"]["current_accuracy"],
+            "localization.previous_accuracy": lambda r: r["localization"]["previous_accuracy"],
+            "navigation.shortest_path_rate": lambda r: r["navigation"]["shortest_path"]
+            / max(r["navigation"]["runs"], 1),
+            "navigation.completion_rate": lambda r: r["navigation"]["completed"]
+            / max(r["navigation"]["runs"], 1),
+        }
+        report["seeds"] = {
+            "seeds": [cfg.seed + k for k in range(n_seeds)],
+            "values": {name: [f(r) for r in per_seed] for name, f in keys.items()},
+        }
+    model_path = first["train"].model.save(out / "model.npz", {"experiment": cfg.to_dict()})
+    report["model"] = model_path.name
+    report["wall_time_s"] = time.perf_counter() - t0
+    if figures:
+        report["figures"] = write_figures(out, world, first["train"].model, first["raw"])
+    write_json(out / "report.json", report)
+    atomic_write_bytes(out / "report.md", markdown_report(report).encode())
+    return report
+
+
+def _round_eval(model: RCHC, cfg: ExperimentConfig) -> dict[str, Any]:
+    res = closed_loop(model, cfg.runs_for(model.world), seed=cfg.seed + 1).summary()
+    return {k: res[k] for k in ("runs", "completed", "shortest_path", "collisions")}
+
+
+def write_figures(out: Path, world: World, model: RCHC, raw: dict[str, Any]) -> list[str]:
+    """Fig. 5 (localization trace), Fig. 6/7 (trajectories), Fig. 6c (kidnapping)."""
+    from rcnav import plots
+
+    names = []
+    if "loc_trace" in raw:
+        plots.save_figure(plots.localization_figure(world, raw["loc_trace"]), out / "localization.png")
+        names.append("localization.png")
+    nav: ClosedLoopResult = raw["navigation"]
+    plots.save_figure(plots.runs_figure(world, nav, "RC-HC closed-loop runs"), out / "trajectories.png")
+    names.append("trajectories.png")
+    if "kidnapping" in raw and raw["kidnapping"].runs:
+        plots.save_figure(plots.kidnap_figure(world, raw["kidnapping"]), out / "kidnapping.png")
+        names.append("kidnapping.png")
+    return names
