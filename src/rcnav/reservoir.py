@@ -300,7 +300,6 @@ class Reservoir:
                 x = np.broadcast_to(x, state_shape)
             if x.shape != state_shape:
                 raise ConfigError(f"x0 must have shape {(N,)} or {state_shape}, got {x.shape}")
-        T = U.shape[-2]
         X = np.matmul(U, self._Win_t)  # input drive for the whole sequence in one matmul
         X += self._b
         # Time-major (T, B, N) view, B = 1 for one sequence: Xt[t] becomes the state after step t.
@@ -310,8 +309,7 @@ class Reservoir:
         Wt = self._Wt
         a = self._a
         leaky = self.config.leak_form == "standard" and self.config.leak_rate != 1.0
-        for t in range(T):
-            xt = Xt[t]
+        for xt in Xt:
             np.dot(x, Wt, out=buf)  # gemv for B = 1, gemm otherwise
             if leaky:
                 buf += xt
