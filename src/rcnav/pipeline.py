@@ -17,6 +17,7 @@ from rcnav.errors import ConfigError
 from rcnav.evaluation import ClosedLoopResult, closed_loop, localization_accuracy
 from rcnav.fileio import atomic_write_bytes
 from rcnav.hierarchy import RCHC, Controller, HierarchyConfig
+from rcnav.supervisor import SupervisorConfig
 from rcnav.world import World
 
 #: Table II and Section III of the paper, for the report.
@@ -43,6 +44,7 @@ class ExperimentConfig:
     kidnap_runs: int = 12
     oracle: bool = True
     hierarchy: HierarchyConfig = field(default_factory=HierarchyConfig)
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -108,14 +110,15 @@ def train(
     s_loc, s_nav, s_test, s_dag = (int(s.generate_state(1)[0]) for s in ss.spawn(4))
 
     t = time.perf_counter()
+    sup = cfg.supervisor
     loc_set = record(world, cfg.loc_samples, cfg.robots, s_loc, progress=progress,
-                     desc="data: localization")
+                     desc="data: localization", supervisor=sup)
     nav_set = record(world, cfg.nav_samples, cfg.robots, s_nav, progress=progress,
-                     desc="data: navigation")
+                     desc="data: navigation", supervisor=sup)
     # Few long test sequences, as in the paper's single 50,000-step test drive.
     test_robots = int(np.clip(cfg.test_samples // 12_500, 1, cfg.robots))
     test_set = record(world, cfg.test_samples, test_robots, s_test, progress=progress,
-                      desc="data: test")
+                      desc="data: test", supervisor=sup)
     timings["datasets"] = time.perf_counter() - t
 
     model = RCHC.create(world, dataclasses.replace(cfg.hierarchy, seed=cfg.seed))
@@ -133,7 +136,8 @@ def train(
             rounds.append({"round": r, **evaluate_round(model)})
         driver = _ControllerDriver(model, cfg.robots)
         agg = record(world, cfg.dagger_samples, cfg.robots, s_dag + r, perturb=False,
-                     driver=driver, progress=progress, desc=f"data: DAgger round {r + 1}")
+                     driver=driver, progress=progress, desc=f"data: DAgger round {r + 1}",
+                     supervisor=sup)
         nav_sets.append(agg)
         if cfg.dagger_localization:
             loc_sets.append(agg)

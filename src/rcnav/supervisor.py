@@ -175,7 +175,11 @@ def build_fields(params: SimParams, config: SupervisorConfig, rng: np.random.Gen
         good = cells[(room_of == r) & (wall_d > params.robot.radius + config.interior_clearance)]
         if len(good) == 0:
             good = cells[(room_of == r) & usable]
-        pick = good[rng.choice(len(good), size=K, replace=len(good) < K)]
+        if K == 1:  # the room's most open point: a fixed, learnable target
+            cand = cells[(room_of == r) & usable]
+            pick = cand[[np.argmax(wall_d[(room_of == r) & usable])]]
+        else:
+            pick = good[rng.choice(len(good), size=K, replace=len(good) < K)]
         for k, p in enumerate(pick):
             interior_field[r, k] = len(dirs)
             interior_xy[r, k] = p
