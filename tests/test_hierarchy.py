@@ -1,0 +1,465 @@
+"""RC-HC model: sizes, Table I defaults, training/closed-loop consistency, masking, persistence.
+
+The datasets are small (tens of thousands of control steps) so the module runs in seconds; the
+checks are properties and independent re-computations rather than quality thresholds, except for
+the explicit localization requirement on a two-room world.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+
+import numpy as np
+import pytest
+
+from rcnav.datasets import record
+from rcnav.errors import ConfigError, FileFormatError
+from rcnav.evaluation import localization_accuracy
+from rcnav.hierarchy import RCHC, Controller, HierarchyConfig, one_hot_pm
+from rcnav.simulator import SimParams, read_sensors, sample_poses
+from rcnav.world import parse_world
+
+#: Like conftest's TWO_ROOM_TOML, but with rooms of different sizes (40 x 50 and 80 x 50).
+#: TWO_ROOM_TOML itself is point-symmetric about its centre with the rooms swapped, so no
+#: sensor-only localizer can tell its rooms apart (see test_two_room_fixture_is_point_symmetric).
+ASYM_TWO_ROOM_TOML = """\
+name = "two-asym"
+size = [120.0, 50.0]
+
+[[walls]]
+points = [[40.0, 0.0], [40.0, 10.0]]
+[[walls]]
+points = [[40.0, 40.0], [40.0, 50.0]]
+
+[[rooms]]
+id = 1
+polygon = [[0.0, 0.0], [40.0, 0.0], [40.0, 50.0], [0.0, 50.0]]
+goal = true
+[[rooms]]
+id = 2
+polygon = [[40.0, 0.0], [120.0, 0.0], [120.0, 50.0], [40.0, 50.0]]
+goal = true
+
+[[doors]]
+rooms = [1, 2]
+center = [40.0, 25.0]
+"""
+
+N_SENSORS = 8
+MAX_SPEED = 300.0
+
+
+@pytest.fixture(scope="module")
+def two_room(two_room_text):
+    return parse_world(two_room_text, "two.toml")
+
+
+@pytest.fixture(scope="module")
+def fresh_e1(e1):
+    """An untrained model with the default (Table I) settings; tests must not train it."""
+    return RCHC.create(e1)
+
+
+@pytest.fixture(scope="module")
+def e1_data(e1):
+    return record(e1, 32_000, n_robots=16, seed=11)
+
+
+@pytest.fixture(scope="module")
+def e1_model(e1, e1_data):
+    m = RCHC.create(e1, HierarchyConfig(seed=3))
+    m.fit_localization([e1_data])
+    m.fit_navigation([e1_data])
+    return m
+
+
+# ---------------------------------------------------------------- sizes and Table I
+
+
+def test_sizes_follow_e1(e1, fresh_e1, e1_model):
+    m = fresh_e1
+    assert m.loc.n_inputs == N_SENSORS
+    assert m.nav.n_inputs == 8 + 2 * 4 + 3 == 19
+    assert m.loc_readout is None and m.nav_readout is None
+    assert e1_model.loc_readout.n_outputs == 2 * e1.n_rooms == 8
+    assert e1_model.loc_readout.n_features == e1_model.loc.n_units
+    assert e1_model.nav_readout.n_outputs == 2
+    assert e1_model.room_groups == (4, 4)
+
+
+def test_sizes_follow_e2(e2):
+    m = RCHC.create(e2)
+    assert m.loc.n_inputs == N_SENSORS
+    assert m.nav.n_inputs == 8 + 18 + 4 == 30
+    data = record(e2, 16_000, n_robots=8, seed=0)
+    m.fit_localization([data])
+    m.fit_navigation([data])
+    assert m.loc_readout.n_outputs == 18
+    assert m.predict_rooms(data.sensors).shape == (8, 2000 // 10, 2)
+    assert m.held_loc(data.sensors).shape == (8, 2000, 18)
+
+
+def test_sizes_follow_user_world(two_room):
+    m = RCHC.create(two_room)
+    assert m.nav.n_inputs == 8 + 4 + 2
+    data = record(two_room, 12_000, n_robots=8, seed=0)
+    m.fit_localization([data])
+    m.fit_navigation([data])
+    assert m.loc_readout.n_outputs == 4
+    ctrl = Controller(m, 8)
+    for t in range(20):
+        cmd = ctrl.act(data.sensors[:, t], data.goal[:, t])
+        assert cmd.shape == (8, 2)
+    assert set(np.unique(ctrl.predicted_rooms())) <= {1, 2}
+
+
+def test_table_one_defaults(fresh_e1):
+    cfg = HierarchyConfig()
+    assert fresh_e1.config == cfg
+    loc, nav = cfg.loc, cfg.nav
+    assert (loc.n_units, loc.leak_rate, loc.d_t, loc.input_density) == (400, 0.01, 10, 0.3)
+    assert (nav.n_units, nav.leak_rate, nav.d_t, nav.input_density) == (400, 1.0, 5, 0.5)
+    m = fresh_e1
+    assert m.loc.n_units == 400 and m.nav.n_units == 400
+    assert m.loc.leak_rate == 0.01 and m.nav.leak_rate == 1.0
+    radius = np.max(np.abs(np.linalg.eigvals(m.loc.W)))
+    assert radius == pytest.approx(0.98, abs=1e-9)
+    # input density: fraction of non-zero input weights (3200 / 7600 Bernoulli draws)
+    assert np.mean(m.loc.W_in != 0) == pytest.approx(0.3, abs=0.03)
+    assert np.mean(m.nav.W_in != 0) == pytest.approx(0.5, abs=0.03)
+
+
+def _small(seed: int, **kw) -> HierarchyConfig:
+    base = HierarchyConfig()
+    return HierarchyConfig(loc=dataclasses.replace(base.loc, n_units=60),
+                           nav=dataclasses.replace(base.nav, n_units=60), seed=seed, **kw)
+
+
+def test_nav_input_scalings(e1):
+    cfg = _small(0, sensor_scaling=3.0, room_scaling=1.5, goal_scaling=2.0)
+    m = RCHC.create(e1, cfg)
+    mags = np.abs(m.nav.W_in)
+    want = [3.0] * 8 + [1.5] * 8 + [2.0] * 3
+    for col, w in enumerate(want):
+        nz = mags[:, col][mags[:, col] > 0]
+        assert nz.size > 0
+        np.testing.assert_allclose(nz, w * cfg.nav.input_scaling)
+
+
+def test_create_is_seeded(e1):
+    a, b, c = (RCHC.create(e1, _small(s)) for s in (5, 5, 6))
+    assert np.array_equal(a.loc.W, b.loc.W) and np.array_equal(a.nav.W_in, b.nav.W_in)
+    assert not np.array_equal(a.loc.W, c.loc.W)
+    assert not np.array_equal(a.loc.W, a.nav.W)  # the two modules get different streams
+
+
+def test_untrained_model_is_refused(fresh_e1, tmp_path):
+    m = fresh_e1
+    with pytest.raises(ConfigError):
+        Controller(m, 2)
+    with pytest.raises(ConfigError):
+        m.predict_rooms(np.zeros((1, 20, 8)))
+    with pytest.raises(ConfigError):
+        m.save(tmp_path / "m.npz")
+
+
+def test_one_hot_pm():
+    out = one_hot_pm(np.array([[3, 0], [1, 7]]), np.array([1, 3, 5]))
+    assert out.shape == (2, 2, 3)
+    np.testing.assert_array_equal(out[0, 0], [-1, 1, -1])
+    np.testing.assert_array_equal(out[0, 1], [-1, -1, -1])
+    np.testing.assert_array_equal(out[1, 0], [1, -1, -1])
+    np.testing.assert_array_equal(out[1, 1], [-1, -1, -1])
+
+
+# ---------------------------------------------------------------- training == closed loop
+
+
+def _run_controller(model, sensors, goal, steps=None):
+    B, T = sensors.shape[:2]
+    T = T if steps is None else steps
+    ctrl = Controller(model, B)
+    cmds = np.empty((B, T, 2))
+    rooms = []
+    for t in range(T):
+        cmds[:, t] = ctrl.act(sensors[:, t], goal[:, t])
+        if t % 10 == 9:
+            rooms.append(ctrl.predicted_rooms())
+        elif t < 9:
+            assert not ctrl.predicted_rooms().any()
+    return cmds, np.stack(rooms, axis=1)
+
+
+def test_controller_reproduces_offline_computation(e1_model):
+    m = e1_model
+    data = record(m.world, 8 * 1_203, n_robots=8, seed=99)  # T = 1203, not a multiple of 10
+    S, goal = data.sensors, data.goal
+    cmds, rooms = _run_controller(m, S, goal)
+    # localization: exactly the offline predictions at the localization samples
+    offline_rooms = m.predict_rooms(S)
+    assert rooms.shape == offline_rooms.shape == (8, 120, 2)
+    np.testing.assert_array_equal(rooms, offline_rooms)
+    # navigation: the offline path on held localization outputs at the navigation samples
+    loc = m.held_loc(S)
+    u = m.nav_inputs(S[:, 4::5], loc[:, 4::5], goal[:, 4::5])
+    y = m.nav_readout.predict(m.nav.run(u)) * MAX_SPEED
+    want = np.clip(y, -MAX_SPEED, MAX_SPEED)
+    np.testing.assert_allclose(cmds[:, 4::5], want, rtol=0, atol=1e-8)
+    # commands are held between navigation updates, zero before the first one
+    assert not cmds[:, :4].any()
+    for k in range(1, 5):
+        held = cmds[:, 4 + k :: 5]
+        np.testing.assert_array_equal(held, cmds[:, 4::5][:, : held.shape[1]])
+    assert np.abs(cmds).max() <= MAX_SPEED
+    # and it is not trivially constant
+    assert np.ptp(cmds[:, 4::5]) > 1.0
+
+
+def test_controller_loc_uses_only_every_tenth_reading(e1_model):
+    """Readings between localization samples must not affect the predicted rooms."""
+    m = e1_model
+    data = record(m.world, 4 * 400, n_robots=4, seed=7)
+    S = data.sensors.copy()
+    _, rooms = _run_controller(m, S, data.goal)
+    S2 = S.copy()
+    mask = np.ones(S.shape[1], bool)
+    mask[9::10] = False
+    S2[:, mask] = np.random.default_rng(0).random(S2[:, mask].shape)
+    _, rooms2 = _run_controller(m, S2, data.goal)
+    np.testing.assert_array_equal(rooms, rooms2)
+
+
+# ---------------------------------------------------------------- held_loc
+
+
+def test_held_loc_is_causal_and_held(e1_model, e1_data):
+    m = e1_model
+    S = e1_data.sensors[:4, :800].copy()
+    out = m.held_loc(S)
+    R2 = 2 * m.world.n_rooms
+    assert out.shape == (4, 800, R2)
+    assert not out[:, :9].any()
+    after = out[:, 9:]
+    assert set(np.unique(after)) <= {-1.0, 1.0}
+    # one +1 per group (current, previous)
+    assert np.all((after[..., :4] == 1).sum(-1) == 1)
+    assert np.all((after[..., 4:] == 1).sum(-1) == 1)
+    # held: constant on each block [10 j + 9, 10 j + 18]
+    for k in range(1, 10):
+        blk = out[:, 9 + k :: 10]
+        np.testing.assert_array_equal(blk, out[:, 9::10][:, : blk.shape[1]])
+    # the held values are the winner-take-all of the localization outputs
+    idx = m.world.room_index(m.predict_rooms(S))
+    cur = out[:, 9::10, :4].argmax(-1)
+    prev = out[:, 9::10, 4:].argmax(-1)
+    np.testing.assert_array_equal(cur, idx[..., 0])
+    np.testing.assert_array_equal(prev, idx[..., 1])
+    # causality: perturb the readings after t0, nothing at or before t0 changes
+    rng = np.random.default_rng(1)
+    changed_later = False
+    for t0 in (9, 10, 123, 437, 598):
+        S2 = S.copy()
+        S2[:, t0 + 1 :] = rng.random(S2[:, t0 + 1 :].shape)
+        out2 = m.held_loc(S2)
+        np.testing.assert_array_equal(out2[:, : t0 + 1], out[:, : t0 + 1])
+        changed_later |= not np.array_equal(out2, out)
+    assert changed_later  # the perturbation does reach the later outputs
+
+
+@pytest.mark.parametrize("T", [1, 9, 10, 19, 23])
+def test_held_loc_short_sequences(e1_model, e1_data, T):
+    out = e1_model.held_loc(e1_data.sensors[:2, :T])
+    assert out.shape == (2, T, 8)
+    assert not out[:, : min(T, 9)].any()
+    if T > 9:
+        assert np.all(np.abs(out[:, 9:]) == 1)
+
+
+# ---------------------------------------------------------------- navigation training
+
+
+def _nav_fit(model, data):
+    m = RCHC(model.world, model.config, model.loc, model.nav, model.loc_readout)
+    info = m.fit_navigation([data])
+    return m.nav_readout, info
+
+
+def test_fit_navigation_masks_perturbed_steps(e1_model, e1_data):
+    data = e1_data
+    assert data.perturbed.any() and (~data.perturbed).any()
+    base, info = _nav_fit(e1_model, data)
+    # count of training samples: unperturbed navigation samples after the washout
+    washout = e1_model.config.nav.washout
+    assert info["samples"] == int((~data.perturbed[:, 4::5][:, washout:]).sum())
+
+    garbage = data.command.copy()
+    garbage[data.perturbed] = np.nan
+    ro, _ = _nav_fit(e1_model, dataclasses.replace(data, command=garbage))
+    assert np.allclose(ro.W_out, base.W_out) and np.allclose(ro.bias, base.bias)
+    garbage[data.perturbed] = 1e6
+    ro, _ = _nav_fit(e1_model, dataclasses.replace(data, command=garbage))
+    assert np.allclose(ro.W_out, base.W_out) and np.allclose(ro.bias, base.bias)
+
+    changed = data.command.copy()
+    sel = ~data.perturbed
+    sel[:, :200] = False  # beyond the washout
+    changed[sel] = -changed[sel]
+    ro, _ = _nav_fit(e1_model, dataclasses.replace(data, command=changed))
+    assert not np.allclose(ro.W_out, base.W_out)
+
+
+def test_fit_navigation_matches_independent_ridge(e1_model, e1_data):
+    """Recompute the navigation readout with plain numpy from held_loc inputs."""
+    m, data = e1_model, e1_data
+    cfg = m.config.nav
+    loc = m.held_loc(data.sensors)
+    sl = slice(4, None, 5)
+    states = m.nav.run(m.nav_inputs(data.sensors[:, sl], loc[:, sl], data.goal[:, sl]))
+    Y = data.command[:, sl] / MAX_SPEED
+    keep = ~data.perturbed[:, sl]
+    keep[:, : cfg.washout] = False
+    X = states[keep]
+    M = np.hstack([X, np.ones((len(X), 1))])
+    A = M.T @ M
+    A[np.arange(X.shape[1]), np.arange(X.shape[1])] += cfg.ridge
+    sol = np.linalg.solve(A, M.T @ Y[keep])
+    np.testing.assert_allclose(m.nav_readout.W_out, sol[:-1].T, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(m.nav_readout.bias, sol[-1], rtol=1e-6, atol=1e-8)
+
+
+def test_fit_localization_targets_and_previous_room_mask(e1_model, e1_data):
+    """The localization readout is an independent ridge fit, undefined previous rooms masked."""
+    m, data = e1_model, e1_data
+    cfg = m.config.loc
+    states = m.loc.run(data.sensors[:, 9::10])
+    room, prev = data.room[:, 9::10], data.prev_room[:, 9::10]
+    ids = m.world.room_ids
+    X = states[:, cfg.washout :].reshape(-1, states.shape[-1])
+    room, prev = room[:, cfg.washout :].ravel(), prev[:, cfg.washout :].ravel()
+    M = np.hstack([X, np.ones((len(X), 1))])
+    p = X.shape[1]
+    for k in range(8):
+        if k < 4:
+            rows, y = np.ones(len(X), bool), np.where(room == ids[k], 1.0, -1.0)
+        else:
+            rows, y = prev > 0, np.where(prev == ids[k - 4], 1.0, -1.0)
+        A = M[rows].T @ M[rows]
+        A[np.arange(p), np.arange(p)] += cfg.ridge
+        sol = np.linalg.solve(A, M[rows].T @ y[rows])
+        np.testing.assert_allclose(m.loc_readout.W_out[k], sol[:-1], rtol=1e-5, atol=1e-6)
+        assert m.loc_readout.bias[k] == pytest.approx(sol[-1], rel=1e-5, abs=1e-6)
+
+
+# ---------------------------------------------------------------- persistence
+
+
+def test_save_load_round_trip(e1, e1_model, e1_data, tmp_path):
+    path = e1_model.save(tmp_path / "m.npz")
+    assert path == tmp_path / "m.npz" and (tmp_path / "m.json").is_file()
+    back = RCHC.load(path, e1)
+    for a, b in ((e1_model.loc, back.loc), (e1_model.nav, back.nav)):
+        for name in ("W", "W_in", "bias"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+        assert a.config == b.config
+    pairs = ((e1_model.loc_readout, back.loc_readout), (e1_model.nav_readout, back.nav_readout))
+    for a, b in pairs:
+        np.testing.assert_array_equal(a.W_out, b.W_out)
+        np.testing.assert_array_equal(a.bias, b.bias)
+    assert back.config == e1_model.config
+    assert back.info["max_speed"] == e1_model.info["max_speed"]
+    S, goal = e1_data.sensors[:4, :300], e1_data.goal[:4, :300]
+    c1, r1 = _run_controller(e1_model, S, goal)
+    c2, r2 = _run_controller(back, S, goal)
+    np.testing.assert_array_equal(c1, c2)
+    np.testing.assert_array_equal(r1, r2)
+
+
+def test_load_into_wrong_world(e1_model, e2, tmp_path):
+    path = e1_model.save(tmp_path / "m.npz")
+    with pytest.raises(FileFormatError) as ei:
+        RCHC.load(path, e2)
+    msg = str(ei.value)
+    assert "m.npz" in msg and "world" in msg
+
+
+def test_load_corrupt_or_incomplete(e1, e1_model, tmp_path):
+    path = e1_model.save(tmp_path / "m.npz")
+    raw = bytearray(path.read_bytes())
+    # corrupt npz: flip bytes in the middle
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    e1_model.save(bad / "m.npz")
+    mid = len(raw) // 2
+    flipped = bytearray(raw)
+    flipped[mid : mid + 64] = bytes(x ^ 0xFF for x in raw[mid : mid + 64])
+    (bad / "m.npz").write_bytes(bytes(flipped))
+    with pytest.raises(FileFormatError, match="m.npz"):
+        RCHC.load(bad / "m.npz", e1)
+    # truncated npz
+    (bad / "m.npz").write_bytes(bytes(raw[:100]))
+    with pytest.raises(FileFormatError, match="m.npz"):
+        RCHC.load(bad / "m.npz", e1)
+    # not a zip at all, with a sidecar whose hash matches (only the npz reader can tell)
+    (bad / "m.npz").write_bytes(b"not a zip file" * 10)
+    meta = json.loads((bad / "m.json").read_text())
+    meta["npz_sha256"] = hashlib.sha256((bad / "m.npz").read_bytes()).hexdigest()
+    (bad / "m.json").write_text(json.dumps(meta))
+    with pytest.raises(FileFormatError, match="m.npz"):
+        RCHC.load(bad / "m.npz", e1)
+    # missing json sidecar
+    (tmp_path / "m.json").unlink()
+    with pytest.raises(FileFormatError, match="m.json"):
+        RCHC.load(path, e1)
+    # missing npz
+    with pytest.raises(FileFormatError, match="nope.npz"):
+        RCHC.load(tmp_path / "nope.npz", e1)
+
+
+def test_load_rejects_other_bundle_format(e1, e1_model, tmp_path):
+    """A valid ESN bundle that is not an RC-HC model (wrong 'format') is refused."""
+    path = e1_model.save(tmp_path / "m.npz")
+    side = tmp_path / "m.json"
+    meta = json.loads(side.read_text())
+    meta["extra"]["format"] = "something-else"
+    side.write_text(json.dumps(meta))
+    with pytest.raises(FileFormatError, match="format"):
+        RCHC.load(path, e1)
+
+
+# ---------------------------------------------------------------- localization is learned
+
+
+def test_two_room_fixture_is_point_symmetric(two_room):
+    """conftest's TWO_ROOM_TOML maps onto itself under a 180 degree turn about (50, 25), with room
+    1 <-> room 2: the readings at a pose and at its image agree exactly, so its two rooms cannot be
+    told apart from the sensors (localization there is at chance, whatever the model)."""
+    params = SimParams(two_room)
+    rng = np.random.default_rng(0)
+    pose = sample_poses(params, np.full(200, 1), rng)
+    image = np.column_stack([100.0 - pose[:, 0], 50.0 - pose[:, 1], pose[:, 2] + np.pi])
+    assert np.all(two_room.locate(pose[:, :2]) == 1)
+    assert np.all(two_room.locate(image[:, :2]) == 2)
+    np.testing.assert_allclose(read_sensors(params, pose), read_sensors(params, image), atol=1e-9)
+
+
+def test_localization_learned_in_two_room_world():
+    """A two-room world (rooms of different sizes) is localized > 90 % on a held-out test set."""
+    world = parse_world(ASYM_TWO_ROOM_TOML, "two-asym.toml")
+    train = record(world, 60_000, n_robots=12, seed=1)
+    test = record(world, 16_000, n_robots=4, seed=101)
+    model = RCHC.create(world, HierarchyConfig(seed=1))
+    model.fit_localization([train])
+    acc = localization_accuracy(model, test)
+    assert acc["samples"] == 4 * (400 - model.config.loc.washout)
+    assert acc["current_accuracy"] > 0.9
+    assert acc["previous_accuracy"] > 0.9
+    # and not by predicting a constant: both rooms occur and are predicted
+    pred = model.predict_rooms(test.sensors)[:, model.config.loc.washout :, 0]
+    assert set(np.unique(pred)) == {1, 2}
+    # untrained-on-sensors baseline: shuffling the test readings in time breaks it
+    rng = np.random.default_rng(0)
+    shuffled = dataclasses.replace(test, sensors=test.sensors[:, rng.permutation(test.n_steps)])
+    shuffled_acc = localization_accuracy(model, shuffled)["current_accuracy"]
+    assert shuffled_acc < acc["current_accuracy"] - 0.1

@@ -1,0 +1,278 @@
+"""End to end: `rcnav reproduce / evaluate / drive`, reports, reproducibility, user worlds."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from rcnav.cli import main
+from rcnav.hierarchy import RCHC
+from rcnav.pipeline import PAPER_RESULTS, ExperimentConfig, markdown_report
+
+PNG = b"\x89PNG\r\n\x1a\n"
+QUICK = ExperimentConfig.quick()
+
+
+def _reproduce(out, world="e1", *extra):
+    argv = ["reproduce", "--world", str(world), "--out", str(out), "--quick", "--quiet"]
+    return main([*argv, *extra])
+
+
+@pytest.fixture(scope="module")
+def e1_run(tmp_path_factory):
+    """One quick reproduction in E1: (output dir, exit code, report)."""
+    out = tmp_path_factory.mktemp("e1_run")
+    rc = _reproduce(out)
+    report = json.loads((out / "report.json").read_text())
+    return out, rc, report
+
+
+def _strip_timings(obj):
+    """The report without wall-clock measurements."""
+    if isinstance(obj, dict):
+        return {k: _strip_timings(v) for k, v in obj.items() if k not in ("timings", "wall_time_s")}
+    if isinstance(obj, list):
+        return [_strip_timings(v) for v in obj]
+    return obj
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _check_report(report, world_name, seed=0):
+    assert report["world"] == world_name
+    assert report["seed"] == seed
+    loc, nav, kid = report["localization"], report["navigation"], report["kidnapping"]
+    for key in ("current_accuracy", "previous_accuracy"):
+        assert isinstance(loc[key], float) and 0.0 <= loc[key] <= 1.0
+    for key in ("runs", "completed", "shortest_path", "collisions"):
+        assert _is_int(nav[key]) and nav[key] >= 0
+    assert 0 <= nav["shortest_path"] <= nav["completed"] <= nav["runs"]
+    assert nav["runs"] == QUICK.nav_runs
+    # the per-run details agree with the counts
+    runs = nav["runs_detail"]
+    assert len(runs) == nav["runs"]
+    assert sum(r["completed"] for r in runs) == nav["completed"]
+    assert sum(r["completed"] and r["shortest"] for r in runs) == nav["shortest_path"]
+    assert sum(r["collisions"] for r in runs) == nav["collisions"]
+    assert sum(nav["failure_categories"].values()) == nav["runs"]
+    assert _is_int(kid["runs"]) and _is_int(kid["recovered"])
+    assert 0 <= kid["recovered"] <= kid["runs"] == QUICK.kidnap_runs
+    assert isinstance(report["wall_time_s"], float) and report["wall_time_s"] > 0
+    assert report["config"]["nav_runs"] == QUICK.nav_runs
+    assert report["config"]["loc_samples"] == QUICK.loc_samples
+
+
+def _check_outputs(out, report):
+    md = (out / "report.md").read_text()
+    header = next(line for line in md.splitlines() if line.startswith("| measure"))
+    assert [c.strip() for c in header.strip("|").split("|")] == ["measure", "rcnav", "paper"]
+    assert report["figures"]
+    for name in report["figures"]:
+        assert name.endswith(".png")
+        assert (out / name).read_bytes()[:8] == PNG
+    assert "trajectories.png" in report["figures"]
+    assert report["model"] == "model.npz"
+    assert (out / "model.npz").is_file() and (out / "model.json").is_file()
+    leftovers = [p.name for p in out.iterdir() if p.name.startswith(".") or ".tmp" in p.name]
+    assert leftovers == []
+
+
+def test_reproduce_quick_e1(e1_run, e1):
+    out, rc, report = e1_run
+    assert rc == 0
+    _check_report(report, "e1")
+    _check_outputs(out, report)
+    # the saved model loads into E1 and is a trained RC-HC model
+    model = RCHC.load(out / "model.npz", e1)
+    assert model.loc_readout.n_outputs == 8 and model.nav.n_inputs == 19
+
+
+def test_reproduce_is_reproducible(e1_run, tmp_path):
+    out, _, report = e1_run
+    assert _reproduce(tmp_path) == 0
+    again = json.loads((tmp_path / "report.json").read_text())
+    assert _strip_timings(again) == _strip_timings(report)
+    with np.load(out / "model.npz") as a, np.load(tmp_path / "model.npz") as b:
+        assert sorted(a.files) == sorted(b.files)
+        for k in a.files:
+            np.testing.assert_array_equal(a[k], b[k])
+
+
+def test_evaluate_prints_json(e1_run, capsys):
+    out, _, _ = e1_run
+    capsys.readouterr()
+    rc = main(["evaluate", "--model", str(out), "--world", "e1", "--quick", "--quiet"])
+    assert rc == 0
+    rep = json.loads(capsys.readouterr().out)
+    nav = rep["navigation"]
+    assert nav["runs"] == QUICK.nav_runs
+    assert 0 <= nav["shortest_path"] <= nav["completed"] <= nav["runs"]
+    assert "runs_detail" not in nav
+    assert rep["kidnapping"]["runs"] == QUICK.kidnap_runs
+
+
+def test_drive_writes_png(e1_run, tmp_path, capsys):
+    out, _, _ = e1_run
+    png = tmp_path / "drive.png"
+    rc = main(["drive", "--model", str(out / "model.npz"), "--world", "e1", "--start", "1",
+               "--goal", "3", "--out", str(png)])
+    assert rc in (0, 1)
+    assert png.read_bytes()[:8] == PNG
+    text = capsys.readouterr().out
+    assert ("NOT reached" in text) == (rc == 1)
+
+
+def test_drive_unknown_room(e1_run, tmp_path, capsys):
+    out, _, _ = e1_run
+    rc = main(["drive", "--model", str(out), "--world", "e1", "--start", "1", "--goal", "9",
+               "--out", str(tmp_path / "d.png")])
+    assert rc == 2
+    assert "9" in capsys.readouterr().err
+    assert not (tmp_path / "d.png").exists()
+
+
+def test_missing_model_dir(tmp_path, capsys):
+    missing = tmp_path / "no_such_model"
+    rc = main(["evaluate", "--model", str(missing), "--world", "e1", "--quick", "--quiet"])
+    assert rc == 2
+    assert "no_such_model" in capsys.readouterr().err
+    rc = main(["drive", "--model", str(missing), "--world", "e1", "--start", "1", "--goal", "2",
+               "--out", str(tmp_path / "d.png")])
+    assert rc == 2
+    assert "no_such_model" in capsys.readouterr().err
+
+
+def test_corrupt_model(e1_run, tmp_path, capsys):
+    out, _, _ = e1_run
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    shutil.copy(out / "model.npz", bad / "model.npz")
+    shutil.copy(out / "model.json", bad / "model.json")
+    data = bytearray((bad / "model.npz").read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    (bad / "model.npz").write_bytes(bytes(data))
+    rc = main(["evaluate", "--model", str(bad), "--world", "e1", "--quick", "--quiet"])
+    assert rc == 2
+    assert "model.npz" in capsys.readouterr().err
+    # missing sidecar
+    shutil.copy(out / "model.npz", bad / "model.npz")
+    (bad / "model.json").unlink()
+    rc = main(["evaluate", "--model", str(bad), "--world", "e1", "--quick", "--quiet"])
+    assert rc == 2
+    assert "model.json" in capsys.readouterr().err
+
+
+def test_model_in_wrong_world(e1_run, capsys):
+    out, _, _ = e1_run
+    rc = main(["evaluate", "--model", str(out), "--world", "e2", "--quick", "--quiet"])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "model.npz" in err and "world" in err
+
+
+def _user_world(tmp_path, text):
+    world_file = tmp_path / "two.toml"
+    world_file.write_text(text)
+    return world_file
+
+
+def test_reproduce_user_world(tmp_path, two_room_text):
+    """A user world file works; kidnapping is left out (see the xfail test below)."""
+    out = tmp_path / "out"
+    assert _reproduce(out, _user_world(tmp_path, two_room_text), "--kidnap-runs", "0") == 0
+    report = json.loads((out / "report.json").read_text())
+    assert "kidnapping" not in report
+    report["kidnapping"] = {"runs": QUICK.kidnap_runs, "recovered": 0}  # for _check_report
+    _check_report(report, "two")
+    _check_outputs(out, report)
+    assert set(report["navigation"]["per_route"]) <= {"1->2", "2->1"}
+    assert "`two`" in (out / "report.md").read_text()
+
+
+@pytest.mark.xfail(strict=True, raises=ValueError, reason=(
+    "evaluation.closed_loop(kidnap=True) in a two-room world: the kidnap destination is drawn "
+    "with rng.choice over rooms that are neither the current room nor the goal, which is empty "
+    "there; numpy's ValueError escapes `rcnav reproduce --quick` (traceback, no report)"))
+def test_reproduce_user_world_with_kidnapping(tmp_path, two_room_text):
+    out = tmp_path / "out"
+    assert _reproduce(out, _user_world(tmp_path, two_room_text)) == 0
+    report = json.loads((out / "report.json").read_text())
+    _check_report(report, "two")
+    _check_outputs(out, report)
+
+
+def test_reproduce_bad_world(tmp_path, capsys):
+    rc = _reproduce(tmp_path / "out", tmp_path / "missing.toml")
+    assert rc == 2
+    assert "missing.toml" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- markdown report
+
+
+def _table(md: str) -> dict[str, tuple[str, str]]:
+    rows = {}
+    for line in md.splitlines():
+        if line.startswith("| ") and not line.startswith("| measure"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            if len(cells) == 3:
+                rows[cells[0]] = (cells[1], cells[2])
+    return rows
+
+
+def _fake_report(world: str) -> dict:
+    return {
+        "world": world, "seed": 4, "wall_time_s": 12.5,
+        "localization": {"current_accuracy": 0.8125, "previous_accuracy": 0.5},
+        "navigation": {"runs": 10, "completed": 7, "shortest_path": 5, "collisions": 3,
+                       "failure_categories": {"ok": 5, "detour": 2, "timeout": 3},
+                       "closed_loop_localization": {"current_accuracy": 0.25,
+                                                    "previous_accuracy": 0.75}},
+        "kidnapping": {"runs": 4, "recovered": 1, "collisions": 0},
+    }
+
+
+def test_markdown_report_puts_paper_beside_ours():
+    rows = _table(markdown_report(_fake_report("e1")))
+    assert rows["Localization, current room (test set)"] == ("81.25 %", "97.50 %")
+    assert rows["Localization, previous room (test set)"] == ("50.00 %", "97.80 %")
+    assert rows["Navigation, shortest path"] == ("5 / 10", "63 / 63")
+    assert rows["Navigation, task completion"] == ("7 / 10", "63 / 63")
+    assert rows["Navigation, collisions (contact events)"] == ("3", "0")
+    assert rows["Kidnapping, recovered"][0] == "1 / 4"
+    p = PAPER_RESULTS["e1"]
+    assert (p["current_accuracy"], p["shortest_path"], p["runs"]) == (0.975, 63, 63)
+
+
+def test_markdown_report_e2_and_unknown_world():
+    rows = _table(markdown_report(_fake_report("e2")))
+    assert rows["Localization, current room (test set)"][1] == "96.33 %"
+    assert rows["Navigation, shortest path"][1] == "15 / 23"
+    assert rows["Navigation, collisions (contact events)"][1] == "-"
+    md = markdown_report(_fake_report("mine"))
+    rows = _table(md)
+    assert rows["Localization, current room (test set)"] == ("81.25 %", "-")
+    assert rows["Navigation, shortest path"] == ("5 / 10", "-")
+    assert "seed 4" in md
+
+
+def test_runs_for(e1, e2, two_room_text):
+    from rcnav.world import parse_world
+
+    cfg = ExperimentConfig()
+    assert cfg.runs_for(e1) == PAPER_RESULTS["e1"]["runs"] == 63
+    two = parse_world(two_room_text)
+    assert cfg.runs_for(two) == 10 * len(two.routes) == 20
+    assert ExperimentConfig(nav_runs=5).runs_for(e1) == 5
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "pipeline.ExperimentConfig.runs_for returns 24 for e2, but its docstring and "
+    "PAPER_RESULTS['e2']['runs'] say the paper scored 23 runs in E2"))
+def test_runs_for_e2_matches_paper(e2):
+    assert ExperimentConfig().runs_for(e2) == PAPER_RESULTS["e2"]["runs"]
