@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
-import pytest
-from hypothesis import HealthCheck, settings
+import os
 
-from rcnav.world import builtin_world_path, load_world
+# One BLAS thread: the suite runs on 2 cores, where spinning BLAS threads only slow it down.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import pytest  # noqa: E402
+from hypothesis import HealthCheck, settings  # noqa: E402
+
+from rcnav.world import builtin_world_path, load_world  # noqa: E402
 
 settings.register_profile(
     "rcnav",

@@ -182,7 +182,7 @@ def _user_world(tmp_path, text):
 
 
 def test_reproduce_user_world(tmp_path, two_room_text):
-    """A user world file works; kidnapping is left out (see the xfail test below)."""
+    """A user world file works (kidnapping left out here; see the next test)."""
     out = tmp_path / "out"
     assert _reproduce(out, _user_world(tmp_path, two_room_text), "--kidnap-runs", "0") == 0
     report = json.loads((out / "report.json").read_text())
@@ -194,10 +194,6 @@ def test_reproduce_user_world(tmp_path, two_room_text):
     assert "`two`" in (out / "report.md").read_text()
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError, reason=(
-    "evaluation.closed_loop(kidnap=True) in a two-room world: the kidnap destination is drawn "
-    "with rng.choice over rooms that are neither the current room nor the goal, which is empty "
-    "there; numpy's ValueError escapes `rcnav reproduce --quick` (traceback, no report)"))
 def test_reproduce_user_world_with_kidnapping(tmp_path, two_room_text):
     out = tmp_path / "out"
     assert _reproduce(out, _user_world(tmp_path, two_room_text)) == 0
@@ -271,8 +267,5 @@ def test_runs_for(e1, e2, two_room_text):
     assert ExperimentConfig(nav_runs=5).runs_for(e1) == 5
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "pipeline.ExperimentConfig.runs_for returns 24 for e2, but its docstring and "
-    "PAPER_RESULTS['e2']['runs'] say the paper scored 23 runs in E2"))
 def test_runs_for_e2_matches_paper(e2):
     assert ExperimentConfig().runs_for(e2) == PAPER_RESULTS["e2"]["runs"]

@@ -192,7 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
         q.add_argument("--seed", type=int, default=0)
         q.add_argument("--quick", action="store_true", help="a small smoke-sized run")
         q.add_argument("--nav-runs", dest="nav_runs", type=_positive_int, default=None,
-                       help="scored navigation runs (default: 63 in e1, 24 in e2, else 10/route)")
+                       help="scored navigation runs (default: 63 in e1, 23 in e2, else 10/route)")
         q.add_argument("--kidnap-runs", dest="kidnap_runs", type=int, default=None)
         q.add_argument("--quiet", action="store_true", help="no progress bars")
 

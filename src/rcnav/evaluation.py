@@ -216,6 +216,8 @@ def closed_loop(
                 seg_rooms[b].append(r)
             if kidnap_at[b] >= 0 and t - seg_start[b] == kidnap_at[b]:
                 options = [x for x in world.room_ids if x != r and x != goal[b]]
+                if not options:  # a two-room world: move it elsewhere in its own room
+                    options = [x for x in world.room_ids if x != goal[b]]
                 dest = int(rng.choice(options))
                 sim.teleport([b], sample_poses(sim.params, [dest], rng))
                 kidnapped_to[b] = dest

@@ -69,7 +69,7 @@ class ExperimentConfig:
         """Scored navigation runs: the paper's 63 (E1) / 23 (E2), else 10 per route."""
         if self.nav_runs:
             return self.nav_runs
-        return {"e1": 63, "e2": 24}.get(world.name, 10 * len(world.routes))
+        return {"e1": 63, "e2": 23}.get(world.name, 10 * len(world.routes))
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict."""

@@ -46,6 +46,7 @@ class SupervisorConfig:
     interior_clearance: float = 15.0
     interior_points: int = 12
     arrive_radius: float = 8.0
+    goal_dwell_steps: int = 0
     max_segment_steps: int = 6000
     noise_start_prob: float = 0.003
     noise_min_len: int = 15
@@ -204,6 +205,7 @@ class SupervisorState:
     burst_offset: np.ndarray
     last_command: np.ndarray
     segment: np.ndarray
+    in_goal_steps: np.ndarray
 
 
 class Supervisor:
@@ -235,6 +237,7 @@ class Supervisor:
             burst_offset=np.zeros((B, 2)),
             last_command=np.zeros((B, 2)),
             segment=np.zeros(B, dtype=np.int64),
+            in_goal_steps=np.zeros(B, dtype=np.int64),
         )
         if goals is None:
             self._new_goal(np.ones(B, dtype=bool), sim_state.room)
@@ -317,7 +320,12 @@ class Supervisor:
         st.segment_steps += 1
         gi = world.room_index(st.goal)
         target = f.interior_xy[gi, st.interior]
-        near = np.hypot(*(sim_state.pose[:, :2] - target).T) < cfg.arrive_radius
-        done = ((sim_state.room == st.goal) & near) | (st.segment_steps > cfg.max_segment_steps)
+        in_goal = sim_state.room == st.goal
+        st.in_goal_steps = np.where(in_goal, st.in_goal_steps + 1, 0)
+        if cfg.goal_dwell_steps > 0:
+            arrived = st.in_goal_steps > cfg.goal_dwell_steps
+        else:
+            arrived = in_goal & (np.hypot(*(sim_state.pose[:, :2] - target).T) < cfg.arrive_radius)
+        done = arrived | (st.segment_steps > cfg.max_segment_steps)
         if done.any():
             self._new_goal(done, sim_state.room)
