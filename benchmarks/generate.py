@@ -28,14 +28,18 @@ def main(samples: int = 500_000, repeats: int = 3) -> None:
         collisions.append(data.meta["collisions"])
         print(f"repeat {rep}: {walls[-1]:.2f} s, {data.meta['collisions']} collisions")
     wall = float(np.median(walls))
-    print(json.dumps({
-        "samples": samples,
-        "samples_per_s": samples / wall,
-        "wall_s": wall,
-        "simulated_hours": samples * 0.032 / 3600,
-        "collisions": collisions,
-        "robots": 32,
-    }))
+    print(
+        json.dumps(
+            {
+                "samples": samples,
+                "samples_per_s": samples / wall,
+                "wall_s": wall,
+                "simulated_hours": samples * 0.032 / 3600,
+                "collisions": collisions,
+                "robots": 32,
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

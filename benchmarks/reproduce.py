@@ -20,17 +20,21 @@ def main() -> None:
         rep = reproduce(world, out, ExperimentConfig())
     wall = time.perf_counter() - t0
     nav = rep["navigation"]
-    print(json.dumps({
-        "world": world.name,
-        "wall_s": wall,
-        "stages": rep["timings"],
-        "localization_current": rep["localization"]["current_accuracy"],
-        "localization_previous": rep["localization"]["previous_accuracy"],
-        "shortest_path": nav["shortest_path"],
-        "completed": nav["completed"],
-        "runs": nav["runs"],
-        "collisions": nav["collisions"],
-    }))
+    print(
+        json.dumps(
+            {
+                "world": world.name,
+                "wall_s": wall,
+                "stages": rep["timings"],
+                "localization_current": rep["localization"]["current_accuracy"],
+                "localization_previous": rep["localization"]["previous_accuracy"],
+                "shortest_path": nav["shortest_path"],
+                "completed": nav["completed"],
+                "runs": nav["runs"],
+                "collisions": nav["collisions"],
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

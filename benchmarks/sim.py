@@ -1,6 +1,6 @@
 """Robot-steps per second in E2 with sensors read every step, B = 1 and B = 64 (single-threaded).
 
-Last line: JSON {"robot_steps_per_s_b1": ..., "robot_steps_per_s_b64": ..., ...} (medians of repeats).
+Last line: JSON {"robot_steps_per_s_b1": ..., "robot_steps_per_s_b64": ..., ...} (medians).
 """
 
 import os

@@ -31,11 +31,20 @@ def _generate(args: argparse.Namespace) -> int:
     from rcnav.world import load_world
 
     world = load_world(args.world)
-    data = record(world, args.samples, n_robots=args.robots, seed=args.seed,
-                  perturb=not args.no_perturb, progress=not args.quiet, desc=f"generate {world.name}")
+    data = record(
+        world,
+        args.samples,
+        n_robots=args.robots,
+        seed=args.seed,
+        perturb=not args.no_perturb,
+        progress=not args.quiet,
+        desc=f"generate {world.name}",
+    )
     path = save_dataset(args.out, data)
-    print(f"wrote {path} ({data.n_sequences} sequences x {data.n_steps} steps, "
-          f"{data.meta['collisions']} collisions, {data.perturbed.mean():.1%} perturbed steps)")
+    print(
+        f"wrote {path} ({data.n_sequences} sequences x {data.n_steps} steps, "
+        f"{data.meta['collisions']} collisions, {data.perturbed.mean():.1%} perturbed steps)"
+    )
     return 0
 
 
@@ -49,9 +58,7 @@ def _dataset_show(args: argparse.Namespace) -> int:
     if spec is None:
         w = data.meta.get("world")
         if not isinstance(w, dict) or not isinstance(w.get("source"), str):
-            raise FileFormatError(
-                f"{args.dataset}: field 'world.source' is missing; pass --world"
-            )
+            raise FileFormatError(f"{args.dataset}: field 'world.source' is missing; pass --world")
         spec = w["source"]
     world = load_world(spec)
     data = load_dataset(args.dataset, world)
@@ -90,10 +97,10 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _load_model(args: argparse.Namespace):
+    from pathlib import Path
+
     from rcnav.hierarchy import RCHC
     from rcnav.world import load_world
-
-    from pathlib import Path
 
     world = load_world(args.world)
     path = Path(args.model)
@@ -128,12 +135,22 @@ def _drive(args: argparse.Namespace) -> int:
         if room not in world.room_ids:
             raise ConfigError(f"--start/--goal: world {world.name!r} has no room {room}")
     res = drive(model, args.start, args.goal, seed=args.seed, warmup=not args.no_warmup)
-    path = save_figure(trajectories_figure(world, [res["poses"]], title=(
-        f"RC-HC drive {args.start} -> {args.goal}: rooms {res['rooms']}, "
-        f"{'reached' if res['reached'] else 'not reached'} in {res['steps']} steps")), args.out)
-    print(f"rooms visited {res['rooms']}; goal {'reached' if res['reached'] else 'NOT reached'} "
-          f"after {res['steps']} steps ({res['steps'] * 0.032:.1f} s), "
-          f"{res['collisions']} collisions; wrote {path}")
+    path = save_figure(
+        trajectories_figure(
+            world,
+            [res["poses"]],
+            title=(
+                f"RC-HC drive {args.start} -> {args.goal}: rooms {res['rooms']}, "
+                f"{'reached' if res['reached'] else 'not reached'} in {res['steps']} steps"
+            ),
+        ),
+        args.out,
+    )
+    print(
+        f"rooms visited {res['rooms']}; goal {'reached' if res['reached'] else 'NOT reached'} "
+        f"after {res['steps']} steps ({res['steps'] * 0.032:.1f} s), "
+        f"{res['collisions']} collisions; wrote {path}"
+    )
     del np
     return 0 if res["reached"] else 1
 
@@ -168,8 +185,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     g = sub.add_parser("generate", help="record supervisor drives into a dataset (.npz + .json)")
     g.add_argument("--world", required=True, help="built-in name or TOML path")
-    g.add_argument("--samples", type=_positive_int, default=PAPER_SIZES["loc_train"],
-                   help="control steps to record in all (default: the paper's 500,000)")
+    g.add_argument(
+        "--samples",
+        type=_positive_int,
+        default=PAPER_SIZES["loc_train"],
+        help="control steps to record in all (default: the paper's 500,000)",
+    )
     g.add_argument("--seed", type=int, default=0)
     g.add_argument("--robots", type=_positive_int, default=32, help="robots recorded at once")
     g.add_argument("--no-perturb", action="store_true", help="no noise-injection bursts")
@@ -191,8 +212,13 @@ def build_parser() -> argparse.ArgumentParser:
     def add_eval_options(q: argparse.ArgumentParser) -> None:
         q.add_argument("--seed", type=int, default=0)
         q.add_argument("--quick", action="store_true", help="a small smoke-sized run")
-        q.add_argument("--nav-runs", dest="nav_runs", type=_positive_int, default=None,
-                       help="scored navigation runs (default: 63 in e1, 23 in e2, else 10/route)")
+        q.add_argument(
+            "--nav-runs",
+            dest="nav_runs",
+            type=_positive_int,
+            default=None,
+            help="scored navigation runs (default: 63 in e1, 23 in e2, else 10/route)",
+        )
         q.add_argument("--kidnap-runs", dest="kidnap_runs", type=int, default=None)
         q.add_argument("--quiet", action="store_true", help="no progress bars")
 
@@ -216,8 +242,11 @@ def build_parser() -> argparse.ArgumentParser:
     dr.add_argument("--start", type=int, required=True)
     dr.add_argument("--goal", type=int, required=True)
     dr.add_argument("--seed", type=int, default=0)
-    dr.add_argument("--no-warmup", action="store_true",
-                    help="start cold (the slow localization reservoir then needs time)")
+    dr.add_argument(
+        "--no-warmup",
+        action="store_true",
+        help="start cold (the slow localization reservoir then needs time)",
+    )
     dr.add_argument("--out", required=True, help="PNG file")
     dr.set_defaults(func=_drive)
 

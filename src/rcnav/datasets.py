@@ -14,7 +14,7 @@ from tqdm.auto import tqdm
 from rcnav.errors import ConfigError, FileFormatError
 from rcnav.fileio import load_bundle, save_bundle
 from rcnav.robot import RobotParams, SensorParams
-from rcnav.simulator import Simulator, SimState
+from rcnav.simulator import SimState, Simulator
 from rcnav.supervisor import Supervisor, SupervisorConfig
 from rcnav.world import World
 
@@ -81,12 +81,17 @@ class Dataset:
     def validate(self, source: str = "dataset") -> None:
         """Check dtypes and shapes; raises FileFormatError naming `source` and the field."""
         if self.sensors.ndim != 3:
-            raise FileFormatError(f"{source}: sensors: expected (B, T, n_sensors), got {self.sensors.shape}")
+            raise FileFormatError(
+                f"{source}: sensors: expected (B, T, n_sensors), got {self.sensors.shape}"
+            )
         B, T, n_s = self.sensors.shape
         if B == 0 or T == 0:
             raise FileFormatError(f"{source}: sensors: empty dataset (shape {self.sensors.shape})")
-        want_s = self.meta.get("sensors", {}).get("angles_deg") if isinstance(
-            self.meta.get("sensors"), dict) else None
+        want_s = (
+            self.meta.get("sensors", {}).get("angles_deg")
+            if isinstance(self.meta.get("sensors"), dict)
+            else None
+        )
         if want_s is not None and len(want_s) != n_s:
             raise FileFormatError(
                 f"{source}: sensors: {n_s} readings per step, but 'sensors.angles_deg' in the "
@@ -99,7 +104,11 @@ class Dataset:
                 raise FileFormatError(f"{source}: {name}: expected shape {want}, got {a.shape}")
             if a.dtype != np.dtype(dtype):
                 raise FileFormatError(f"{source}: {name}: expected dtype {dtype}, got {a.dtype}")
-        if not np.all(np.isfinite(self.sensors)) or self.sensors.min() < 0 or self.sensors.max() > 1:
+        if (
+            not np.all(np.isfinite(self.sensors))
+            or self.sensors.min() < 0
+            or self.sensors.max() > 1
+        ):
             raise FileFormatError(f"{source}: sensors: readings must be finite and in [0, 1]")
 
 
@@ -187,7 +196,8 @@ def load_dataset(path: str | Path, world: World | None = None) -> Dataset:
         w = meta.get("world", {})
         if not isinstance(w, dict) or w.get("sha256") != world.sha256:
             raise FileFormatError(
-                f"{path}: field 'world.sha256' does not match world {world.name!r} ({world.source}): "
+                f"{path}: field 'world.sha256' does not match world {world.name!r} "
+                f"({world.source}): "
                 f"the dataset was recorded in {w.get('name') if isinstance(w, dict) else w!r}"
             )
     return data

@@ -122,7 +122,8 @@ def localization_accuracy(model: RCHC, data: Dataset, washout: int | None = None
             t = np.arange(change.shape[1])
             k = np.searchsorted(idx, t)
             dist = np.minimum(
-                np.abs(t - idx[np.clip(k - 1, 0, idx.size - 1)]), np.abs(idx[np.clip(k, 0, idx.size - 1)] - t)
+                np.abs(t - idx[np.clip(k - 1, 0, idx.size - 1)]),
+                np.abs(idx[np.clip(k, 0, idx.size - 1)] - t),
             )
             near[b] = dist <= 50
     near_s = near[:, d - 1 :: d][:, :n][:, sl]
@@ -133,7 +134,12 @@ def localization_accuracy(model: RCHC, data: Dataset, washout: int | None = None
         "samples": int(cur_ok.size),
         "current_errors": int(err.sum()),
         "current_errors_near_transition": int((err & near_s).sum()),
-        "trace": {"true": room[0], "pred": pred[0, :, 0], "true_prev": prev[0], "pred_prev": pred[0, :, 1]},
+        "trace": {
+            "true": room[0],
+            "pred": pred[0, :, 0],
+            "true_prev": prev[0],
+            "pred_prev": pred[0, :, 1],
+        },
     }
 
 
@@ -183,8 +189,12 @@ def closed_loop(
     seg_start = np.zeros(B, dtype=np.int64)
     seg_rooms = [[int(r)] for r in sim.state.room]
     seg_coll = sim.state.collisions.copy()
-    limit = np.array([_time_limit(sim, sim.state.pose[b, :2], world.route(seg_rooms[b][0], goal[b]))
-                      for b in range(B)])
+    limit = np.array(
+        [
+            _time_limit(sim, sim.state.pose[b, :2], world.route(seg_rooms[b][0], goal[b]))
+            for b in range(B)
+        ]
+    )
     dwell_left = np.full(B, -1)
     kidnap_at = np.full(B, -1)
     kidnapped_to = np.zeros(B, dtype=np.int64)
@@ -224,7 +234,8 @@ def closed_loop(
                 kidnap_at[b] = -1
                 seg_rooms[b] = [dest]
                 limit[b] = (t - seg_start[b]) + _time_limit(
-                    sim, sim.state.pose[b, :2], world.route(dest, int(goal[b])))
+                    sim, sim.state.pose[b, :2], world.route(dest, int(goal[b]))
+                )
                 continue
             if dwell_left[b] > 0:
                 dwell_left[b] -= 1
@@ -233,14 +244,23 @@ def closed_loop(
             timeout = dwell_left[b] < 0 and t - seg_start[b] >= limit[b]
             if arrived or timeout:
                 if scored[b] and done[b] < quota[b]:
-                    runs.append(Run(
-                        robot=b, start_room=seg_rooms[b][0] if not kidnapped_to[b] else int(kidnapped_to[b]),
-                        goal=int(goal[b]), rooms=list(seg_rooms[b]), completed=bool(arrived),
-                        shortest=bool(arrived and world.is_shortest(seg_rooms[b])),
-                        collisions=int(sim.state.collisions[b] - seg_coll[b]),
-                        steps=int(t - seg_start[b]), limit=int(limit[b]),
-                        kidnapped_to=int(kidnapped_to[b]), start_step=int(seg_start[b]),
-                    ))
+                    runs.append(
+                        Run(
+                            robot=b,
+                            start_room=seg_rooms[b][0]
+                            if not kidnapped_to[b]
+                            else int(kidnapped_to[b]),
+                            goal=int(goal[b]),
+                            rooms=list(seg_rooms[b]),
+                            completed=bool(arrived),
+                            shortest=bool(arrived and world.is_shortest(seg_rooms[b])),
+                            collisions=int(sim.state.collisions[b] - seg_coll[b]),
+                            steps=int(t - seg_start[b]),
+                            limit=int(limit[b]),
+                            kidnapped_to=int(kidnapped_to[b]),
+                            start_step=int(seg_start[b]),
+                        )
+                    )
                     done[b] += 1
                     bar.update(1)
                 scored[b] = True
@@ -259,8 +279,10 @@ def closed_loop(
     runs.sort(key=lambda run: (run.robot, run.start_step))
     return ClosedLoopResult(
         runs=runs,
-        loc_current_correct=cur_ok, loc_previous_correct=prev_ok,
-        loc_current_total=cur_n, loc_previous_total=prev_n,
+        loc_current_correct=cur_ok,
+        loc_previous_correct=prev_ok,
+        loc_current_total=cur_n,
+        loc_previous_total=prev_n,
         poses=np.stack(poses, axis=1) if poses else np.zeros((B, 0, 3)),
         predicted=np.stack(preds, axis=1) if preds else np.zeros((B, 0, 2), dtype=np.int64),
     )
@@ -272,7 +294,11 @@ def run_to_dict(run: Run) -> dict:
 
 
 def drive(
-    model: RCHC, start: int, goal: int, seed: int = 0, warmup: bool = True,
+    model: RCHC,
+    start: int,
+    goal: int,
+    seed: int = 0,
+    warmup: bool = True,
     max_steps: int | None = None,
 ) -> dict:
     """One RC-HC drive from room `start` to room `goal`.
@@ -319,7 +345,10 @@ def drive(
             rooms.append(r)
         reached = r == goal
     return {
-        "poses": np.array(poses), "rooms": rooms, "reached": bool(reached), "steps": steps,
+        "poses": np.array(poses),
+        "rooms": rooms,
+        "reached": bool(reached),
+        "steps": steps,
         "collisions": int(sim.state.collisions[0]) - c0,
         "shortest": bool(reached and world.is_shortest(rooms)),
     }

@@ -119,7 +119,8 @@ def load_bundle(
         )
     if meta.get("npz_sha256") != _sha256(path):
         raise FileFormatError(
-            f"{path}: contents do not match 'npz_sha256' in {sidecar.name} (corrupt or replaced file)"
+            f"{path}: contents do not match 'npz_sha256' in {sidecar.name} "
+            "(corrupt or replaced file)"
         )
     try:
         with np.load(path, allow_pickle=False) as z:

@@ -94,9 +94,16 @@ def min_distance_to_segments(pts: np.ndarray, segs: np.ndarray) -> np.ndarray:
 
 @_jit
 def ray_distance(
-    x: float, y: float, dx: float, dy: float, segs: np.ndarray, idx: np.ndarray, n: int, t_max: float
+    x: float,
+    y: float,
+    dx: float,
+    dy: float,
+    segs: np.ndarray,
+    idx: np.ndarray,
+    n: int,
+    t_max: float,
 ) -> float:
-    """Distance along the unit ray (x, y) + t (dx, dy) to the first of segs[idx[:n]] hit, <= t_max."""
+    """Distance along the unit ray (x, y) + t (dx, dy) to the first of segs[idx[:n]] (<= t_max)."""
     best = t_max
     for k in range(n):
         s = idx[k]

@@ -55,21 +55,42 @@ class ModuleConfig:
     def reservoir_config(self, n_inputs: int, seed: int, scaling: Any = None) -> ReservoirConfig:
         """The ReservoirConfig for this module (validates the reservoir fields)."""
         return ReservoirConfig(
-            n_inputs=n_inputs, n_units=self.n_units, leak_rate=self.leak_rate,
-            spectral_radius=self.spectral_radius, input_density=self.input_density,
+            n_inputs=n_inputs,
+            n_units=self.n_units,
+            leak_rate=self.leak_rate,
+            spectral_radius=self.spectral_radius,
+            input_density=self.input_density,
             input_scaling=self.input_scaling if scaling is None else scaling,
-            bias_scaling=self.bias_scaling, leak_form=self.leak_form, seed=seed, dtype=self.dtype,
+            bias_scaling=self.bias_scaling,
+            leak_form=self.leak_form,
+            seed=seed,
+            dtype=self.dtype,
         )
 
 
 def _loc_default() -> ModuleConfig:
-    return ModuleConfig(leak_rate=0.01, input_density=0.3, input_scaling=30.0, d_t=10,
-                        bias_scaling=0.2, ridge=1e-4, washout=100)
+    return ModuleConfig(
+        leak_rate=0.01,
+        input_density=0.3,
+        input_scaling=30.0,
+        d_t=10,
+        bias_scaling=0.2,
+        ridge=1e-4,
+        washout=100,
+    )
 
 
 def _nav_default() -> ModuleConfig:
-    return ModuleConfig(leak_rate=1.0, input_density=0.5, input_scaling=1.0, d_t=5,
-                        spectral_radius=0.5, bias_scaling=0.2, ridge=10.0, washout=20)
+    return ModuleConfig(
+        leak_rate=1.0,
+        input_density=0.5,
+        input_scaling=1.0,
+        d_t=5,
+        spectral_radius=0.5,
+        bias_scaling=0.2,
+        ridge=10.0,
+        washout=20,
+    )
 
 
 @dataclass(frozen=True)
@@ -148,7 +169,7 @@ class RCHC:
 
     # ---- localization ----
     def loc_targets(self, room: np.ndarray, prev_room: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Targets (..., 2R) in {-1, +1} and a per-output mask (previous room undefined -> False)."""
+        """Targets (..., 2R) in {-1, +1} and a per-output mask (False: previous room undefined)."""
         ids = self.world.room_ids
         Y = np.concatenate([one_hot_pm(room, ids), one_hot_pm(prev_room, ids)], axis=-1)
         R = self.world.n_rooms
@@ -191,7 +212,9 @@ class RCHC:
         for data in datasets:
             states = self.loc.run(self.loc_inputs(data.sensors))
             n = states.shape[1]
-            Y, mask = self.loc_targets(data.room[:, d - 1 :: d][:, :n], data.prev_room[:, d - 1 :: d][:, :n])
+            Y, mask = self.loc_targets(
+                data.room[:, d - 1 :: d][:, :n], data.prev_room[:, d - 1 :: d][:, :n]
+            )
             acc.add(states, Y, mask=mask, washout=min(cfg.washout, max(n - 1, 0)))
         self.loc_readout = acc.solve(cfg.ridge)
         return {"samples": int(acc.n_rows)}
@@ -214,7 +237,9 @@ class RCHC:
         acc = RidgeAccumulator(self.nav.n_units, 2)
         max_speed = self._max_speed(datasets[0])
         for data in datasets:
-            loc = self.true_loc(data.room, data.prev_room) if oracle else self.held_loc(data.sensors)
+            loc = (
+                self.true_loc(data.room, data.prev_room) if oracle else self.held_loc(data.sensors)
+            )
             sl = slice(d - 1, None, d)
             u = self.nav_inputs(data.sensors[:, sl], loc[:, sl], data.goal[:, sl])
             states = self.nav.run(u)
@@ -244,7 +269,11 @@ class RCHC:
         """Save both modules and the settings as one `.npz` + JSON bundle."""
         meta = {
             "format": MODEL_FORMAT,
-            "world": {"name": self.world.name, "source": self.world.source, "sha256": self.world.sha256},
+            "world": {
+                "name": self.world.name,
+                "source": self.world.source,
+                "sha256": self.world.sha256,
+            },
             "config": self.config.to_dict(),
             "info": self.info,
             **(extra or {}),
@@ -263,7 +292,9 @@ class RCHC:
         """Load a saved model; the world must be the one it was trained in (hash checked)."""
         modules, meta = load_modules(path)
         if meta.get("format") != MODEL_FORMAT:
-            raise FileFormatError(f"{path}: field 'extra.format' is {meta.get('format')!r}, expected {MODEL_FORMAT!r}")
+            raise FileFormatError(
+                f"{path}: field 'extra.format' is {meta.get('format')!r}, expected {MODEL_FORMAT!r}"
+            )
         for name in ("localization", "navigation"):
             if name not in modules:
                 raise FileFormatError(f"{path}: module '{name}' is missing")

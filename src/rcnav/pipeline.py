@@ -7,6 +7,7 @@ import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -22,10 +23,22 @@ from rcnav.world import World
 
 #: Table II and Section III of the paper, for the report.
 PAPER_RESULTS = {
-    "e1": {"current_accuracy": 0.975, "previous_accuracy": 0.978, "runs": 63, "shortest_path": 63,
-           "completed": 63, "collisions": 0},
-    "e2": {"current_accuracy": 0.9633, "previous_accuracy": 0.9363, "runs": 23, "shortest_path": 15,
-           "completed": 23, "collisions": None},
+    "e1": {
+        "current_accuracy": 0.975,
+        "previous_accuracy": 0.978,
+        "runs": 63,
+        "shortest_path": 63,
+        "completed": 63,
+        "collisions": 0,
+    },
+    "e2": {
+        "current_accuracy": 0.9633,
+        "previous_accuracy": 0.9363,
+        "runs": 23,
+        "shortest_path": 15,
+        "completed": 23,
+        "collisions": None,
+    },
 }
 
 
@@ -60,8 +73,17 @@ class ExperimentConfig:
     @classmethod
     def quick(cls, **kw: Any) -> ExperimentConfig:
         """A smoke-sized run (seconds): small datasets, few runs."""
-        base = dict(loc_samples=40_000, nav_samples=20_000, test_samples=8_000, robots=16,
-                    dagger_rounds=0, dagger_samples=10_000, nav_runs=8, kidnap_runs=2, oracle=False)
+        base = dict(
+            loc_samples=40_000,
+            nav_samples=20_000,
+            test_samples=8_000,
+            robots=16,
+            dagger_rounds=0,
+            dagger_samples=10_000,
+            nav_runs=8,
+            kidnap_runs=2,
+            oracle=False,
+        )
         base.update(kw)
         return cls(**base)
 
@@ -101,7 +123,9 @@ class TrainResult:
 
 
 def train(
-    world: World, cfg: ExperimentConfig, progress: bool = False,
+    world: World,
+    cfg: ExperimentConfig,
+    progress: bool = False,
     evaluate_round: Callable[[RCHC], dict[str, Any]] | None = None,
 ) -> TrainResult:
     """Record the datasets and train localization then navigation (plus optional DAgger rounds)."""
@@ -111,14 +135,35 @@ def train(
 
     t = time.perf_counter()
     sup = cfg.supervisor
-    loc_set = record(world, cfg.loc_samples, cfg.robots, s_loc, progress=progress,
-                     desc="data: localization", supervisor=sup)
-    nav_set = record(world, cfg.nav_samples, cfg.robots, s_nav, progress=progress,
-                     desc="data: navigation", supervisor=sup)
+    loc_set = record(
+        world,
+        cfg.loc_samples,
+        cfg.robots,
+        s_loc,
+        progress=progress,
+        desc="data: localization",
+        supervisor=sup,
+    )
+    nav_set = record(
+        world,
+        cfg.nav_samples,
+        cfg.robots,
+        s_nav,
+        progress=progress,
+        desc="data: navigation",
+        supervisor=sup,
+    )
     # Few long test sequences, as in the paper's single 50,000-step test drive.
     test_robots = int(np.clip(cfg.test_samples // 12_500, 1, cfg.robots))
-    test_set = record(world, cfg.test_samples, test_robots, s_test, progress=progress,
-                      desc="data: test", supervisor=sup)
+    test_set = record(
+        world,
+        cfg.test_samples,
+        test_robots,
+        s_test,
+        progress=progress,
+        desc="data: test",
+        supervisor=sup,
+    )
     timings["datasets"] = time.perf_counter() - t
 
     model = RCHC.create(world, dataclasses.replace(cfg.hierarchy, seed=cfg.seed))
@@ -135,9 +180,17 @@ def train(
         if evaluate_round is not None:
             rounds.append({"round": r, **evaluate_round(model)})
         driver = _ControllerDriver(model, cfg.robots)
-        agg = record(world, cfg.dagger_samples, cfg.robots, s_dag + r, perturb=False,
-                     driver=driver, progress=progress, desc=f"data: DAgger round {r + 1}",
-                     supervisor=sup)
+        agg = record(
+            world,
+            cfg.dagger_samples,
+            cfg.robots,
+            s_dag + r,
+            perturb=False,
+            driver=driver,
+            progress=progress,
+            desc=f"data: DAgger round {r + 1}",
+            supervisor=sup,
+        )
         nav_sets.append(agg)
         if cfg.dagger_localization:
             loc_sets.append(agg)
@@ -160,7 +213,10 @@ def _nav_block(res: ClosedLoopResult) -> dict[str, Any]:
 
 
 def evaluate(
-    model: RCHC, cfg: ExperimentConfig, test_set: Dataset | None = None, progress: bool = False,
+    model: RCHC,
+    cfg: ExperimentConfig,
+    test_set: Dataset | None = None,
+    progress: bool = False,
     seed: int = 0,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Localization accuracy, closed-loop navigation, oracle ablation and kidnapping.
@@ -178,22 +234,36 @@ def evaluate(
         out["localization"] = acc
         timings["eval_localization"] = time.perf_counter() - t
     t = time.perf_counter()
-    nav = closed_loop(model, cfg.runs_for(world), seed=seed + 1, progress=progress,
-                      desc="eval: navigation")
+    nav = closed_loop(
+        model, cfg.runs_for(world), seed=seed + 1, progress=progress, desc="eval: navigation"
+    )
     out["navigation"] = _nav_block(nav)
     raw["navigation"] = nav
     timings["eval_navigation"] = time.perf_counter() - t
     if cfg.oracle:
         t = time.perf_counter()
-        orc = closed_loop(model, cfg.runs_for(world), seed=seed + 1, oracle=True,
-                          progress=progress, desc="eval: oracle rooms")
-        out["navigation_oracle_rooms"] = {k: v for k, v in orc.summary().items()
-                                          if k != "closed_loop_localization"}
+        orc = closed_loop(
+            model,
+            cfg.runs_for(world),
+            seed=seed + 1,
+            oracle=True,
+            progress=progress,
+            desc="eval: oracle rooms",
+        )
+        out["navigation_oracle_rooms"] = {
+            k: v for k, v in orc.summary().items() if k != "closed_loop_localization"
+        }
         timings["eval_oracle"] = time.perf_counter() - t
     if cfg.kidnap_runs:
         t = time.perf_counter()
-        kid = closed_loop(model, cfg.kidnap_runs, seed=seed + 2, kidnap=True, progress=progress,
-                          desc="eval: kidnapping")
+        kid = closed_loop(
+            model,
+            cfg.kidnap_runs,
+            seed=seed + 2,
+            kidnap=True,
+            progress=progress,
+            desc="eval: kidnapping",
+        )
         out["kidnapping"] = {
             "runs": len(kid.runs),
             "recovered": sum(r.completed for r in kid.runs),
@@ -219,27 +289,52 @@ def markdown_report(report: dict[str, Any]) -> str:
         return "-" if a is None or b is None else f"{a} / {b}"
 
     rows = [
-        ("Localization, current room (test set)", pct(loc.get("current_accuracy")),
-         pct(paper.get("current_accuracy"))),
-        ("Localization, previous room (test set)", pct(loc.get("previous_accuracy")),
-         pct(paper.get("previous_accuracy"))),
-        ("Navigation, shortest path", frac(nav["shortest_path"], nav["runs"]),
-         frac(paper.get("shortest_path"), paper.get("runs"))),
-        ("Navigation, task completion", frac(nav["completed"], nav["runs"]),
-         frac(paper.get("completed"), paper.get("runs"))),
-        ("Navigation, collisions (contact events)", str(nav["collisions"]),
-         "-" if paper.get("collisions") is None else str(paper["collisions"])),
+        (
+            "Localization, current room (test set)",
+            pct(loc.get("current_accuracy")),
+            pct(paper.get("current_accuracy")),
+        ),
+        (
+            "Localization, previous room (test set)",
+            pct(loc.get("previous_accuracy")),
+            pct(paper.get("previous_accuracy")),
+        ),
+        (
+            "Navigation, shortest path",
+            frac(nav["shortest_path"], nav["runs"]),
+            frac(paper.get("shortest_path"), paper.get("runs")),
+        ),
+        (
+            "Navigation, task completion",
+            frac(nav["completed"], nav["runs"]),
+            frac(paper.get("completed"), paper.get("runs")),
+        ),
+        (
+            "Navigation, collisions (contact events)",
+            str(nav["collisions"]),
+            "-" if paper.get("collisions") is None else str(paper["collisions"]),
+        ),
     ]
     if "kidnapping" in report:
         k = report["kidnapping"]
         rows.append(("Kidnapping, recovered", frac(k["recovered"], k["runs"]), "shown (Fig. 6c)"))
     cl = nav.get("closed_loop_localization", {})
-    rows.append(("Closed-loop localization, current / previous",
-                 f"{pct(cl.get('current_accuracy'))} / {pct(cl.get('previous_accuracy'))}", "-"))
+    rows.append(
+        (
+            "Closed-loop localization, current / previous",
+            f"{pct(cl.get('current_accuracy'))} / {pct(cl.get('previous_accuracy'))}",
+            "-",
+        )
+    )
     if "navigation_oracle_rooms" in report:
         o = report["navigation_oracle_rooms"]
-        rows.append(("Oracle rooms (ablation): shortest / completed",
-                     f"{o['shortest_path']} / {o['completed']} of {o['runs']}", "-"))
+        rows.append(
+            (
+                "Oracle rooms (ablation): shortest / completed",
+                f"{o['shortest_path']} / {o['completed']} of {o['runs']}",
+                "-",
+            )
+        )
     lines = [
         f"# RC-HC reproduction in world `{world}`",
         "",
@@ -255,17 +350,29 @@ def markdown_report(report: dict[str, Any]) -> str:
     ]
     if "seeds" in report:
         s = report["seeds"]
-        lines += ["## Across reservoir seeds", "", "| measure | mean | std | per seed |",
-                  "|---|---|---|---|"]
+        lines += [
+            "## Across reservoir seeds",
+            "",
+            "| measure | mean | std | per seed |",
+            "|---|---|---|---|",
+        ]
         for key, vals in s["values"].items():
-            lines.append(f"| {key} | {np.mean(vals):.4g} | {np.std(vals):.3g} | "
-                         f"{', '.join(f'{v:.4g}' for v in vals)} |")
+            lines.append(
+                f"| {key} | {np.mean(vals):.4g} | {np.std(vals):.3g} | "
+                f"{', '.join(f'{v:.4g}' for v in vals)} |"
+            )
         lines.append("")
     if report.get("dagger_rounds"):
-        lines += ["## DAgger rounds (closed loop before each round)", "",
-                  "| round | shortest | completed | runs |", "|---|---|---|---|"]
+        lines += [
+            "## DAgger rounds (closed loop before each round)",
+            "",
+            "| round | shortest | completed | runs |",
+            "|---|---|---|---|",
+        ]
         for r in report["dagger_rounds"]:
-            lines.append(f"| {r['round']} | {r['shortest_path']} | {r['completed']} | {r['runs']} |")
+            lines.append(
+                f"| {r['round']} | {r['shortest_path']} | {r['completed']} | {r['runs']} |"
+            )
         lines.append("")
     lines += ["## Protocol", "", _PROTOCOL, ""]
     return "\n".join(lines)
@@ -298,10 +405,14 @@ def _json_default(o: Any) -> Any:
 
 
 def reproduce(
-    world: World, out_dir: str | Path, cfg: ExperimentConfig, n_seeds: int = 1,
-    progress: bool = False, figures: bool = True,
+    world: World,
+    out_dir: str | Path,
+    cfg: ExperimentConfig,
+    n_seeds: int = 1,
+    progress: bool = False,
+    figures: bool = True,
 ) -> dict[str, Any]:
-    """Run the whole experiment and write report.json, report.md, figures and the model to out_dir."""
+    """Run the whole experiment; write report.json, report.md, figures and the model to out_dir."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -309,8 +420,12 @@ def reproduce(
     first: dict[str, Any] = {}
     for k in range(n_seeds):
         scfg = dataclasses.replace(cfg, seed=cfg.seed + k)
-        tr = train(world, scfg, progress=progress,
-                   evaluate_round=(lambda m: _round_eval(m, scfg)) if cfg.dagger_rounds else None)
+        tr = train(
+            world,
+            scfg,
+            progress=progress,
+            evaluate_round=partial(_round_eval, cfg=scfg) if cfg.dagger_rounds else None,
+        )
         rep, raw = evaluate(tr.model, scfg, tr.test_set, progress=progress, seed=scfg.seed)
         rep["timings"] = {**tr.timings, **rep["timings"]}
         rep["dagger_rounds"] = tr.rounds
@@ -328,10 +443,12 @@ def reproduce(
         keys = {
             "localization.current_accuracy": lambda r: r["localization"]["current_accuracy"],
             "localization.previous_accuracy": lambda r: r["localization"]["previous_accuracy"],
-            "navigation.shortest_path_rate": lambda r: r["navigation"]["shortest_path"]
-            / max(r["navigation"]["runs"], 1),
-            "navigation.completion_rate": lambda r: r["navigation"]["completed"]
-            / max(r["navigation"]["runs"], 1),
+            "navigation.shortest_path_rate": lambda r: (
+                r["navigation"]["shortest_path"] / max(r["navigation"]["runs"], 1)
+            ),
+            "navigation.completion_rate": lambda r: (
+                r["navigation"]["completed"] / max(r["navigation"]["runs"], 1)
+            ),
         }
         report["seeds"] = {
             "seeds": [cfg.seed + k for k in range(n_seeds)],
@@ -358,10 +475,14 @@ def write_figures(out: Path, world: World, model: RCHC, raw: dict[str, Any]) -> 
 
     names = []
     if "loc_trace" in raw:
-        plots.save_figure(plots.localization_figure(world, raw["loc_trace"]), out / "localization.png")
+        plots.save_figure(
+            plots.localization_figure(world, raw["loc_trace"]), out / "localization.png"
+        )
         names.append("localization.png")
     nav: ClosedLoopResult = raw["navigation"]
-    plots.save_figure(plots.runs_figure(world, nav, "RC-HC closed-loop runs"), out / "trajectories.png")
+    plots.save_figure(
+        plots.runs_figure(world, nav, "RC-HC closed-loop runs"), out / "trajectories.png"
+    )
     names.append("trajectories.png")
     if "kidnapping" in raw and raw["kidnapping"].runs:
         plots.save_figure(plots.kidnap_figure(world, raw["kidnapping"]), out / "kidnapping.png")

@@ -34,9 +34,17 @@ def draw_world(ax: plt.Axes, world: World, labels: bool = True) -> None:
         ax.plot(poly[:, 0], poly[:, 1], ls="--", lw=0.6, color="0.7", zorder=1)
         if labels:
             cx, cy = _label_point(room.polygon)
-            ax.text(cx, cy, str(room.id), ha="center", va="center", fontsize=14,
-                    fontweight="bold" if room.goal else "normal",
-                    color="tab:red" if room.goal else "0.35", zorder=3)
+            ax.text(
+                cx,
+                cy,
+                str(room.id),
+                ha="center",
+                va="center",
+                fontsize=14,
+                fontweight="bold" if room.goal else "normal",
+                color="tab:red" if room.goal else "0.35",
+                zorder=3,
+            )
     segs = world.segments
     ax.add_collection(LineCollection(segs.reshape(-1, 2, 2), colors="k", linewidths=2.0, zorder=2))
     if labels:
@@ -65,7 +73,10 @@ def _label_point(poly: np.ndarray) -> tuple[float, float]:
 
 
 def draw_robot(
-    ax: plt.Axes, world: World, pose: np.ndarray, robot: RobotParams | None = None,
+    ax: plt.Axes,
+    world: World,
+    pose: np.ndarray,
+    robot: RobotParams | None = None,
     sensors: SensorParams | None = None,
 ) -> None:
     """The robot body at pose (3,) with its sensor rays out to the first wall (or full range)."""
@@ -134,8 +145,10 @@ def dataset_figure(world: World, data, n_sequences: int = 2, n_steps: int = 6000
     paths = [data.pose[b, :n_steps] for b in range(min(n_sequences, data.n_sequences))]
     seconds = min(n_steps, data.n_steps) * data.meta.get("robot", {}).get("dt", 0.032)
     return trajectories_figure(
-        world, paths, title=f"{len(paths)} recorded drives in {world.name}, {seconds:.0f} s each "
-        "(green -> blue: time)"
+        world,
+        paths,
+        title=f"{len(paths)} recorded drives in {world.name}, {seconds:.0f} s each "
+        "(green -> blue: time)",
     )
 
 
@@ -143,7 +156,8 @@ def localization_figure(world: World, trace: dict, max_steps: int = 1500) -> plt
     """Like the paper's Fig. 5: predicted (dots) vs true room (line) over test time, mistakes x."""
     fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
     for ax, (tkey, pkey, label) in zip(
-        axes, (("true", "pred", "current room"), ("true_prev", "pred_prev", "previous room")),
+        axes,
+        (("true", "pred", "current room"), ("true_prev", "pred_prev", "previous room")),
         strict=True,
     ):
         true = np.asarray(trace[tkey])[:max_steps]
@@ -185,9 +199,14 @@ def kidnap_figure(world: World, result) -> plt.Figure:
     p = result.poses[run.robot, max(0, run.start_step - 300) : run.start_step + run.steps]
     jumps = np.flatnonzero(np.hypot(*np.diff(p[:, :2], axis=0).T) > 2.0)
     parts = np.split(p, jumps + 1)
-    fig = trajectories_figure(world, parts, title=(
-        f"kidnapping: new goal {run.goal}, moved to room {run.kidnapped_to}, "
-        f"{'recovered' if run.completed else 'not recovered'}"))
+    fig = trajectories_figure(
+        world,
+        parts,
+        title=(
+            f"kidnapping: new goal {run.goal}, moved to room {run.kidnapped_to}, "
+            f"{'recovered' if run.completed else 'not recovered'}"
+        ),
+    )
     ax = fig.axes[0]
     for j in jumps:
         ax.plot(p[j : j + 2, 0], p[j : j + 2, 1], "r--", lw=1)

@@ -1,4 +1,4 @@
-"""The e-puck-like robot: body and wheel geometry, and the 8 long-range IR sensors' response curve."""
+"""The e-puck-like robot: body and wheel geometry, and its 8 long-range IR sensors' response."""
 
 from __future__ import annotations
 
@@ -42,7 +42,9 @@ class RobotParams:
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"RobotParams.{name}: must be a positive number, got {v!r}")
         if not (isinstance(self.steps_per_rev, int) and self.steps_per_rev > 0):
-            raise ConfigError(f"RobotParams.steps_per_rev: must be a positive integer, got {self.steps_per_rev!r}")
+            raise ConfigError(
+                f"RobotParams.steps_per_rev: must be a positive integer, got {self.steps_per_rev!r}"
+            )
 
     @property
     def cm_per_step(self) -> float:
@@ -84,7 +86,9 @@ class SensorParams:
         if not (isinstance(self.n_rays, int) and self.n_rays >= 1):
             raise ConfigError(f"SensorParams.n_rays: must be an integer >= 1, got {self.n_rays!r}")
         if not (0 <= self.aperture_deg < 180):
-            raise ConfigError(f"SensorParams.aperture_deg: must be in [0, 180), got {self.aperture_deg}")
+            raise ConfigError(
+                f"SensorParams.aperture_deg: must be in [0, 180), got {self.aperture_deg}"
+            )
         t = np.asarray(self.table, dtype=float)
         if t.ndim != 2 or t.shape[1] != 3 or len(t) < 2:
             raise ConfigError("SensorParams.table: expected rows of (distance, response, noise)")

@@ -67,7 +67,9 @@ class SimState:
 
 
 @nb.njit(cache=True, nogil=True)
-def _resolve_contacts(x: float, y: float, segs: np.ndarray, radius: float) -> tuple[float, float, bool, bool]:
+def _resolve_contacts(
+    x: float, y: float, segs: np.ndarray, radius: float
+) -> tuple[float, float, bool, bool]:
     """Push a disc at (x, y) out of every segment; returns new x, y, touched, still penetrating."""
     touched = False
     for _ in range(_PUSH_ITERS):
@@ -97,8 +99,17 @@ def _resolve_contacts(x: float, y: float, segs: np.ndarray, radius: float) -> tu
 
 @nb.njit(cache=True, nogil=True)
 def _read_sensors(
-    x: float, y: float, th: float, segs: np.ndarray, ray_angles: np.ndarray, table: np.ndarray,
-    radius: float, max_range: float, noise: np.ndarray, use_noise: bool, out: np.ndarray
+    x: float,
+    y: float,
+    th: float,
+    segs: np.ndarray,
+    ray_angles: np.ndarray,
+    table: np.ndarray,
+    radius: float,
+    max_range: float,
+    noise: np.ndarray,
+    use_noise: bool,
+    out: np.ndarray,
 ) -> None:
     """Normalised readings of one robot's sensors into out (n_sensors,)."""
     n_s, n_r = ray_angles.shape
@@ -129,8 +140,26 @@ def _read_sensors(
 
 @nb.njit(cache=True, nogil=True)
 def _step_kernel(
-    pose, room, prev_room, collisions, in_contact, commands, segs, verts, offsets, room_ids,
-    ray_angles, table, radius, axle, cm_per_step, max_speed, dt, max_range, noise, use_noise,
+    pose,
+    room,
+    prev_room,
+    collisions,
+    in_contact,
+    commands,
+    segs,
+    verts,
+    offsets,
+    room_ids,
+    ray_angles,
+    table,
+    radius,
+    axle,
+    cm_per_step,
+    max_speed,
+    dt,
+    max_range,
+    noise,
+    use_noise,
     readings,
 ):
     """Advance every robot one control step in place and read its sensors."""
@@ -165,7 +194,17 @@ def _step_kernel(
                     prev_room[b] = room[b]
                 room[b] = rid
         _read_sensors(
-            nx, ny, nth, segs, ray_angles, table, radius, max_range, noise[b], use_noise, readings[b]
+            nx,
+            ny,
+            nth,
+            segs,
+            ray_angles,
+            table,
+            radius,
+            max_range,
+            noise[b],
+            use_noise,
+            readings[b],
         )
 
 
@@ -174,24 +213,50 @@ def _read_kernel(pose, segs, ray_angles, table, radius, max_range, noise, use_no
     """Sensor readings of every robot without moving, (B, n_sensors) in place."""
     for b in range(pose.shape[0]):
         _read_sensors(
-            pose[b, 0], pose[b, 1], pose[b, 2], segs, ray_angles, table, radius, max_range,
-            noise[b], use_noise, readings[b],
+            pose[b, 0],
+            pose[b, 1],
+            pose[b, 2],
+            segs,
+            ray_angles,
+            table,
+            radius,
+            max_range,
+            noise[b],
+            use_noise,
+            readings[b],
         )
 
 
 def step_inplace(
     params: SimParams, state: SimState, commands: np.ndarray, noise: np.ndarray, out: np.ndarray
 ) -> np.ndarray:
-    """Advance `state` one control step under wheel commands (B, 2) steps/s; readings into out (B, 8).
+    """Advance `state` one step under wheel commands (B, 2) in steps/s; readings into out (B, 8).
 
     `noise` holds standard normals (B, n_sensors) for the sensor noise (ignored when it is off).
     """
     r, s = params.robot, params.sensors
     _step_kernel(
-        state.pose, state.room, state.prev_room, state.collisions, state.in_contact,
-        commands, params.segments, params.verts, params.offsets, params.world.room_ids,
-        params.ray_angles, params.table, r.radius, r.axle, r.cm_per_step, r.max_speed, r.dt,
-        s.max_range, noise, s.noise, out,
+        state.pose,
+        state.room,
+        state.prev_room,
+        state.collisions,
+        state.in_contact,
+        commands,
+        params.segments,
+        params.verts,
+        params.offsets,
+        params.world.room_ids,
+        params.ray_angles,
+        params.table,
+        r.radius,
+        r.axle,
+        r.cm_per_step,
+        r.max_speed,
+        r.dt,
+        s.max_range,
+        noise,
+        s.noise,
+        out,
     )
     return out
 
@@ -206,14 +271,25 @@ def step(
     return new, out
 
 
-def read_sensors(params: SimParams, pose: np.ndarray, noise: np.ndarray | None = None) -> np.ndarray:
+def read_sensors(
+    params: SimParams, pose: np.ndarray, noise: np.ndarray | None = None
+) -> np.ndarray:
     """Readings at poses (B, 3) -> (B, n_sensors); noise-free when `noise` is None."""
     pose = np.ascontiguousarray(pose, dtype=np.float64).reshape(-1, 3)
     out = np.empty((pose.shape[0], params.sensors.n_sensors))
     use = noise is not None and params.sensors.noise
     nz = np.zeros_like(out) if noise is None else np.ascontiguousarray(noise, dtype=np.float64)
-    _read_kernel(pose, params.segments, params.ray_angles, params.table, params.robot.radius,
-                 params.sensors.max_range, nz, use, out)
+    _read_kernel(
+        pose,
+        params.segments,
+        params.ray_angles,
+        params.table,
+        params.robot.radius,
+        params.sensors.max_range,
+        nz,
+        use,
+        out,
+    )
     return out
 
 
@@ -243,7 +319,7 @@ def initial_state(params: SimParams, pose: np.ndarray) -> SimState:
 def sample_poses(
     params: SimParams, rooms: np.ndarray, rng: np.random.Generator, margin: float = 3.0
 ) -> np.ndarray:
-    """Uniform random poses (B, 3) inside the given room ids (B,), at least `margin` cm off walls."""
+    """Uniform random poses (B, 3) inside room ids (B,), at least `margin` cm off the walls."""
     world = params.world
     rooms = np.asarray(rooms, dtype=np.int64).reshape(-1)
     out = np.empty((rooms.size, 3))
@@ -309,7 +385,7 @@ class Simulator:
         return z
 
     def reset(self, pose: np.ndarray | None = None, rooms: np.ndarray | None = None) -> np.ndarray:
-        """Place the robots at `pose` (B, 3), or at random poses in `rooms` (B,) / random goal rooms."""
+        """Place the robots at `pose` (B, 3), or at random poses in `rooms` (B,) or goal rooms."""
         if pose is None:
             if rooms is None:
                 rooms = self.pose_rng.choice(self.world.goal_rooms, size=self.n_robots)
@@ -333,8 +409,12 @@ class Simulator:
         """Apply wheel commands (B, 2) in steps/s (clipped to the limit) for one 32 ms step."""
         state = self._state()
         c = commands
-        if not (isinstance(c, np.ndarray) and c.dtype == np.float64 and c.flags.c_contiguous
-                and c.shape == (self.n_robots, 2)):
+        if not (
+            isinstance(c, np.ndarray)
+            and c.dtype == np.float64
+            and c.flags.c_contiguous
+            and c.shape == (self.n_robots, 2)
+        ):
             c = _as_commands(commands, self.n_robots)
         if not np.isfinite(c).all():
             raise ConfigError("commands: wheel speeds must be finite (got NaN or inf)")
@@ -342,7 +422,7 @@ class Simulator:
         return self._readings.copy()
 
     def teleport(self, index: np.ndarray, pose: np.ndarray) -> None:
-        """Move robots `index` (K,) to poses (K, 3) (kidnapping); room labels follow the geometry."""
+        """Move robots `index` (K,) to poses (K, 3) (kidnapping); labels follow the geometry."""
         state = self._state()
         index = np.asarray(index, dtype=np.int64).reshape(-1)
         moved = initial_state(self.params, np.asarray(pose).reshape(-1, 3))
@@ -356,6 +436,12 @@ class Simulator:
 
 
 __all__ = [
-    "SimParams", "SimState", "Simulator", "initial_state", "read_sensors",
-    "sample_poses", "step", "step_inplace",
+    "SimParams",
+    "SimState",
+    "Simulator",
+    "initial_state",
+    "read_sensors",
+    "sample_poses",
+    "step",
+    "step_inplace",
 ]

@@ -55,13 +55,22 @@ class SupervisorConfig:
     noise_speed: float = 80.0
 
     def __post_init__(self) -> None:
-        positive = ("speed", "grid", "wall_margin", "door_depth", "arrive_radius", "interior_clearance")
+        positive = (
+            "speed",
+            "grid",
+            "wall_margin",
+            "door_depth",
+            "arrive_radius",
+            "interior_clearance",
+        )
         for name in positive:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(f"SupervisorConfig.{name}: must be positive, got {v!r}")
         if not 0 <= self.smoothing < 1:
-            raise ConfigError(f"SupervisorConfig.smoothing: must be in [0, 1), got {self.smoothing}")
+            raise ConfigError(
+                f"SupervisorConfig.smoothing: must be in [0, 1), got {self.smoothing}"
+            )
         if not 0 <= self.noise_start_prob < 1:
             raise ConfigError(
                 f"SupervisorConfig.noise_start_prob: must be in [0, 1), got {self.noise_start_prob}"
@@ -91,8 +100,12 @@ class SteeringFields:
         i1, j1 = np.minimum(i0 + 1, ny - 1), np.minimum(j0 + 1, nx - 1)
         fy, fx = (gy - i0)[:, None], (gx - j0)[:, None]
         d = self.dirs
-        v = (d[field, i0, j0] * (1 - fx) * (1 - fy) + d[field, i0, j1] * fx * (1 - fy)
-             + d[field, i1, j0] * (1 - fx) * fy + d[field, i1, j1] * fx * fy)
+        v = (
+            d[field, i0, j0] * (1 - fx) * (1 - fy)
+            + d[field, i0, j1] * fx * (1 - fy)
+            + d[field, i1, j0] * (1 - fx) * fy
+            + d[field, i1, j1] * fx * fy
+        )
         n = np.hypot(v[:, 0], v[:, 1])[:, None]
         return v / np.maximum(n, 1e-9)
 
@@ -115,7 +128,9 @@ def _door_normal(params: SimParams, door_center: np.ndarray, into_room: int) -> 
     return normal
 
 
-def build_fields(params: SimParams, config: SupervisorConfig, rng: np.random.Generator) -> SteeringFields:
+def build_fields(
+    params: SimParams, config: SupervisorConfig, rng: np.random.Generator
+) -> SteeringFields:
     """Geodesic steering fields for every (room, next room) doorway and room-interior targets."""
     world, g = params.world, config.grid
     nx, ny = int(math.ceil(world.size[0] / g)), int(math.ceil(world.size[1] / g))
@@ -129,13 +144,17 @@ def build_fields(params: SimParams, config: SupervisorConfig, rng: np.random.Gen
     cost = 1.0 + config.wall_cost * np.clip((reach - wall_d) / config.wall_margin, 0, None) ** 2
     if config.lane_distance > 0:
         # Prefer lanes near walls, where the IR readings say where the robot is.
-        cost += config.lane_cost * np.clip(wall_d - config.lane_distance, 0, None) / config.lane_distance
+        cost += (
+            config.lane_cost
+            * np.clip(wall_d - config.lane_distance, 0, None)
+            / config.lane_distance
+        )
 
     rows, cols, w = [], [], []
     idx = np.arange(nx * ny).reshape(ny, nx)
     for di, dj in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        a = idx[max(0, -di): ny - max(0, di), max(0, -dj): nx - max(0, dj)]
-        b = idx[max(0, di): ny + min(0, di) or None, max(0, dj): nx + min(0, dj) or None]
+        a = idx[max(0, -di) : ny - max(0, di), max(0, -dj) : nx - max(0, dj)]
+        b = idx[max(0, di) : ny + min(0, di) or None, max(0, dj) : nx + min(0, dj) or None]
         a, b = a.ravel(), b.ravel()
         ok = usable[a] & usable[b]
         length = g * math.hypot(di, dj)
@@ -185,10 +204,12 @@ def build_fields(params: SimParams, config: SupervisorConfig, rng: np.random.Gen
             interior_field[r, k] = len(dirs)
             interior_xy[r, k] = p
             dirs.append(field([r], p))
-    return SteeringFields(np.stack(dirs).astype(np.float64), g, door_field, interior_field, interior_xy)
+    return SteeringFields(
+        np.stack(dirs).astype(np.float64), g, door_field, interior_field, interior_xy
+    )
 
 
-# Braitenberg turn weights per sensor (ps0..ps7): obstacles on the right (negative angles) turn left.
+# Braitenberg turn weights per sensor: obstacles on the right (negative angles) turn left.
 def _avoid_weights(angles_deg: np.ndarray) -> np.ndarray:
     a = np.deg2rad(np.asarray(angles_deg, dtype=float))
     return -np.sign(a) * np.clip(np.cos(a), 0.0, None) ** 0.5 * (np.abs(a) < np.pi / 2 + 0.1)
@@ -209,11 +230,14 @@ class SupervisorState:
 
 
 class Supervisor:
-    """Batched teacher: `act(sim_state, readings)` -> (target commands, executed commands, perturbed)."""
+    """Batched teacher: `act(sim_state, readings)` -> (commands, executed commands, perturbed)."""
 
     def __init__(
-        self, params: SimParams, config: SupervisorConfig | None = None,
-        seed: int | np.random.SeedSequence = 0, fields: SteeringFields | None = None,
+        self,
+        params: SimParams,
+        config: SupervisorConfig | None = None,
+        seed: int | np.random.SeedSequence = 0,
+        fields: SteeringFields | None = None,
     ):
         self.params = params
         self.config = config or SupervisorConfig()
@@ -227,7 +251,7 @@ class Supervisor:
         self.state: SupervisorState | None = None
 
     def reset(self, sim_state: SimState, goals: np.ndarray | None = None) -> None:
-        """Start an episode: goals (B,) given or drawn among the goal rooms other than the current."""
+        """Start an episode: goals (B,) given, or drawn among the other goal rooms."""
         B = sim_state.n_robots
         self.state = SupervisorState(
             goal=np.zeros(B, dtype=np.int64),
@@ -301,11 +325,17 @@ class Supervisor:
         executed = cmd
         perturbed = np.zeros(sim_state.n_robots, dtype=bool)
         if perturb and cfg.noise_start_prob > 0:
-            start = (st.burst_left == 0) & (self.rng.random(sim_state.n_robots) < cfg.noise_start_prob)
+            start = (st.burst_left == 0) & (
+                self.rng.random(sim_state.n_robots) < cfg.noise_start_prob
+            )
             n = int(start.sum())
             if n:
-                st.burst_left[start] = self.rng.integers(cfg.noise_min_len, cfg.noise_max_len + 1, n)
-                turn = self.rng.choice([-1.0, 1.0], n) * self.rng.uniform(0.5, 1.0, n) * cfg.noise_turn
+                st.burst_left[start] = self.rng.integers(
+                    cfg.noise_min_len, cfg.noise_max_len + 1, n
+                )
+                turn = (
+                    self.rng.choice([-1.0, 1.0], n) * self.rng.uniform(0.5, 1.0, n) * cfg.noise_turn
+                )
                 speed = self.rng.uniform(-1.0, 1.0, n) * cfg.noise_speed
                 st.burst_offset[start] = np.column_stack([speed - turn, speed + turn])
             perturbed = st.burst_left > 0
@@ -315,7 +345,7 @@ class Supervisor:
         return cmd, executed, perturbed
 
     def _advance_goals(self, sim_state: SimState) -> None:
-        """Draw a new goal for robots that reached their goal room's interior target (or timed out)."""
+        """Draw a new goal for robots that finished their goal room visit (or timed out)."""
         cfg, st, f, world = self.config, self.state, self.fields, self.params.world
         st.segment_steps += 1
         gi = world.room_index(st.goal)

@@ -24,7 +24,7 @@ _GRID_STEP = 1.0
 
 @dataclass(frozen=True)
 class Room:
-    """One room: a unique positive id, a simple polygon (n, 2) in cm, and whether it may be a goal."""
+    """One room: a unique positive id, a simple polygon (n, 2) in cm, whether it may be a goal."""
 
     id: int
     polygon: np.ndarray = field(repr=False)
@@ -135,7 +135,11 @@ class World:
                 if c == g:
                     nxt[c, g] = self.room_ids[g]
                     continue
-                cands = [n for n in np.flatnonzero(self.adjacency[c]) if self.hops[n, g] == self.hops[c, g] - 1]
+                cands = [
+                    n
+                    for n in np.flatnonzero(self.adjacency[c])
+                    if self.hops[n, g] == self.hops[c, g] - 1
+                ]
                 nxt[c, g] = min(self.room_ids[n] for n in cands)
         return nxt
 
@@ -202,9 +206,10 @@ def _segments_cross(p1, p2, p3, p4) -> bool:
         return 0 if abs(v) < 1e-12 else (1 if v > 0 else -1)
 
     def on_seg(a, b, c):
-        return min(a[0], b[0]) - 1e-12 <= c[0] <= max(a[0], b[0]) + 1e-12 and min(
-            a[1], b[1]
-        ) - 1e-12 <= c[1] <= max(a[1], b[1]) + 1e-12
+        return (
+            min(a[0], b[0]) - 1e-12 <= c[0] <= max(a[0], b[0]) + 1e-12
+            and min(a[1], b[1]) - 1e-12 <= c[1] <= max(a[1], b[1]) + 1e-12
+        )
 
     o1, o2, o3, o4 = orient(p1, p2, p3), orient(p1, p2, p4), orient(p3, p4, p1), orient(p3, p4, p2)
     if o1 != o2 and o3 != o4:
@@ -298,7 +303,9 @@ def parse_world(text: str, source: str = "<string>") -> World:
         bad = np.flatnonzero((pts[:, 0] < 0) | (pts[:, 0] > w) | (pts[:, 1] < 0) | (pts[:, 1] > h))
         if bad.size:
             p = pts[bad[0]]
-            raise r.fail(f"{where}[{bad[0]}]", f"point ({p[0]:g}, {p[1]:g}) outside size {w:g} x {h:g}")
+            raise r.fail(
+                f"{where}[{bad[0]}]", f"point ({p[0]:g}, {p[1]:g}) outside size {w:g} x {h:g}"
+            )
 
     walls = []
     for i, wall in enumerate(r.table_list(doc, "walls")):
@@ -375,7 +382,8 @@ def _validate_geometry(world: World, r: _Reader) -> None:
             if dist > _ON_BOUNDARY_TOL:
                 raise r.fail(
                     f"doors[{i}].center",
-                    f"({c[0]:g}, {c[1]:g}) is not on the boundary of room {rid} ({dist:.2f} cm away)",
+                    f"({c[0]:g}, {c[1]:g}) is not on the boundary of room {rid} "
+                    f"({dist:.2f} cm away)",
                 )
         clearance = _point_segment_distance(c, world.segments).min()
         if clearance < MIN_DOOR_CLEARANCE:
@@ -416,7 +424,9 @@ def _validate_geometry(world: World, r: _Reader) -> None:
 
     n_comp, _ = connected_components(csr_matrix(world.adjacency.astype(float)), directed=False)
     if n_comp > 1:
-        raise r.fail("doors", f"the door graph is not connected ({n_comp} separate groups of rooms)")
+        raise r.fail(
+            "doors", f"the door graph is not connected ({n_comp} separate groups of rooms)"
+        )
 
 
 def builtin_world_path(name: str) -> Path:
