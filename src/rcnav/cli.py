@@ -85,7 +85,8 @@ def _reproduce(args: argparse.Namespace) -> int:
 
     world = load_world(args.world)
     cfg = _experiment_config(args)
-    rep = reproduce(world, args.out, cfg, n_seeds=args.seeds, progress=not args.quiet)
+    rep = reproduce(world, args.out, cfg, n_seeds=args.seeds, progress=not args.quiet,
+                    ablations=args.ablations)
     nav, loc = rep["navigation"], rep["localization"]
     print(
         f"{world.name}: localization {100 * loc['current_accuracy']:.2f} % current / "
@@ -227,6 +228,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", required=True, help="output directory")
     r.add_argument("--seeds", type=_positive_int, default=1, help="random reservoirs to try")
     r.add_argument("--dagger-rounds", dest="dagger_rounds", type=int, default=None)
+    r.add_argument("--ablations", action="store_true",
+                   help="also train and evaluate each ablation variant (several times longer)")
     add_eval_options(r)
     r.set_defaults(func=_reproduce)
 

@@ -58,6 +58,7 @@ class ExperimentConfig:
     oracle: bool = True
     hierarchy: HierarchyConfig = field(default_factory=HierarchyConfig)
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    perturb: bool = True
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -140,6 +141,7 @@ def train(
         cfg.loc_samples,
         cfg.robots,
         s_loc,
+        perturb=cfg.perturb,
         progress=progress,
         desc="data: localization",
         supervisor=sup,
@@ -149,6 +151,7 @@ def train(
         cfg.nav_samples,
         cfg.robots,
         s_nav,
+        perturb=cfg.perturb,
         progress=progress,
         desc="data: navigation",
         supervisor=sup,
@@ -374,6 +377,23 @@ def markdown_report(report: dict[str, Any]) -> str:
                 f"| {r['round']} | {r['shortest_path']} | {r['completed']} | {r['runs']} |"
             )
         lines.append("")
+    if report.get("ablations"):
+        lines += [
+            "## Ablations (same seed, each trained and evaluated from scratch)",
+            "",
+            "| variant | localization cur / prev | shortest / completed / runs | collisions |",
+            "|---|---|---|---|",
+            f"| defaults | {pct(loc.get('current_accuracy'))} / "
+            f"{pct(loc.get('previous_accuracy'))} | {nav['shortest_path']} / {nav['completed']} / "
+            f"{nav['runs']} | {nav['collisions']} |",
+        ]
+        for a in report["ablations"]:
+            lines.append(
+                f"| {a['name']}: {a['description']} | {pct(a['localization_current'])} / "
+                f"{pct(a['localization_previous'])} | {a['shortest_path']} / {a['completed']} / "
+                f"{a['runs']} | {a['collisions']} |"
+            )
+        lines.append("")
     lines += ["## Protocol", "", _PROTOCOL, ""]
     return "\n".join(lines)
 
@@ -411,8 +431,12 @@ def reproduce(
     n_seeds: int = 1,
     progress: bool = False,
     figures: bool = True,
+    ablations: bool = False,
 ) -> dict[str, Any]:
-    """Run the whole experiment; write report.json, report.md, figures and the model to out_dir."""
+    """Run the whole experiment; write report.json, report.md, figures and the model to out_dir.
+
+    With `ablations`, every variant in ABLATIONS is trained and evaluated too (same seed).
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -454,6 +478,8 @@ def reproduce(
             "seeds": [cfg.seed + k for k in range(n_seeds)],
             "values": {name: [f(r) for r in per_seed] for name, f in keys.items()},
         }
+    if ablations:
+        report["ablations"] = run_ablations(world, cfg, progress=progress)
     model_path = first["train"].model.save(out / "model.npz", {"experiment": cfg.to_dict()})
     report["model"] = model_path.name
     report["wall_time_s"] = time.perf_counter() - t0
@@ -462,6 +488,59 @@ def reproduce(
     write_json(out / "report.json", report)
     atomic_write_bytes(out / "report.md", markdown_report(report).encode())
     return report
+
+
+def _abl_hierarchy(cfg: ExperimentConfig, part: str, **kw: Any) -> ExperimentConfig:
+    h = cfg.hierarchy
+    return dataclasses.replace(
+        cfg, hierarchy=dataclasses.replace(h, **{part: dataclasses.replace(getattr(h, part), **kw)})
+    )
+
+
+#: Variants measured against the defaults by `reproduce(..., ablations=True)`.
+ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]] = {
+    "no_noise_injection": (
+        "demonstrations without perturbation bursts",
+        lambda c: dataclasses.replace(c, perturb=False),
+    ),
+    "loc_standard_leak_form": (
+        "localization in the standard leaky form (input scaling 10)",
+        lambda c: _abl_hierarchy(c, "loc", leak_form="standard", input_scaling=10.0),
+    ),
+    "nav_spectral_radius_0.98": (
+        "navigation reservoir at the paper's spectral radius 0.98 (default 0.5)",
+        lambda c: _abl_hierarchy(c, "nav", spectral_radius=0.98),
+    ),
+    "nav_ridge_1e-4": (
+        "navigation readout with ridge 1e-4 (default 10)",
+        lambda c: _abl_hierarchy(c, "nav", ridge=1e-4),
+    ),
+    "dagger_1_round": (
+        "one DAgger round: the controller drives, the supervisor labels",
+        lambda c: dataclasses.replace(c, dagger_rounds=1),
+    ),
+}
+
+
+def run_ablations(world: World, cfg: ExperimentConfig, progress: bool = False) -> list[dict]:
+    """Train and evaluate every ABLATIONS variant; navigation and localization figures each."""
+    rows = []
+    for name, (desc, change) in ABLATIONS.items():
+        vcfg = dataclasses.replace(change(cfg), kidnap_runs=0, oracle=False)
+        t = time.perf_counter()
+        tr = train(world, vcfg, progress=progress)
+        rep, _ = evaluate(tr.model, vcfg, tr.test_set, progress=progress, seed=vcfg.seed)
+        nav, loc = rep["navigation"], rep["localization"]
+        rows.append({
+            "name": name, "description": desc,
+            "localization_current": loc["current_accuracy"],
+            "localization_previous": loc["previous_accuracy"],
+            "runs": nav["runs"], "completed": nav["completed"],
+            "shortest_path": nav["shortest_path"], "collisions": nav["collisions"],
+            "closed_loop_localization": nav["closed_loop_localization"]["current_accuracy"],
+            "wall_s": time.perf_counter() - t,
+        })
+    return rows
 
 
 def _round_eval(model: RCHC, cfg: ExperimentConfig) -> dict[str, Any]:
