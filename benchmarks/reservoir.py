@@ -1,7 +1,10 @@
 """Reservoir.run throughput: 400 units, 8 inputs; one sequence and a batch of 64; vs reservoirpy.
 
-Single-threaded (thread variables are set before numpy is imported). Each case is repeated and the
-median time is used; batch cases report sequence-steps per second. reservoirpy (if installed) runs
+Single-threaded (thread variables are set before numpy is imported). Each case is repeated (rounds
+interleave all cases) and the median time is used; batch cases report sequence-steps per second.
+Before each timed call an array of the size of its output is allocated, touched and freed, untimed,
+so that the kernel's page allocation (huge-page compaction can take over a second per GB on a busy
+machine) is not charged to whichever case happens to allocate first. reservoirpy (if installed) runs
 the "standard" form on the same W, W_in and bias, in float64 (its only state dtype), and each of
 our cases is compared with it (single cases with its single-sequence run, batch cases with its run
 on a stack of sequences). The last line printed is a JSON object.
@@ -27,17 +30,24 @@ from rcnav.reservoir import Reservoir, ReservoirConfig  # noqa: E402
 N_UNITS, N_INPUTS, LEAK = 400, 8, 0.3
 
 
+def prefault(n_bytes: int) -> None:
+    """Allocate, touch and free n_bytes, so the next allocation of that size finds free pages."""
+    a = np.ones(n_bytes // 8)
+    del a
+
+
 def time_cases(
-    cases: dict[str, tuple[Callable[[], object], int]], repeats: int
+    cases: dict[str, tuple[Callable[[], object], int, int]], repeats: int
 ) -> dict[str, float]:
-    """{name: (fn, work)} -> {name: work / median seconds}; rounds interleave all cases."""
+    """{name: (fn, work, output bytes)} -> {name: work / median seconds}, rounds interleaved."""
     times: dict[str, list[float]] = {name: [] for name in cases}
     for _ in range(repeats):
-        for name, (fn, _work) in cases.items():
+        for name, (fn, _work, n_bytes) in cases.items():
+            prefault(n_bytes)
             t0 = time.perf_counter()
             fn()
             times[name].append(time.perf_counter() - t0)
-    return {name: work / statistics.median(times[name]) for name, (_fn, work) in cases.items()}
+    return {name: work / statistics.median(times[name]) for name, (_f, work, _b) in cases.items()}
 
 
 def main() -> None:
@@ -53,7 +63,7 @@ def main() -> None:
     rng = np.random.default_rng(0)
     U1 = rng.uniform(-1, 1, (args.steps, N_INPUTS))
     UB = rng.uniform(-1, 1, (args.batch, args.batch_steps, N_INPUTS))
-    cases: dict[str, tuple[Callable[[], object], int]] = {}
+    cases: dict[str, tuple[Callable[[], object], int, int]] = {}
     kinds: dict[str, str] = {}
     reference = None
     for dtype in ("float64", "float32"):
@@ -74,10 +84,13 @@ def main() -> None:
             u1, ub = U1.astype(dtype), UB.astype(dtype)
             res.run(u1[:100])  # warm-up (and numba compilation)
             res.run(ub[:, :10])
-            cases[f"single_{dtype}_{form}"] = (lambda r=res, u=u1: r.run(u), args.steps)
+            size = np.dtype(dtype).itemsize * N_UNITS
+            single = (lambda r=res, u=u1: r.run(u), args.steps, args.steps * size)
+            cases[f"single_{dtype}_{form}"] = single
             kinds[f"single_{dtype}_{form}"] = "single"
             work = args.batch * args.batch_steps
-            cases[f"batch{args.batch}_{dtype}_{form}"] = (lambda r=res, u=ub: r.run(u), work)
+            batch = (lambda r=res, u=ub: r.run(u), work, work * size)
+            cases[f"batch{args.batch}_{dtype}_{form}"] = batch
             kinds[f"batch{args.batch}_{dtype}_{form}"] = "batch"
 
     check: dict[str, float] = {}
@@ -100,8 +113,9 @@ def main() -> None:
             f"reservoirpy_batch{args.rpy_batch}_float64",
         )
         UR = UB[: args.rpy_batch]
-        cases[rp_single] = (lambda: rpy_run(U1), args.steps)
-        cases[rp_batch] = (lambda: rpy_run(UR), args.rpy_batch * args.batch_steps)
+        work = args.rpy_batch * args.batch_steps
+        cases[rp_single] = (lambda: rpy_run(U1), args.steps, args.steps * 8 * N_UNITS)
+        cases[rp_batch] = (lambda: rpy_run(UR), work, work * 8 * N_UNITS)
 
     steps_per_s = time_cases(cases, args.repeats)
     ratio: dict[str, float] = {}
