@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from independent import seg_dist, wall_segments
 
 from rcnav.errors import ConfigError
 from rcnav.robot import RobotParams, SensorParams
@@ -31,23 +32,8 @@ KERNEL_TOL = 1e-9
 # --------------------------------------------------------------------------- independent helpers
 
 
-def seg_dist(p: np.ndarray, segs: np.ndarray) -> np.ndarray:
-    """Distances from points (N, 2) to segments (S, 4) -> (N, S), plain numpy."""
-    p = np.atleast_2d(p)[:, None, :]
-    a, b = segs[None, :, :2], segs[None, :, 2:]
-    ab = b - a
-    t = np.clip(((p - a) * ab).sum(-1) / (ab**2).sum(-1), 0.0, 1.0)
-    return np.linalg.norm(a + t[..., None] * ab - p, axis=-1)
 
 
-def wall_segments(world) -> np.ndarray:
-    """Outer box plus the parsed walls, built here (not World.segments)."""
-    w, h = world.size
-    segs = [[0, 0, w, 0], [w, 0, w, h], [w, h, 0, h], [0, h, 0, 0]]
-    for pts in world.walls:
-        for p, q in zip(pts[:-1], pts[1:], strict=True):
-            segs.append([*p, *q])
-    return np.array(segs, dtype=float)
 
 
 def wrap(a):

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-from collections import deque
-
 import numpy as np
 import pytest
+from independent import bfs_hops, door_graph
 
 from rcnav.errors import ConfigError
 from rcnav.simulator import Simulator
@@ -19,26 +18,8 @@ ROUTE_STEP_LIMIT = 5000
 # --------------------------------------------------------------------------- independent helpers
 
 
-def door_graph(world) -> dict[int, set[int]]:
-    """Neighbours of each room id, built from world.doors only."""
-    g: dict[int, set[int]] = {r.id: set() for r in world.rooms}
-    for d in world.doors:
-        a, b = d.rooms
-        g[a].add(b)
-        g[b].add(a)
-    return g
 
 
-def bfs_hops(graph: dict[int, set[int]], start: int) -> dict[int, int]:
-    dist = {start: 0}
-    q = deque([start])
-    while q:
-        u = q.popleft()
-        for v in sorted(graph[u]):
-            if v not in dist:
-                dist[v] = dist[u] + 1
-                q.append(v)
-    return dist
 
 
 def expected_next(graph: dict[int, set[int]], current: int, goal: int) -> int:

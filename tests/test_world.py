@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import itertools
-from collections import deque
 
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from independent import bfs_hops, door_graph, seg_dist, wall_segments
 from matplotlib.path import Path as MplPath
 
 from rcnav.errors import WorldError
@@ -20,48 +20,16 @@ SRC = "broken/world.toml"
 # --------------------------------------------------------------------------- independent helpers
 
 
-def seg_dist(p: np.ndarray, segs: np.ndarray) -> np.ndarray:
-    """Distances from points (N, 2) to segments (S, 4) -> (N, S)."""
-    p = np.atleast_2d(p)[:, None, :]
-    a, b = segs[None, :, :2], segs[None, :, 2:]
-    ab = b - a
-    t = np.clip(((p - a) * ab).sum(-1) / (ab**2).sum(-1), 0.0, 1.0)
-    return np.linalg.norm(a + t[..., None] * ab - p, axis=-1)
 
 
-def my_segments(world) -> np.ndarray:
-    """Wall segments built from the parsed walls plus the outer box, without World.segments."""
-    w, h = world.size
-    segs = [[0, 0, w, 0], [w, 0, w, h], [w, h, 0, h], [0, h, 0, 0]]
-    for pts in world.walls:
-        for p, q in itertools.pairwise(pts):
-            segs.append([p[0], p[1], q[0], q[1]])
-    return np.array(segs, dtype=float)
 
 
 def edges_of(poly: np.ndarray) -> np.ndarray:
     return np.hstack([poly, np.roll(poly, -1, axis=0)])
 
 
-def door_graph(world) -> dict[int, set[int]]:
-    g: dict[int, set[int]] = {r.id: set() for r in world.rooms}
-    for d in world.doors:
-        a, b = d.rooms
-        g[a].add(b)
-        g[b].add(a)
-    return g
 
 
-def bfs(graph: dict[int, set[int]], start: int) -> dict[int, int]:
-    dist = {start: 0}
-    q = deque([start])
-    while q:
-        u = q.popleft()
-        for v in sorted(graph[u]):
-            if v not in dist:
-                dist[v] = dist[u] + 1
-                q.append(v)
-    return dist
 
 
 def doorway_width(world, door) -> float:
@@ -77,7 +45,7 @@ def doorway_width(world, door) -> float:
         return a[0] * b[1] - a[1] * b[0]
 
     lo, hi = -np.inf, np.inf
-    for s in my_segments(world):
+    for s in wall_segments(world):
         p, q = s[:2], s[2:]
         d = q - p
         den = cross(u, d)
@@ -361,7 +329,7 @@ def test_doorways_wide_enough(name, min_width):
         width = doorway_width(world, d)
         assert width >= min_width, (d, width)
         # and the whole doorway is clear of walls by the robot radius at its centre
-        assert seg_dist(np.array(d.center), my_segments(world)).min() >= 15.0 - 1e-9
+        assert seg_dist(np.array(d.center), wall_segments(world)).min() >= 15.0 - 1e-9
 
 
 def test_doorway_width_helper_sees_a_narrow_door(two_room_text):
@@ -382,29 +350,29 @@ def test_routes_are_shortest(name, n_routes):
         assert path[0] == a and path[-1] == b
         for u, v in itertools.pairwise(path):
             assert v in graph[u], (a, b, path)
-        assert len(path) - 1 == bfs(graph, a)[b]
+        assert len(path) - 1 == bfs_hops(graph, a)[b]
         assert world.is_shortest(path)
         # each step takes the smallest-id neighbour one door closer to the goal
-        dist_to_goal = bfs(graph, b)
+        dist_to_goal = bfs_hops(graph, b)
         for u, v in itertools.pairwise(path):
             cands = [n for n in graph[u] if dist_to_goal[n] == dist_to_goal[u] - 1]
             assert v == min(cands)
 
 
 @pytest.mark.parametrize("name", ["e1", "e2"])
-def test_hops_and_next_room_match_bfs(name):
+def test_hops_and_next_room_match_bfs_hops(name):
     world = load_world(name)
     graph = door_graph(world)
     ids = world.room_ids.tolist()
     for i, a in enumerate(ids):
-        dist = bfs(graph, a)
+        dist = bfs_hops(graph, a)
         for j, b in enumerate(ids):
             assert world.hops[i, j] == dist[b]
             nxt = world.next_room[i, j]
             if a == b:
                 assert nxt == a
             else:
-                assert nxt in graph[a] and bfs(graph, nxt)[b] == dist[b] - 1
+                assert nxt in graph[a] and bfs_hops(graph, nxt)[b] == dist[b] - 1
         assert world.route(a, a) == [a]
 
 
@@ -451,14 +419,14 @@ E1_GRAPH = door_graph(load_world("e1"))
 @given(walks(E2_GRAPH))
 def test_is_shortest_on_random_walks_e2(path):
     world = load_world("e2")
-    expected = len(path) - 1 == bfs(E2_GRAPH, path[0])[path[-1]]
+    expected = len(path) - 1 == bfs_hops(E2_GRAPH, path[0])[path[-1]]
     assert world.is_shortest(path) == expected
 
 
 @given(walks(E1_GRAPH))
 def test_is_shortest_on_random_walks_e1(path):
     world = load_world("e1")
-    expected = len(path) - 1 == bfs(E1_GRAPH, path[0])[path[-1]]
+    expected = len(path) - 1 == bfs_hops(E1_GRAPH, path[0])[path[-1]]
     assert world.is_shortest(path) == expected
 
 
@@ -469,7 +437,7 @@ def test_is_shortest_false_for_any_jump(seq):
     if jump:
         assert not world.is_shortest(seq)
     else:
-        assert world.is_shortest(seq) == (len(seq) - 1 == bfs(E2_GRAPH, seq[0])[seq[-1]])
+        assert world.is_shortest(seq) == (len(seq) - 1 == bfs_hops(E2_GRAPH, seq[0])[seq[-1]])
 
 
 # --------------------------------------------------------------------------- locate
