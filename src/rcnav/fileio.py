@@ -6,8 +6,6 @@ import hashlib
 import json
 import os
 import tempfile
-import zipfile
-import zlib
 from pathlib import Path
 from typing import Any
 
@@ -125,7 +123,7 @@ def load_bundle(
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, zlib.error, ValueError, OSError, EOFError) as e:
+    except Exception as e:  # zipfile, zlib, and numpy's header parser all raise their own types
         raise FileFormatError(f"{path}: cannot read npz ({e})") from None
     missing = [k for k in required if k not in arrays]
     if missing:
