@@ -109,8 +109,6 @@ class HierarchyConfig:
             v = getattr(self, name)
             if not np.isfinite(v):
                 raise ConfigError(f"HierarchyConfig.{name}: must be finite, got {v!r}")
-        if self.loc.d_t % 1 or self.nav.d_t < 1:
-            raise ConfigError("HierarchyConfig: d_t must be positive integers")
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict."""

@@ -203,8 +203,9 @@ def train(
         rounds.append({"round": cfg.dagger_rounds, **evaluate_round(model)})
     timings["dagger"] = time.perf_counter() - t
     model.info["datasets"] = {
-        "localization": [d.meta | {"collisions_per_robot": None} for d in loc_sets],
-        "navigation_samples": [d.n_samples for d in nav_sets],
+        name: [{"samples": d.n_samples, "seed": d.meta["seed"], "driver": d.meta["driver"],
+                "collisions": d.meta["collisions"]} for d in sets]
+        for name, sets in (("localization", loc_sets), ("navigation", nav_sets))
     }
     return TrainResult(model, loc_sets, nav_sets, test_set, timings, rounds)
 
@@ -221,8 +222,12 @@ def evaluate(
     test_set: Dataset | None = None,
     progress: bool = False,
     seed: int = 0,
+    nav_sets: list[Dataset] | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Localization accuracy, closed-loop navigation, oracle ablation and kidnapping.
+
+    The oracle ablation drives with the true rooms as input; given `nav_sets`, its navigation
+    readout is retrained on the true rooms first (otherwise the model's own readout is used).
 
     Returns (report dict, raw results for figures).
     """
@@ -245,8 +250,13 @@ def evaluate(
     timings["eval_navigation"] = time.perf_counter() - t
     if cfg.oracle:
         t = time.perf_counter()
+        oracle_model = model
+        if nav_sets:
+            # navigation retrained on the true rooms, then driven with the true rooms
+            oracle_model = dataclasses.replace(model, info=dict(model.info))
+            oracle_model.fit_navigation(nav_sets, oracle=True)
         orc = closed_loop(
-            model,
+            oracle_model,
             cfg.runs_for(world),
             seed=seed + 1,
             oracle=True,
@@ -450,7 +460,9 @@ def reproduce(
             progress=progress,
             evaluate_round=partial(_round_eval, cfg=scfg) if cfg.dagger_rounds else None,
         )
-        rep, raw = evaluate(tr.model, scfg, tr.test_set, progress=progress, seed=scfg.seed)
+        rep, raw = evaluate(
+            tr.model, scfg, tr.test_set, progress=progress, seed=scfg.seed, nav_sets=tr.nav_sets
+        )
         rep["timings"] = {**tr.timings, **rep["timings"]}
         rep["dagger_rounds"] = tr.rounds
         per_seed.append(rep)
