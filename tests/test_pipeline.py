@@ -269,3 +269,16 @@ def test_runs_for(e1, e2, two_room_text):
 
 def test_runs_for_e2_matches_paper(e2):
     assert ExperimentConfig().runs_for(e2) == PAPER_RESULTS["e2"]["runs"]
+
+
+def test_own_drive_localization_round_adds_controller_data(e1):
+    """self_loc_rounds records the controller's own drives and trains localization on them."""
+    from rcnav.pipeline import train
+
+    cfg = ExperimentConfig.quick(self_loc_rounds=1, dagger_samples=4_000)
+    tr = train(e1, cfg)
+    assert len(tr.loc_sets) == 2 and len(tr.nav_sets) == 1
+    assert tr.loc_sets[1].meta["driver"] == "rc-hc"
+    assert tr.loc_sets[0].meta["driver"] == "supervisor"
+    # the controller, not the supervisor, moved the robots: executed differs from the labels
+    assert not np.allclose(tr.loc_sets[1].executed, tr.loc_sets[1].command)

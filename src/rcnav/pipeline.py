@@ -53,6 +53,7 @@ class ExperimentConfig:
     dagger_rounds: int = 0
     dagger_samples: int = 100_000
     dagger_localization: bool = True
+    self_loc_rounds: int = 0
     nav_runs: int = 0
     kidnap_runs: int = 12
     oracle: bool = True
@@ -66,7 +67,7 @@ class ExperimentConfig:
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 1):
                 raise ConfigError(f"ExperimentConfig.{name}: must be a positive integer, got {v!r}")
-        for name in ("dagger_rounds", "nav_runs", "kidnap_runs"):
+        for name in ("dagger_rounds", "nav_runs", "kidnap_runs", "self_loc_rounds"):
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 0):
                 raise ConfigError(f"ExperimentConfig.{name}: must be an integer >= 0, got {v!r}")
@@ -178,6 +179,19 @@ def train(
     timings["train_navigation"] = time.perf_counter() - t
 
     loc_sets, nav_sets, rounds = [loc_set], [nav_set], []
+    t = time.perf_counter()
+    for r in range(cfg.self_loc_rounds):
+        # The controller's own drives, labelled by geometry, teach localization the paths it
+        # will see in closed loop; navigation is refitted on the new predictions.
+        own = record(
+            world, cfg.dagger_samples, cfg.robots, s_dag + 1000 + r, perturb=False,
+            driver=_ControllerDriver(model, cfg.robots), progress=progress,
+            desc=f"data: own drives {r + 1}", supervisor=sup,
+        )
+        loc_sets.append(own)
+        model.fit_localization(loc_sets)
+        model.fit_navigation(nav_sets)
+    timings["self_localization"] = time.perf_counter() - t
     t = time.perf_counter()
     for r in range(cfg.dagger_rounds):
         if evaluate_round is not None:
@@ -526,6 +540,10 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
     "nav_ridge_1e-4": (
         "navigation readout with ridge 1e-4 (default 10)",
         lambda c: _abl_hierarchy(c, "nav", ridge=1e-4),
+    ),
+    "own_drive_localization": (
+        "localization also trained on one round of the controller's own drives",
+        lambda c: dataclasses.replace(c, self_loc_rounds=1),
     ),
     "dagger_1_round": (
         "one DAgger round: the controller drives, the supervisor labels",
