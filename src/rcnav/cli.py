@@ -126,8 +126,6 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _drive(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from rcnav.evaluation import drive
     from rcnav.plots import save_figure, trajectories_figure
 
@@ -152,7 +150,6 @@ def _drive(args: argparse.Namespace) -> int:
         f"after {res['steps']} steps ({res['steps'] * 0.032:.1f} s), "
         f"{res['collisions']} collisions; wrote {path}"
     )
-    del np
     return 0 if res["reached"] else 1
 
 

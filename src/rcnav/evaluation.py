@@ -15,7 +15,7 @@ robot then reaches the goal within the limit.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -287,10 +287,6 @@ def closed_loop(
         predicted=np.stack(preds, axis=1) if preds else np.zeros((B, 0, 2), dtype=np.int64),
     )
 
-
-def run_to_dict(run: Run) -> dict:
-    """JSON-able dict of a run."""
-    return asdict(run)
 
 
 def drive(

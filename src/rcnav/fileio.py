@@ -80,6 +80,11 @@ def save_bundle(
     return path
 
 
+def atomic_write_json(path: str | Path, obj: Any) -> None:
+    """Write `obj` as indented JSON atomically (numpy scalars and arrays allowed)."""
+    atomic_write_bytes(path, (json.dumps(obj, indent=2, default=_json_default) + "\n").encode())
+
+
 def _json_default(obj: Any) -> Any:
     if isinstance(obj, np.integer):
         return int(obj)

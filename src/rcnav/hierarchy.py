@@ -202,7 +202,7 @@ class RCHC:
         out[:, ok] = wta[:, j[ok]]
         return out
 
-    def fit_localization(self, datasets: Sequence[Dataset], progress: bool = False) -> dict:
+    def fit_localization(self, datasets: Sequence[Dataset]) -> dict:
         """Train the localization readout on datasets (states from the zero state, washout)."""
         cfg = self.config.loc
         acc = RidgeAccumulator(self.loc.n_units, 2 * self.world.n_rooms)
@@ -223,7 +223,7 @@ class RCHC:
         return np.concatenate([sensors, loc, one_hot_pm(goal, self.world.goal_rooms)], axis=-1)
 
     def fit_navigation(
-        self, datasets: Sequence[Dataset], oracle: bool = False, progress: bool = False
+        self, datasets: Sequence[Dataset], oracle: bool = False
     ) -> dict:
         """Train the navigation readout on the localization module's own predictions.
 

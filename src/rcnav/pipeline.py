@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -16,7 +15,7 @@ import numpy as np
 from rcnav.datasets import PAPER_SIZES, Dataset, record
 from rcnav.errors import ConfigError
 from rcnav.evaluation import ClosedLoopResult, closed_loop, localization_accuracy
-from rcnav.fileio import atomic_write_bytes
+from rcnav.fileio import atomic_write_bytes, atomic_write_json
 from rcnav.hierarchy import RCHC, Controller, HierarchyConfig
 from rcnav.supervisor import SupervisorConfig
 from rcnav.world import World
@@ -433,21 +432,6 @@ _PROTOCOL = (
 )
 
 
-def write_json(path: Path, obj: Any) -> None:
-    """Atomic JSON write."""
-    atomic_write_bytes(path, (json.dumps(obj, indent=2, default=_json_default) + "\n").encode())
-
-
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(type(o).__name__)
-
-
 def reproduce(
     world: World,
     out_dir: str | Path,
@@ -511,7 +495,7 @@ def reproduce(
     report["wall_time_s"] = time.perf_counter() - t0
     if figures:
         report["figures"] = write_figures(out, world, first["train"].model, first["raw"])
-    write_json(out / "report.json", report)
+    atomic_write_json(out / "report.json", report)
     atomic_write_bytes(out / "report.md", markdown_report(report).encode())
     return report
 

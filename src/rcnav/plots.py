@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import matplotlib
@@ -84,7 +85,7 @@ def draw_robot(
 
     robot = robot or RobotParams()
     sensors = sensors or SensorParams()
-    params = SimParams(world, robot, replace_noise_off(sensors))
+    params = SimParams(world, robot, dataclasses.replace(sensors, noise=False))
     x, y, th = pose
     ax.add_patch(plt.Circle((x, y), robot.radius, fc="tab:blue", ec="k", alpha=0.6, zorder=4))
     ax.plot([x, x + robot.radius * np.cos(th)], [y, y + robot.radius * np.sin(th)], "k-", zorder=5)
@@ -96,13 +97,6 @@ def draw_robot(
         e1 = e0 + d * np.array([np.cos(th + a), np.sin(th + a)])
         ax.plot([e0[0], e1[0]], [e0[1], e1[1]], color="tab:red", lw=0.8, zorder=4)
         ax.text(e1[0], e1[1], f"{v:.2f}", fontsize=6, color="tab:red", zorder=5)
-
-
-def replace_noise_off(sensors: SensorParams) -> SensorParams:
-    """The same sensors without noise."""
-    from dataclasses import replace
-
-    return replace(sensors, noise=False)
 
 
 def world_figure(world: World, pose: np.ndarray | None = None) -> plt.Figure:
