@@ -7,7 +7,9 @@ so that the kernel's page allocation (huge-page compaction can take over a secon
 machine) is not charged to whichever case happens to allocate first. reservoirpy (if installed) runs
 the "standard" form on the same W, W_in and bias, in float64 (its only state dtype), and each of
 our cases is compared with it (single cases with its single-sequence run, batch cases with its run
-on a stack of sequences). The last line printed is a JSON object.
+on a stack of sequences). The `floor_*` cases time only the BLAS product of every step (x W^T for
+one sequence, the (B, N) x (N, N) GEMM for the batch) with nothing else: the speed no update of
+this size can pass with this BLAS. The last line printed is a JSON object.
 
 Usage: python benchmarks/reservoir.py [--steps 50000] [--batch 64] [--batch-steps 5000]
 """
@@ -32,7 +34,7 @@ N_UNITS, N_INPUTS, LEAK = 400, 8, 0.3
 
 def prefault(n_bytes: int) -> None:
     """Allocate, touch and free n_bytes, so the next allocation of that size finds free pages."""
-    a = np.ones(n_bytes // 8)
+    a = np.ones(max(n_bytes // 8, 1))
     del a
 
 
@@ -92,6 +94,25 @@ def main() -> None:
             batch = (lambda r=res, u=ub: r.run(u), work, work * size)
             cases[f"batch{args.batch}_{dtype}_{form}"] = batch
             kinds[f"batch{args.batch}_{dtype}_{form}"] = "batch"
+
+    # The floor: the bare BLAS product of each step (W x, or the batch GEMM) and nothing else.
+    # No reservoir update of this shape can run faster than its own matrix product.
+    def floor(x: np.ndarray, W: np.ndarray, n: int) -> None:
+        o = np.empty_like(x)
+        for _ in range(n):
+            np.dot(x, W, out=o)
+
+    W64 = reference.W if reference is not None else rng.standard_normal((N_UNITS, N_UNITS))
+    for dtype in ("float64", "float32"):
+        Wt = np.ascontiguousarray(np.asarray(W64).T, dtype=dtype)
+        x1, xb = np.ones((1, N_UNITS), dtype), np.ones((args.batch, N_UNITS), dtype)
+        name = f"floor_single_{dtype}_matvec"
+        cases[name] = (lambda x=x1, W=Wt: floor(x, W, args.steps), args.steps, 0)
+        kinds[name] = "single"
+        name = f"floor_batch{args.batch}_{dtype}_gemm"
+        work = args.batch * args.batch_steps
+        cases[name] = (lambda x=xb, W=Wt: floor(x, W, args.batch_steps), work, 0)
+        kinds[name] = "batch"
 
     check: dict[str, float] = {}
     rp_single = rp_batch = ""

@@ -282,3 +282,15 @@ def test_own_drive_localization_round_adds_controller_data(e1):
     assert tr.loc_sets[0].meta["driver"] == "supervisor"
     # the controller, not the supervisor, moved the robots: executed differs from the labels
     assert not np.allclose(tr.loc_sets[1].executed, tr.loc_sets[1].command)
+
+
+def test_localization_supervisor_records_the_localization_and_test_drives(e1):
+    """loc_supervisor drives the localization and test data; navigation keeps `supervisor`."""
+    from rcnav.pipeline import train
+    from rcnav.supervisor import SupervisorConfig
+
+    cfg = ExperimentConfig.quick(loc_supervisor=SupervisorConfig(goal_dwell_steps=60))
+    tr = train(e1, cfg)
+    assert tr.loc_sets[0].meta["supervisor"]["goal_dwell_steps"] == 60
+    assert tr.test_set.meta["supervisor"]["goal_dwell_steps"] == 60
+    assert tr.nav_sets[0].meta["supervisor"]["goal_dwell_steps"] == 0

@@ -262,6 +262,23 @@ def test_goals_given_or_drawn(e2):
     assert np.array_equal(sup.state.segment - seg, [1, 0, 1, 0, 0, 0, 0, 0])
 
 
+def test_goal_set_all_visits_non_goal_rooms(e2):
+    """goal_set="all" draws goals among every room, and the robots drive into them."""
+    from rcnav.datasets import record
+
+    data = record(e2, 40_000, n_robots=8, seed=5, supervisor=SupervisorConfig(goal_set="all"))
+    goals = set(np.unique(data.goal).tolist())
+    assert goals - set(e2.goal_rooms.tolist())  # some goals are not goal rooms
+    assert goals <= set(e2.room_ids.tolist())
+    # every drawn goal differs from the room the robot was in when it was drawn
+    new = np.flatnonzero(np.diff(data.segment, axis=1).ravel() > 0)
+    b, t = np.unravel_index(new, (data.n_sequences, data.n_steps - 1))
+    assert np.all(data.goal[b, t + 1] != data.room[b, t + 1])
+    # goals given the default set stay goal rooms
+    base = record(e2, 8_000, n_robots=8, seed=5)
+    assert np.isin(base.goal, e2.goal_rooms).all()
+
+
 # --------------------------------------------------------------------------- config
 
 
@@ -283,6 +300,7 @@ def test_goals_given_or_drawn(e2):
         {"noise_min_len": 70, "noise_max_len": 60},
         {"interior_points": 0},
         {"max_segment_steps": 0},
+        {"goal_set": "corners"},
     ],
 )
 def test_config_rejects_nonsense(kwargs):

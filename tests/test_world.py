@@ -300,8 +300,10 @@ def _area(poly: np.ndarray) -> float:
                          for i in range(len(x))))
 
 
-def test_e2_layout(e2):
-    assert e2.name == "e2"
+@pytest.mark.parametrize("name", ["e2", "e2-symmetric"])
+def test_e2_layout(name):
+    e2 = load_world(name)
+    assert e2.name == name
     assert e2.size == (300.0, 300.0)
     assert e2.n_rooms == 9
     for k in range(1, 10):
@@ -322,7 +324,34 @@ def test_e2_layout(e2):
     assert set(e2.goal_rooms.tolist()) == {1, 3, 7, 9}
 
 
-@pytest.mark.parametrize("name,min_width", [("e1", 30.0 - 1e-9), ("e2", 30.0)])
+def _square_room_shape(world, room_id: int) -> tuple:
+    """A square room's doorway centres, relative to its centre, under the square's 8 symmetries:
+    the smallest sorted tuple, so congruent rooms (rotated or mirrored) get the same value."""
+    poly = world.room(room_id).polygon
+    c = poly.mean(0)
+    pts = [np.asarray(d.center) - c for d in world.doors if room_id in d.rooms]
+    forms = []
+    for k in range(4):
+        rot = np.array([[np.cos(k * np.pi / 2), -np.sin(k * np.pi / 2)],
+                        [np.sin(k * np.pi / 2), np.cos(k * np.pi / 2)]])
+        for flip in (1.0, -1.0):
+            q = [tuple(np.round(rot @ (p * [flip, 1.0]), 6)) for p in pts]
+            forms.append(tuple(sorted(q)))
+    return min(forms)
+
+
+def test_e2_rooms_are_not_congruent_but_e2_symmetric_rooms_are():
+    e2 = load_world("e2")
+    shapes = [_square_room_shape(e2, r) for r in e2.room_ids.tolist()]
+    assert len(set(shapes)) == 9
+    sym = load_world("e2-symmetric")
+    assert _square_room_shape(sym, 7) == _square_room_shape(sym, 9)
+    assert _square_room_shape(sym, 1) == _square_room_shape(sym, 3)
+
+
+@pytest.mark.parametrize(
+    "name,min_width", [("e1", 30.0 - 1e-9), ("e2", 30.0), ("e2-symmetric", 30.0)]
+)
 def test_doorways_wide_enough(name, min_width):
     world = load_world(name)
     for d in world.doors:
@@ -338,7 +367,7 @@ def test_doorway_width_helper_sees_a_narrow_door(two_room_text):
     assert doorway_width(w, w.doors[0]) == pytest.approx(22.0)
 
 
-@pytest.mark.parametrize("name,n_routes", [("e1", 6), ("e2", 12)])
+@pytest.mark.parametrize("name,n_routes", [("e1", 6), ("e2", 12), ("e2-symmetric", 12)])
 def test_routes_are_shortest(name, n_routes):
     world = load_world(name)
     goals = sorted(world.goal_rooms.tolist())
@@ -480,7 +509,7 @@ def test_locate_outside_and_shapes(e1):
 
 def test_door_between_and_room_lookup(e2):
     assert set(e2.door_between(5, 8).rooms) == {5, 8}
-    assert e2.door_between(8, 5).center == (150.0, 100.0)
+    assert e2.door_between(8, 5).center == (170.0, 100.0)  # the 5-8 doorway, 70 cm along y = 100
     with pytest.raises(KeyError):
         e2.door_between(4, 7)
     with pytest.raises(KeyError):

@@ -58,6 +58,7 @@ class ExperimentConfig:
     oracle: bool = True
     hierarchy: HierarchyConfig = field(default_factory=HierarchyConfig)
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    loc_supervisor: SupervisorConfig | None = None
     perturb: bool = True
     seed: int = 0
 
@@ -136,6 +137,8 @@ def train(
 
     t = time.perf_counter()
     sup = cfg.supervisor
+    # the localization data and the test drive may come from a supervisor of their own
+    loc_sup = cfg.loc_supervisor or sup
     loc_set = record(
         world,
         cfg.loc_samples,
@@ -144,7 +147,7 @@ def train(
         perturb=cfg.perturb,
         progress=progress,
         desc="data: localization",
-        supervisor=sup,
+        supervisor=loc_sup,
     )
     nav_set = record(
         world,
@@ -165,7 +168,7 @@ def train(
         s_test,
         progress=progress,
         desc="data: test",
-        supervisor=sup,
+        supervisor=loc_sup,
     )
     timings["datasets"] = time.perf_counter() - t
 
@@ -528,6 +531,17 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
     "own_drive_localization": (
         "localization also trained on one round of the controller's own drives",
         lambda c: dataclasses.replace(c, self_loc_rounds=1),
+    ),
+    "goal_dwell_150": (
+        "supervisor draws the next goal after 150 steps in the goal room (as the evaluation "
+        "does) instead of at a random interior point",
+        lambda c: dataclasses.replace(
+            c, supervisor=dataclasses.replace(c.supervisor, goal_dwell_steps=150)
+        ),
+    ),
+    "float64_reservoirs": (
+        "both reservoirs in float64 (default float32)",
+        lambda c: _abl_hierarchy(_abl_hierarchy(c, "loc", dtype="float64"), "nav", dtype="float64"),
     ),
     "dagger_1_round": (
         "one DAgger round: the controller drives, the supervisor labels",

@@ -5,7 +5,8 @@ ties broken by the smallest room id), so the same junction and goal always give 
 Steering: inside the current room the robot follows the descent direction of a geodesic distance
 field towards a point just beyond the next doorway (fields are computed once per world on a grid,
 costlier near walls), blended with a linear Braitenberg avoidance on the 8 IR readings. In the goal
-room it drives to a random interior point, then a new goal room is drawn.
+room it drives to a random interior point, then a new goal room is drawn (among the world's goal
+rooms, or among all rooms with `goal_set="all"`, which covers every room and door for localization).
 """
 
 from __future__ import annotations
@@ -21,6 +22,14 @@ from scipy.sparse.csgraph import dijkstra
 from rcnav.errors import ConfigError
 from rcnav.geometry import min_distance_to_segments
 from rcnav.simulator import SimParams, SimState
+from rcnav.world import World
+
+GOAL_SETS = ("goal", "all")
+
+
+def goal_choices(world: World, goal_set: str) -> np.ndarray:
+    """Room ids the supervisor draws goals from: the world's goal rooms, or every room."""
+    return world.goal_rooms if goal_set == "goal" else world.room_ids
 
 
 @dataclass(frozen=True)
@@ -45,6 +54,7 @@ class SupervisorConfig:
     door_depth: float = 18.0
     interior_clearance: float = 15.0
     interior_points: int = 12
+    goal_set: str = "goal"
     arrive_radius: float = 8.0
     goal_dwell_steps: int = 0
     max_segment_steps: int = 6000
@@ -77,6 +87,10 @@ class SupervisorConfig:
             )
         if not 1 <= self.noise_min_len <= self.noise_max_len:
             raise ConfigError("SupervisorConfig.noise_min_len/noise_max_len: need 1 <= min <= max")
+        if self.goal_set not in GOAL_SETS:
+            raise ConfigError(
+                f"SupervisorConfig.goal_set: must be one of {GOAL_SETS}, got {self.goal_set!r}"
+            )
         if self.interior_points < 1 or self.max_segment_steps < 1:
             raise ConfigError("SupervisorConfig.interior_points/max_segment_steps: must be >= 1")
 
@@ -191,7 +205,7 @@ def build_fields(
             dirs.append(field([ia, ib], target))
     interior_field = np.full((R, K), -1, dtype=np.int64)
     interior_xy = np.zeros((R, K, 2))
-    for r in np.flatnonzero([room.goal for room in world.rooms]):
+    for r in world.room_index(goal_choices(world, config.goal_set)):
         good = cells[(room_of == r) & (wall_d > params.robot.radius + config.interior_clearance)]
         if len(good) == 0:
             good = cells[(room_of == r) & usable]
@@ -270,7 +284,7 @@ class Supervisor:
             self.state.interior[:] = self.rng.integers(0, self.config.interior_points, B)
 
     def _new_goal(self, which: np.ndarray, current: np.ndarray) -> None:
-        st, goals = self.state, self.params.world.goal_rooms
+        st, goals = self.state, goal_choices(self.params.world, self.config.goal_set)
         for b in np.flatnonzero(which):
             options = goals[goals != current[b]]
             st.goal[b] = self.rng.choice(options)

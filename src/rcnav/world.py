@@ -15,7 +15,7 @@ from scipy.sparse.csgraph import connected_components, shortest_path
 
 from rcnav.errors import WorldError
 
-BUILTIN_WORLDS = ("e1", "e2")
+BUILTIN_WORLDS = ("e1", "e2", "e2-symmetric")
 #: Smallest distance (cm) from a door centre to any wall: the robot (radius 5 cm) must fit through.
 MIN_DOOR_CLEARANCE = 6.0
 _ON_BOUNDARY_TOL = 0.5
@@ -440,7 +440,7 @@ def builtin_world_path(name: str) -> Path:
 
 
 def load_world(spec: str | Path) -> World:
-    """Load a world by built-in name (e1, e2) or by path to a TOML file."""
+    """Load a world by built-in name (e1, e2, e2-symmetric) or by path to a TOML file."""
     spec_s = str(spec)
     if spec_s in BUILTIN_WORLDS:
         path = builtin_world_path(spec_s)
