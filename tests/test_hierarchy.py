@@ -124,9 +124,9 @@ def test_table_one_defaults(fresh_e1):
     m = fresh_e1
     assert m.loc.n_units == 400 and m.nav.n_units == 400
     assert m.loc.leak_rate == 0.01 and m.nav.leak_rate == 1.0
-    assert m.loc.dtype == np.float32 and m.nav.dtype == np.float32
-    radius = np.max(np.abs(np.linalg.eigvals(m.loc.W.astype(np.float64))))
-    assert radius == pytest.approx(0.98, abs=1e-5)  # rescaled in float64, then stored as float32
+    assert m.loc.dtype == np.float64 and m.nav.dtype == np.float64
+    radius = np.max(np.abs(np.linalg.eigvals(m.loc.W)))
+    assert radius == pytest.approx(0.98, abs=1e-9)
     # input density: fraction of non-zero input weights (3200 / 7600 Bernoulli draws)
     assert np.mean(m.loc.W_in != 0) == pytest.approx(0.3, abs=0.03)
     assert np.mean(m.nav.W_in != 0) == pytest.approx(0.5, abs=0.03)

@@ -42,9 +42,9 @@ class ModuleConfig:
     d_t: int = 5
     ridge: float = 1e-4
     washout: int = 20
-    # float32 halves the memory traffic of W (2-2.5x faster runs); on E1 over seeds 0-2 it gave
-    # the same localization to 0.1 % and navigation within the seed-to-seed spread (README).
-    dtype: str = "float32"
+    # float32 runs 2-2.5x faster with the same localization, but navigation was a little worse
+    # in both worlds over seeds 0-2 (README), so float64 stays the default.
+    dtype: str = "float64"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.d_t, int) and self.d_t >= 1):

@@ -539,9 +539,9 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
             c, supervisor=dataclasses.replace(c.supervisor, goal_dwell_steps=150)
         ),
     ),
-    "float64_reservoirs": (
-        "both reservoirs in float64 (default float32)",
-        lambda c: _abl_hierarchy(_abl_hierarchy(c, "loc", dtype="float64"), "nav", dtype="float64"),
+    "float32_reservoirs": (
+        "both reservoirs in float32 (default float64)",
+        lambda c: _abl_hierarchy(_abl_hierarchy(c, "loc", dtype="float32"), "nav", dtype="float32"),
     ),
     "dagger_1_round": (
         "one DAgger round: the controller drives, the supervisor labels",
