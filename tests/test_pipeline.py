@@ -294,3 +294,58 @@ def test_localization_supervisor_records_the_localization_and_test_drives(e1):
     assert tr.loc_sets[0].meta["supervisor"]["goal_dwell_steps"] == 60
     assert tr.test_set.meta["supervisor"]["goal_dwell_steps"] == 60
     assert tr.nav_sets[0].meta["supervisor"]["goal_dwell_steps"] == 0
+
+
+TINY = ExperimentConfig.quick(
+    loc_samples=16_000, nav_samples=8_000, test_samples=4_000, nav_runs=4, kidnap_runs=0
+)
+
+
+def test_ablations_run_every_seed_and_compare_seed_by_seed(e1):
+    """Per-seed rows match a direct train + evaluate of that seed; totals and changes add up."""
+    import dataclasses
+
+    from rcnav.pipeline import ABLATIONS, evaluate, run_ablations, train
+
+    baseline = [{"shortest_path": 1}, {"shortest_path": 0}]
+    (row,) = run_ablations(e1, TINY, ["float32_reservoirs"], n_seeds=2, baseline=baseline)
+    per_seed = row["per_seed"]
+    assert [r["seed"] for r in per_seed] == [0, 1]
+    for key in ("runs", "completed", "shortest_path", "collisions"):
+        assert row[key] == sum(r[key] for r in per_seed)
+    assert row["runs"] == 2 * TINY.nav_runs
+    assert row["shortest_path_change"] == sum(r["shortest_path"] for r in per_seed) - 1
+    better = (per_seed[0]["shortest_path"] > 1) + (per_seed[1]["shortest_path"] > 0)
+    worse = int(per_seed[0]["shortest_path"] < 1)
+    assert (row["seeds_better"], row["seeds_worse"]) == (better, worse)
+
+    vcfg = dataclasses.replace(ABLATIONS["float32_reservoirs"][1](TINY), seed=1, oracle=False)
+    assert vcfg.hierarchy.nav.dtype == "float32"
+    tr = train(e1, dataclasses.replace(vcfg, kidnap_runs=0))
+    rep, _ = evaluate(tr.model, vcfg, tr.test_set, seed=1)
+    assert per_seed[1]["shortest_path"] == rep["navigation"]["shortest_path"]
+    assert per_seed[1]["completed"] == rep["navigation"]["completed"]
+    assert per_seed[1]["localization_current"] == rep["localization"]["current_accuracy"]
+
+
+def test_unknown_ablation_is_refused_before_any_output(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert _reproduce(out, "e1", "--ablations", "float32_reservoirs,nope") != 0
+    err = capsys.readouterr().err
+    assert "'nope'" in err and "float32_reservoirs" in err
+    assert not out.exists()
+
+
+def test_markdown_report_ablation_table():
+    rep = _fake_report("e1")
+    rep["ablations_baseline"] = {"localization_current": 0.5, "localization_previous": 0.25,
+                                 "shortest_path": 9, "completed": 10, "runs": 20, "collisions": 1}
+    rep["ablations"] = [{"name": "x", "description": "a variant", "localization_current": 0.75,
+                         "localization_previous": 0.5, "shortest_path": 6, "completed": 8,
+                         "runs": 20, "collisions": 0, "shortest_path_change": -3,
+                         "seeds_better": 0, "seeds_worse": 2}]
+    md = markdown_report(rep)
+    lines = {line.split("|")[1].strip(): line for line in md.splitlines() if line.startswith("| ")}
+    assert "9 / 10 / 20" in lines["defaults"] and "50.00 % / 25.00 %" in lines["defaults"]
+    row = [c.strip() for c in lines["x: a variant"].strip("|").split("|")]
+    assert row[1:] == ["75.00 % / 50.00 %", "6 / 8 / 20", "-3", "0 / 2", "0"]

@@ -79,14 +79,29 @@ def _experiment_config(args: argparse.Namespace):
     return ExperimentConfig.quick(**kw) if args.quick else ExperimentConfig(**kw)
 
 
+def _ablation_names(text: str) -> list[str]:
+    """`--ablations` value -> variant names ('all': every one)."""
+    from rcnav.pipeline import ABLATIONS
+
+    if text == "all":
+        return list(ABLATIONS)
+    return [t.strip() for t in text.split(",") if t.strip()]
+
+
 def _reproduce(args: argparse.Namespace) -> int:
     from rcnav.pipeline import reproduce
     from rcnav.world import load_world
 
     world = load_world(args.world)
     cfg = _experiment_config(args)
-    rep = reproduce(world, args.out, cfg, n_seeds=args.seeds, progress=not args.quiet,
-                    ablations=args.ablations)
+    rep = reproduce(
+        world,
+        args.out,
+        cfg,
+        n_seeds=args.seeds,
+        progress=not args.quiet,
+        ablations=_ablation_names(args.ablations),
+    )
     nav, loc = rep["navigation"], rep["localization"]
     print(
         f"{world.name}: localization {100 * loc['current_accuracy']:.2f} % current / "
@@ -225,8 +240,15 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", required=True, help="output directory")
     r.add_argument("--seeds", type=_positive_int, default=1, help="random reservoirs to try")
     r.add_argument("--dagger-rounds", dest="dagger_rounds", type=int, default=None)
-    r.add_argument("--ablations", action="store_true",
-                   help="also train and evaluate each ablation variant (several times longer)")
+    r.add_argument(
+        "--ablations",
+        nargs="?",
+        const="all",
+        default="",
+        metavar="NAMES",
+        help="also train and evaluate ablation variants on the same seeds: all of "
+        "them, or a comma-separated list (several times longer)",
+    )
     add_eval_options(r)
     r.set_defaults(func=_reproduce)
 

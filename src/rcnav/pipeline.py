@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
@@ -186,9 +186,15 @@ def train(
         # The controller's own drives, labelled by geometry, teach localization the paths it
         # will see in closed loop; navigation is refitted on the new predictions.
         own = record(
-            world, cfg.dagger_samples, cfg.robots, s_dag + 1000 + r, perturb=False,
-            driver=_ControllerDriver(model, cfg.robots), progress=progress,
-            desc=f"data: own drives {r + 1}", supervisor=sup,
+            world,
+            cfg.dagger_samples,
+            cfg.robots,
+            s_dag + 1000 + r,
+            perturb=False,
+            driver=_ControllerDriver(model, cfg.robots),
+            progress=progress,
+            desc=f"data: own drives {r + 1}",
+            supervisor=sup,
         )
         loc_sets.append(own)
         model.fit_localization(loc_sets)
@@ -219,8 +225,15 @@ def train(
         rounds.append({"round": cfg.dagger_rounds, **evaluate_round(model)})
     timings["dagger"] = time.perf_counter() - t
     model.info["datasets"] = {
-        name: [{"samples": d.n_samples, "seed": d.meta["seed"], "driver": d.meta["driver"],
-                "collisions": d.meta["collisions"]} for d in sets]
+        name: [
+            {
+                "samples": d.n_samples,
+                "seed": d.meta["seed"],
+                "driver": d.meta["driver"],
+                "collisions": d.meta["collisions"],
+            }
+            for d in sets
+        ]
         for name, sets in (("localization", loc_sets), ("navigation", nav_sets))
     }
     return TrainResult(model, loc_sets, nav_sets, test_set, timings, rounds)
@@ -404,20 +417,25 @@ def markdown_report(report: dict[str, Any]) -> str:
             )
         lines.append("")
     if report.get("ablations"):
+        seeds = report.get("seeds", {}).get("seeds", [report["seed"]])
+        base = report["ablations_baseline"]
         lines += [
-            "## Ablations (same seed, each trained and evaluated from scratch)",
+            f"## Ablations (seeds {', '.join(map(str, seeds))}, each trained and evaluated "
+            "from scratch; counts summed over seeds)",
             "",
-            "| variant | localization cur / prev | shortest / completed / runs | collisions |",
-            "|---|---|---|---|",
-            f"| defaults | {pct(loc.get('current_accuracy'))} / "
-            f"{pct(loc.get('previous_accuracy'))} | {nav['shortest_path']} / {nav['completed']} / "
-            f"{nav['runs']} | {nav['collisions']} |",
+            "| variant | localization cur / prev (mean) | shortest / completed / runs | "
+            "change in shortest | seeds better / worse | collisions |",
+            "|---|---|---|---|---|---|",
+            f"| defaults | {pct(base['localization_current'])} / "
+            f"{pct(base['localization_previous'])} | {base['shortest_path']} / "
+            f"{base['completed']} / {base['runs']} | - | - | {base['collisions']} |",
         ]
         for a in report["ablations"]:
             lines.append(
                 f"| {a['name']}: {a['description']} | {pct(a['localization_current'])} / "
                 f"{pct(a['localization_previous'])} | {a['shortest_path']} / {a['completed']} / "
-                f"{a['runs']} | {a['collisions']} |"
+                f"{a['runs']} | {a.get('shortest_path_change', 0):+d} | "
+                f"{a.get('seeds_better', '-')} / {a.get('seeds_worse', '-')} | {a['collisions']} |"
             )
         lines.append("")
     lines += ["## Protocol", "", _PROTOCOL, ""]
@@ -442,12 +460,19 @@ def reproduce(
     n_seeds: int = 1,
     progress: bool = False,
     figures: bool = True,
-    ablations: bool = False,
+    ablations: Sequence[str] = (),
 ) -> dict[str, Any]:
     """Run the whole experiment; write report.json, report.md, figures and the model to out_dir.
 
-    With `ablations`, every variant in ABLATIONS is trained and evaluated too (same seed).
+    Each variant named in `ablations` (keys of ABLATIONS) is trained and evaluated too, on the
+    same seeds as the defaults, and compared with them seed by seed.
     """
+    unknown = [a for a in ablations if a not in ABLATIONS]
+    if unknown:
+        raise ConfigError(
+            f"ablations: unknown variant(s) {', '.join(map(repr, unknown))}; "
+            f"known: {', '.join(ABLATIONS)}"
+        )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -492,7 +517,11 @@ def reproduce(
             "values": {name: [f(r) for r in per_seed] for name, f in keys.items()},
         }
     if ablations:
-        report["ablations"] = run_ablations(world, cfg, progress=progress)
+        baseline = [_ablation_row({**r, "seed": cfg.seed + k}) for k, r in enumerate(per_seed)]
+        report["ablations_baseline"] = _ablation_totals(baseline)
+        report["ablations"] = run_ablations(
+            world, cfg, ablations, n_seeds=n_seeds, progress=progress, baseline=baseline
+        )
     model_path = first["train"].model.save(out / "model.npz", {"experiment": cfg.to_dict()})
     report["model"] = model_path.name
     report["wall_time_s"] = time.perf_counter() - t0
@@ -550,25 +579,70 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
 }
 
 
-def run_ablations(world: World, cfg: ExperimentConfig, progress: bool = False) -> list[dict]:
-    """Train and evaluate every ABLATIONS variant; navigation and localization figures each."""
+def _ablation_row(rep: dict[str, Any]) -> dict[str, Any]:
+    """The figures of one seed's report that the ablation table compares."""
+    nav, loc = rep["navigation"], rep["localization"]
+    return {
+        "seed": rep.get("seed"),
+        "localization_current": loc["current_accuracy"],
+        "localization_previous": loc["previous_accuracy"],
+        "runs": nav["runs"],
+        "completed": nav["completed"],
+        "shortest_path": nav["shortest_path"],
+        "collisions": nav["collisions"],
+        "closed_loop_localization": nav["closed_loop_localization"]["current_accuracy"],
+    }
+
+
+def run_ablations(
+    world: World,
+    cfg: ExperimentConfig,
+    names: Sequence[str],
+    n_seeds: int = 1,
+    progress: bool = False,
+    baseline: list[dict[str, Any]] | None = None,
+) -> list[dict[str, Any]]:
+    """Train and evaluate the ABLATIONS variants `names` on seeds cfg.seed .. cfg.seed + n - 1.
+
+    Each row holds the per-seed figures and their totals; given the defaults' per-seed rows
+    (`baseline`, same seeds), also the change in shortest paths and how many seeds got better.
+    """
     rows = []
-    for name, (desc, change) in ABLATIONS.items():
-        vcfg = dataclasses.replace(change(cfg), kidnap_runs=0, oracle=False)
-        t = time.perf_counter()
-        tr = train(world, vcfg, progress=progress)
-        rep, _ = evaluate(tr.model, vcfg, tr.test_set, progress=progress, seed=vcfg.seed)
-        nav, loc = rep["navigation"], rep["localization"]
-        rows.append({
-            "name": name, "description": desc,
-            "localization_current": loc["current_accuracy"],
-            "localization_previous": loc["previous_accuracy"],
-            "runs": nav["runs"], "completed": nav["completed"],
-            "shortest_path": nav["shortest_path"], "collisions": nav["collisions"],
-            "closed_loop_localization": nav["closed_loop_localization"]["current_accuracy"],
+    for name in names:
+        desc, change = ABLATIONS[name]
+        per_seed, t = [], time.perf_counter()
+        for k in range(n_seeds):
+            vcfg = dataclasses.replace(change(cfg), seed=cfg.seed + k, kidnap_runs=0, oracle=False)
+            tr = train(world, vcfg, progress=progress)
+            rep, _ = evaluate(tr.model, vcfg, tr.test_set, progress=progress, seed=vcfg.seed)
+            per_seed.append(_ablation_row({**rep, "seed": vcfg.seed}))
+        row: dict[str, Any] = {
+            "name": name,
+            "description": desc,
+            **_ablation_totals(per_seed),
+            "per_seed": per_seed,
             "wall_s": time.perf_counter() - t,
-        })
+        }
+        if baseline is not None:
+            pairs = [
+                (v["shortest_path"], b["shortest_path"])
+                for v, b in zip(per_seed, baseline, strict=True)
+            ]
+            row["shortest_path_change"] = sum(v - b for v, b in pairs)
+            row["seeds_better"] = sum(v > b for v, b in pairs)
+            row["seeds_worse"] = sum(v < b for v, b in pairs)
+        rows.append(row)
     return rows
+
+
+def _ablation_totals(per_seed: list[dict[str, Any]]) -> dict[str, Any]:
+    """Counts summed and accuracies averaged over seeds."""
+    out: dict[str, Any] = {
+        k: sum(r[k] for r in per_seed) for k in ("runs", "completed", "shortest_path", "collisions")
+    }
+    for k in ("localization_current", "localization_previous", "closed_loop_localization"):
+        out[k] = float(np.mean([r[k] for r in per_seed]))
+    return out
 
 
 def _round_eval(model: RCHC, cfg: ExperimentConfig) -> dict[str, Any]:
