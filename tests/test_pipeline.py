@@ -349,3 +349,26 @@ def test_markdown_report_ablation_table():
     assert "9 / 10 / 20" in lines["defaults"] and "50.00 % / 25.00 %" in lines["defaults"]
     row = [c.strip() for c in lines["x: a variant"].strip("|").split("|")]
     assert row[1:] == ["75.00 % / 50.00 %", "6 / 8 / 20", "-3", "0 / 2", "0"]
+
+
+def test_reproduce_size_options_reach_the_config():
+    from rcnav.cli import _experiment_config, build_parser
+
+    argv = ["reproduce", "--world", "e1", "--out", "x", "--loc-units", "1000",
+            "--loc-samples", "900000", "--nav-samples", "300000"]
+    cfg = _experiment_config(build_parser().parse_args(argv))
+    default = ExperimentConfig()
+    assert cfg.hierarchy.loc.n_units == 1000
+    assert (cfg.loc_samples, cfg.nav_samples) == (900_000, 300_000)
+    assert cfg.hierarchy.loc.leak_rate == default.hierarchy.loc.leak_rate
+    assert cfg.hierarchy.nav == default.hierarchy.nav
+    base = _experiment_config(build_parser().parse_args(argv[:5]))
+    assert base == default
+
+
+def test_reproduce_size_options_reject_nonsense(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["reproduce", "--out", str(tmp_path / "o"), "--loc-units", "0"])
+    assert e.value.code == 2
+    assert "--loc-units" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

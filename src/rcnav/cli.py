@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from collections.abc import Callable, Sequence
 
@@ -71,12 +72,19 @@ def _experiment_config(args: argparse.Namespace):
     from rcnav.pipeline import ExperimentConfig
 
     kw = {}
-    for name in ("dagger_rounds", "nav_runs", "kidnap_runs"):
+    for name in ("dagger_rounds", "nav_runs", "kidnap_runs", "loc_samples", "nav_samples"):
         v = getattr(args, name, None)
         if v is not None:
             kw[name] = v
     kw["seed"] = args.seed
-    return ExperimentConfig.quick(**kw) if args.quick else ExperimentConfig(**kw)
+    cfg = ExperimentConfig.quick(**kw) if args.quick else ExperimentConfig(**kw)
+    units = getattr(args, "loc_units", None)
+    if units is not None:
+        h = cfg.hierarchy
+        cfg = dataclasses.replace(
+            cfg, hierarchy=dataclasses.replace(h, loc=dataclasses.replace(h.loc, n_units=units))
+        )
+    return cfg
 
 
 def _ablation_names(text: str) -> list[str]:
@@ -240,6 +248,27 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", required=True, help="output directory")
     r.add_argument("--seeds", type=_positive_int, default=1, help="random reservoirs to try")
     r.add_argument("--dagger-rounds", dest="dagger_rounds", type=int, default=None)
+    r.add_argument(
+        "--loc-units",
+        dest="loc_units",
+        type=_positive_int,
+        default=None,
+        help="localization reservoir size (default: Table I's 400)",
+    )
+    r.add_argument(
+        "--loc-samples",
+        dest="loc_samples",
+        type=_positive_int,
+        default=None,
+        help="localization training samples (default: the paper's 500,000)",
+    )
+    r.add_argument(
+        "--nav-samples",
+        dest="nav_samples",
+        type=_positive_int,
+        default=None,
+        help="navigation training samples (default: the paper's 100,000)",
+    )
     r.add_argument(
         "--ablations",
         nargs="?",

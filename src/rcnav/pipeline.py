@@ -568,6 +568,13 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
             c, supervisor=dataclasses.replace(c.supervisor, goal_dwell_steps=150)
         ),
     ),
+    "loc_1000_units": (
+        "localization reservoir of 1000 units trained on 1,000,000 samples (Table I: 400 units; "
+        "the paper's 500,000 samples)",
+        lambda c: dataclasses.replace(
+            _abl_hierarchy(c, "loc", n_units=1000), loc_samples=2 * PAPER_SIZES["loc_train"]
+        ),
+    ),
     "float32_reservoirs": (
         "both reservoirs in float32 (default float64)",
         lambda c: _abl_hierarchy(_abl_hierarchy(c, "loc", dtype="float32"), "nav", dtype="float32"),
