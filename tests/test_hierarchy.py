@@ -205,7 +205,9 @@ def test_controller_reproduces_offline_computation(e1_model):
     # navigation: the offline path on held localization outputs at the navigation samples
     loc = m.held_loc(S)
     u = m.nav_inputs(S[:, 4::5], loc[:, 4::5], goal[:, 4::5])
-    y = m.nav_readout.predict(m.nav.run(u)) * MAX_SPEED
+    assert m.mem is not None  # the default navigation module has its memory reservoir
+    X = np.concatenate([m.nav.run(u), m.mem.run(u)], axis=-1)
+    y = m.nav_readout.predict(X) * MAX_SPEED
     want = np.clip(y, -MAX_SPEED, MAX_SPEED)
     np.testing.assert_allclose(cmds[:, 4::5], want, rtol=0, atol=1e-8)
     # commands are held between navigation updates, zero before the first one
@@ -282,7 +284,7 @@ def test_held_loc_short_sequences(e1_model, e1_data, T):
 
 
 def _nav_fit(model, data):
-    m = RCHC(model.world, model.config, model.loc, model.nav, model.loc_readout)
+    m = RCHC(model.world, model.config, model.loc, model.nav, model.loc_readout, mem=model.mem)
     info = m.fit_navigation([data])
     return m.nav_readout, info
 
@@ -317,7 +319,9 @@ def test_fit_navigation_matches_independent_ridge(e1_model, e1_data):
     cfg = m.config.nav
     loc = m.held_loc(data.sensors)
     sl = slice(4, None, 5)
-    states = m.nav.run(m.nav_inputs(data.sensors[:, sl], loc[:, sl], data.goal[:, sl]))
+    u = m.nav_inputs(data.sensors[:, sl], loc[:, sl], data.goal[:, sl])
+    states = np.concatenate([m.nav.run(u), m.mem.run(u)], axis=-1)
+    assert states.shape[-1] == m.nav_readout.n_features == 800
     Y = data.command[:, sl] / MAX_SPEED
     keep = ~data.perturbed[:, sl]
     keep[:, : cfg.washout] = False
@@ -360,7 +364,7 @@ def test_save_load_round_trip(e1, e1_model, e1_data, tmp_path):
     path = e1_model.save(tmp_path / "m.npz")
     assert path == tmp_path / "m.npz" and (tmp_path / "m.json").is_file()
     back = RCHC.load(path, e1)
-    for a, b in ((e1_model.loc, back.loc), (e1_model.nav, back.nav)):
+    for a, b in ((e1_model.loc, back.loc), (e1_model.nav, back.nav), (e1_model.mem, back.mem)):
         for name in ("W", "W_in", "bias"):
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
         assert a.config == b.config
@@ -464,3 +468,60 @@ def test_localization_learned_in_two_room_world():
     shuffled = dataclasses.replace(test, sensors=test.sensors[:, rng.permutation(test.n_steps)])
     shuffled_acc = localization_accuracy(model, shuffled)["current_accuracy"]
     assert shuffled_acc < acc["current_accuracy"] - 0.1
+
+
+# ---------------------------------------------------------------- navigation memory reservoir
+
+
+def test_memory_reservoir_defaults_and_streams(fresh_e1):
+    m = fresh_e1
+    mem = m.config.memory
+    assert mem is not None and mem.d_t == m.config.nav.d_t
+    assert m.mem.n_units == mem.n_units and m.mem.n_inputs == m.nav.n_inputs
+    assert m.mem.leak_rate == mem.leak_rate < m.nav.leak_rate
+    radius = np.max(np.abs(np.linalg.eigvals(m.mem.W)))
+    assert radius == pytest.approx(mem.spectral_radius, abs=1e-9)
+    assert not np.array_equal(m.mem.W_in, m.nav.W_in)  # its own random stream
+    # the memory reservoir's stream does not change the localization or navigation draws
+    single = RCHC.create(m.world, HierarchyConfig(memory=None))
+    assert single.mem is None
+    np.testing.assert_array_equal(single.nav.W, m.nav.W)
+    np.testing.assert_array_equal(single.loc.W_in, m.loc.W_in)
+
+
+def test_memory_d_t_must_match_navigation():
+    base = HierarchyConfig()
+    with pytest.raises(ConfigError, match="memory.d_t"):
+        HierarchyConfig(memory=dataclasses.replace(base.memory, d_t=10))
+
+
+def test_config_without_memory_key_loads_as_single_reservoir():
+    d = HierarchyConfig().to_dict()
+    del d["memory"]
+    assert HierarchyConfig.from_dict(d).memory is None
+    assert HierarchyConfig.from_dict(HierarchyConfig().to_dict()) == HierarchyConfig()
+
+
+def test_single_reservoir_model_trains_saves_and_reloads(e1, e1_data, tmp_path):
+    m = RCHC.create(e1, HierarchyConfig(seed=3, memory=None))
+    m.fit_localization([e1_data])
+    m.fit_navigation([e1_data])
+    assert m.nav_readout.n_features == m.nav.n_units == 400
+    S, goal = e1_data.sensors[:4, :300], e1_data.goal[:4, :300]
+    cmds, _ = _run_controller(m, S, goal)
+    u = m.nav_inputs(S[:, 4::5], m.held_loc(S)[:, 4::5], goal[:, 4::5])
+    want = np.clip(m.nav_readout.predict(m.nav.run(u)) * MAX_SPEED, -MAX_SPEED, MAX_SPEED)
+    np.testing.assert_allclose(cmds[:, 4::5], want, rtol=0, atol=1e-8)
+    back = RCHC.load(m.save(tmp_path / "single.npz"), e1)
+    assert back.mem is None and back.config.memory is None
+    np.testing.assert_array_equal(_run_controller(back, S, goal)[0], cmds)
+
+
+def test_memory_config_and_modules_must_agree(e1, e1_model, tmp_path):
+    path = e1_model.save(tmp_path / "m.npz")
+    meta_path = tmp_path / "m.json"
+    meta = json.loads(meta_path.read_text())
+    meta["extra"]["config"]["memory"] = None  # the file still holds the 'memory' module
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(FileFormatError, match="config.memory"):
+        RCHC.load(path, e1)

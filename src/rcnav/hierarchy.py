@@ -4,8 +4,10 @@ Timing (control steps of 32 ms, t = 0, 1, ...): the localization reservoir consu
 every step with t % d_loc == d_loc - 1 (decimation by d_loc = 10) and its winner-take-all outputs
 are held until its next update; the navigation reservoir consumes u = [sensors, predicted current
 room, predicted previous room, goal] at every t % d_nav == d_nav - 1 (d_nav = 5) and its wheel
-speeds are applied from that step on, for d_nav steps. Before the first localization update the
-predicted rooms are all zeros. Training uses exactly these samples and this causal hold, so the
+speeds are applied from that step on, for d_nav steps. By default a slower memory reservoir
+(leak 0.15, not in the paper) reads the same u at the same steps and the navigation readout reads
+both: y = W_out [x_nav; x_mem] + b. Before the first localization update the predicted rooms are
+all zeros. Training uses exactly these samples and this causal hold, so the
 closed loop sees what the readouts were fitted on.
 """
 
@@ -95,12 +97,32 @@ def _nav_default() -> ModuleConfig:
     )
 
 
+def _memory_default() -> ModuleConfig:
+    # E1, seeds 0-5: 320 / 378 shortest paths against 266 without it (README)
+    return ModuleConfig(
+        leak_rate=0.15,
+        input_density=0.5,
+        input_scaling=1.0,
+        d_t=5,
+        spectral_radius=0.9,
+        bias_scaling=0.2,
+    )
+
+
 @dataclass(frozen=True)
 class HierarchyConfig:
-    """RC-HC settings: the two modules (Table I defaults) and the navigation input scalings."""
+    """RC-HC settings: the two modules (Table I defaults) and the navigation input scalings.
+
+    `memory` adds a second, slower reservoir to the navigation module (not in the paper): it
+    reads the same input u and the navigation readout reads both, y = W_out [x_nav; x_mem] + b,
+    so the controller remembers the last few seconds (a turn begun, the doorway it came through).
+    Its d_t must be the navigation's; the navigation's ridge and washout apply. None: the
+    paper's single navigation reservoir.
+    """
 
     loc: ModuleConfig = field(default_factory=_loc_default)
     nav: ModuleConfig = field(default_factory=_nav_default)
+    memory: ModuleConfig | None = field(default_factory=_memory_default)
     sensor_scaling: float = 3.0
     room_scaling: float = 1.0
     goal_scaling: float = 3.0
@@ -111,6 +133,11 @@ class HierarchyConfig:
             v = getattr(self, name)
             if not np.isfinite(v):
                 raise ConfigError(f"HierarchyConfig.{name}: must be finite, got {v!r}")
+        if self.memory is not None and self.memory.d_t != self.nav.d_t:
+            raise ConfigError(
+                f"HierarchyConfig.memory.d_t: must equal nav.d_t ({self.nav.d_t}), "
+                f"got {self.memory.d_t}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict."""
@@ -120,7 +147,13 @@ class HierarchyConfig:
     def from_dict(cls, d: dict[str, Any]) -> HierarchyConfig:
         """Inverse of to_dict."""
         d = dict(d)
-        return cls(loc=ModuleConfig(**d.pop("loc")), nav=ModuleConfig(**d.pop("nav")), **d)
+        memory = d.pop("memory", None)
+        return cls(
+            loc=ModuleConfig(**d.pop("loc")),
+            nav=ModuleConfig(**d.pop("nav")),
+            memory=None if memory is None else ModuleConfig(**memory),
+            **d,
+        )
 
 
 def one_hot_pm(ids: np.ndarray, choices: np.ndarray) -> np.ndarray:
@@ -143,13 +176,14 @@ class RCHC:
     loc_readout: Readout | None = None
     nav_readout: Readout | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    mem: Reservoir | None = None
 
     @classmethod
     def create(cls, world: World, config: HierarchyConfig | None = None) -> RCHC:
         """Fresh random reservoirs sized for `world` (no readouts yet)."""
         config = config or HierarchyConfig()
         ss = np.random.SeedSequence(config.seed)
-        seed_loc, seed_nav = (int(s.generate_state(1)[0]) for s in ss.spawn(2))
+        seed_loc, seed_nav, seed_mem = (int(s.generate_state(1)[0]) for s in ss.spawn(3))
         R, G = world.n_rooms, len(world.goal_rooms)
         n_nav = world_sensor_count() + 2 * R + G
         scaling = (
@@ -160,7 +194,10 @@ class RCHC:
         scaling = [s * config.nav.input_scaling for s in scaling]
         loc = Reservoir(config.loc.reservoir_config(world_sensor_count(), seed_loc))
         nav = Reservoir(config.nav.reservoir_config(n_nav, seed_nav, tuple(scaling)))
-        return cls(world, config, loc, nav)
+        mem = None
+        if config.memory is not None:
+            mem = Reservoir(config.memory.reservoir_config(n_nav, seed_mem, tuple(scaling)))
+        return cls(world, config, loc, nav, mem=mem)
 
     @property
     def room_groups(self) -> tuple[int, int]:
@@ -224,9 +261,19 @@ class RCHC:
         """u = [sensors, rooms (WTA +-1, or zeros), goal one-hot +-1] (..., n_nav) at any rate."""
         return np.concatenate([sensors, loc, one_hot_pm(goal, self.world.goal_rooms)], axis=-1)
 
-    def fit_navigation(
-        self, datasets: Sequence[Dataset], oracle: bool = False
-    ) -> dict:
+    @property
+    def nav_features(self) -> int:
+        """Features the navigation readout reads: the navigation (+ memory) reservoir units."""
+        return self.nav.n_units + (0 if self.mem is None else self.mem.n_units)
+
+    def nav_states(self, u: np.ndarray) -> np.ndarray:
+        """[x_nav; x_mem] (B, T, nav_features) for navigation-rate inputs u (B, T, n_nav)."""
+        x = self.nav.run(u)
+        if self.mem is None:
+            return x
+        return np.concatenate([x, self.mem.run(u)], axis=-1)
+
+    def fit_navigation(self, datasets: Sequence[Dataset], oracle: bool = False) -> dict:
         """Train the navigation readout on the localization module's own predictions.
 
         Targets are the supervisor's commands / max speed at the navigation samples; perturbed
@@ -234,7 +281,7 @@ class RCHC:
         """
         cfg = self.config.nav
         d = cfg.d_t
-        acc = RidgeAccumulator(self.nav.n_units, 2)
+        acc = RidgeAccumulator(self.nav_features, 2)
         max_speed = self._max_speed(datasets[0])
         for data in datasets:
             loc = (
@@ -242,7 +289,7 @@ class RCHC:
             )
             sl = slice(d - 1, None, d)
             u = self.nav_inputs(data.sensors[:, sl], loc[:, sl], data.goal[:, sl])
-            states = self.nav.run(u)
+            states = self.nav_states(u)
             Y = data.command[:, sl] / max_speed
             mask = ~data.perturbed[:, sl]
             acc.add(states, Y, mask=mask, washout=min(cfg.washout, max(states.shape[1] - 1, 0)))
@@ -278,14 +325,20 @@ class RCHC:
             "info": self.info,
             **(extra or {}),
         }
-        return save_modules(
-            path,
-            {
-                "localization": (self.loc, self._readout(self.loc_readout, "localization")),
-                "navigation": (self.nav, self._readout(self.nav_readout, "navigation")),
-            },
-            meta,
-        )
+        nav_ro = self._readout(self.nav_readout, "navigation")
+        modules = {"localization": (self.loc, self._readout(self.loc_readout, "localization"))}
+        n = self.nav.n_units
+        if self.mem is None:
+            modules["navigation"] = (self.nav, nav_ro)
+        else:
+            # the joint readout is stored as its two column blocks (the bias with the first)
+            W = nav_ro.W_out
+            modules["navigation"] = (self.nav, Readout(W[:, :n], nav_ro.bias, nav_ro.ridge))
+            modules["memory"] = (
+                self.mem,
+                Readout(W[:, n:], np.zeros_like(nav_ro.bias), nav_ro.ridge),
+            )
+        return save_modules(path, modules, meta)
 
     @classmethod
     def load(cls, path: str | Path, world: World) -> RCHC:
@@ -313,7 +366,21 @@ class RCHC:
         R, G = world.n_rooms, len(world.goal_rooms)
         if loc_ro.n_outputs != 2 * R or nav.n_inputs != world_sensor_count() + 2 * R + G:
             raise FileFormatError(f"{path}: module sizes do not fit world {world.name!r}")
-        return cls(world, config, loc, nav, loc_ro, nav_ro, dict(meta.get("info", {})))
+        mem = None
+        if (config.memory is None) != ("memory" not in modules):
+            raise FileFormatError(
+                f"{path}: field 'config.memory' does not match the saved modules (module "
+                f"'memory' {'missing' if 'memory' not in modules else 'unexpected'})"
+            )
+        if config.memory is not None:
+            mem, mem_ro = modules["memory"]
+            if mem.n_inputs != nav.n_inputs or mem_ro.n_outputs != nav_ro.n_outputs:
+                raise FileFormatError(f"{path}: module 'memory' does not fit 'navigation'")
+            nav_ro = Readout(
+                np.concatenate([nav_ro.W_out, mem_ro.W_out], axis=1), nav_ro.bias, nav_ro.ridge
+            )
+        info = dict(meta.get("info", {}))
+        return cls(world, config, loc, nav, loc_ro, nav_ro, info, mem=mem)
 
 
 def world_sensor_count() -> int:
@@ -333,6 +400,9 @@ class Controller:
         dt = model.loc.dtype
         self.x_loc = np.zeros((n_robots, model.loc.n_units), dt)
         self.x_nav = np.zeros((n_robots, model.nav.n_units), model.nav.dtype)
+        self.x_mem = (
+            None if model.mem is None else np.zeros((n_robots, model.mem.n_units), model.mem.dtype)
+        )
         self.loc_out = np.zeros((n_robots, 2 * model.world.n_rooms))
         self.loc_raw = np.zeros((n_robots, 2 * model.world.n_rooms))
         self.command = np.zeros((n_robots, 2))
@@ -366,7 +436,11 @@ class Controller:
                 loc = m.true_loc(true_rooms[:, 0], true_rooms[:, 1])
             u = m.nav_inputs(readings, loc, goal)
             self.x_nav = m.nav.step(self.x_nav, u)
-            y = m.nav_readout.predict(self.x_nav) * self.max_speed
+            x = self.x_nav
+            if m.mem is not None:
+                self.x_mem = m.mem.step(self.x_mem, u)
+                x = np.concatenate([x, self.x_mem], axis=-1)
+            y = m.nav_readout.predict(x) * self.max_speed
             self.command = np.clip(y, -self.max_speed, self.max_speed)
         self.t += 1
         return self.command

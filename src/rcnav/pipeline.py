@@ -549,6 +549,10 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         "localization in the standard leaky form (input scaling 10)",
         lambda c: _abl_hierarchy(c, "loc", leak_form="standard", input_scaling=10.0),
     ),
+    "no_nav_memory": (
+        "the paper's single navigation reservoir (no slower memory reservoir beside it)",
+        lambda c: dataclasses.replace(c, hierarchy=dataclasses.replace(c.hierarchy, memory=None)),
+    ),
     "nav_spectral_radius_0.98": (
         "navigation reservoir at the paper's spectral radius 0.98 (default 0.5)",
         lambda c: _abl_hierarchy(c, "nav", spectral_radius=0.98),
