@@ -321,7 +321,7 @@ def test_fit_navigation_matches_independent_ridge(e1_model, e1_data):
     sl = slice(4, None, 5)
     u = m.nav_inputs(data.sensors[:, sl], loc[:, sl], data.goal[:, sl])
     states = np.concatenate([m.nav.run(u), m.mem.run(u)], axis=-1)
-    assert states.shape[-1] == m.nav_readout.n_features == 800
+    assert states.shape[-1] == m.nav_readout.n_features == m.nav.n_units + m.mem.n_units
     Y = data.command[:, sl] / MAX_SPEED
     keep = ~data.perturbed[:, sl]
     keep[:, : cfg.washout] = False

@@ -5,9 +5,9 @@ every step with t % d_loc == d_loc - 1 (decimation by d_loc = 10) and its winner
 are held until its next update; the navigation reservoir consumes u = [sensors, predicted current
 room, predicted previous room, goal] at every t % d_nav == d_nav - 1 (d_nav = 5) and its wheel
 speeds are applied from that step on, for d_nav steps. By default a slower memory reservoir
-(leak 0.15, not in the paper) reads the same u at the same steps and the navigation readout reads
-both: y = W_out [x_nav; x_mem] + b. Before the first localization update the predicted rooms are
-all zeros. Training uses exactly these samples and this causal hold, so the
+(800 units, leak 0.1, not in the paper) reads the same u at the same steps and the navigation
+readout reads both: y = W_out [x_nav; x_mem] + b. Before the first localization update the
+predicted rooms are all zeros. Training uses exactly these samples and this causal hold, so the
 closed loop sees what the readouts were fitted on.
 """
 
@@ -98,9 +98,10 @@ def _nav_default() -> ModuleConfig:
 
 
 def _memory_default() -> ModuleConfig:
-    # E1, seeds 0-5: 320 / 378 shortest paths against 266 without it (README)
+    # seeds 0-5: E1 328 / 378 shortest paths against 266 without it, E2 34 / 138 against 23
     return ModuleConfig(
-        leak_rate=0.15,
+        n_units=800,
+        leak_rate=0.1,
         input_density=0.5,
         input_scaling=1.0,
         d_t=5,
