@@ -47,8 +47,9 @@ def _check_report(report, world_name, seed=0):
     assert report["world"] == world_name
     assert report["seed"] == seed
     loc, nav, kid = report["localization"], report["navigation"], report["kidnapping"]
-    for key in ("current_accuracy", "previous_accuracy"):
-        assert isinstance(loc[key], float) and 0.0 <= loc[key] <= 1.0
+    for block in (loc, report["localization_perturbed"]):
+        for key in ("current_accuracy", "previous_accuracy"):
+            assert isinstance(block[key], float) and 0.0 <= block[key] <= 1.0
     for key in ("runs", "completed", "shortest_path", "collisions"):
         assert _is_int(nav[key]) and nav[key] >= 0
     assert 0 <= nav["shortest_path"] <= nav["completed"] <= nav["runs"]
@@ -243,6 +244,11 @@ def test_markdown_report_puts_paper_beside_ours():
     assert rows["Kidnapping, recovered"][0] == "1 / 4"
     p = PAPER_RESULTS["e1"]
     assert (p["current_accuracy"], p["shortest_path"], p["runs"]) == (0.975, 63, 63)
+    perturbed = "Localization on a test drive with perturbation bursts, current / previous"
+    assert perturbed not in rows
+    rep = _fake_report("e1")
+    rep["localization_perturbed"] = {"current_accuracy": 0.75, "previous_accuracy": 0.5}
+    assert _table(markdown_report(rep))[perturbed] == ("75.00 % / 50.00 %", "-")
 
 
 def test_markdown_report_e2_and_unknown_world():
@@ -293,6 +299,10 @@ def test_localization_supervisor_records_the_localization_and_test_drives(e1):
     tr = train(e1, cfg)
     assert tr.loc_sets[0].meta["supervisor"]["goal_dwell_steps"] == 60
     assert tr.test_set.meta["supervisor"]["goal_dwell_steps"] == 60
+    assert tr.test_set_perturbed.meta["supervisor"]["goal_dwell_steps"] == 60
+    # the paper's test drive has no perturbation bursts; the second one has
+    assert not tr.test_set.meta["perturb"] and not tr.test_set.perturbed.any()
+    assert tr.test_set_perturbed.meta["perturb"] and tr.test_set_perturbed.perturbed.any()
     assert tr.nav_sets[0].meta["supervisor"]["goal_dwell_steps"] == 0
 
 
@@ -355,9 +365,10 @@ def test_reproduce_size_options_reach_the_config():
     from rcnav.cli import _experiment_config, build_parser
 
     argv = ["reproduce", "--world", "e1", "--out", "x", "--loc-units", "1000",
-            "--loc-samples", "900000", "--nav-samples", "300000"]
+            "--loc-samples", "900000", "--nav-samples", "300000", "--nav-candidates", "2"]
     cfg = _experiment_config(build_parser().parse_args(argv))
     default = ExperimentConfig()
+    assert cfg.nav_candidates == 2
     assert cfg.hierarchy.loc.n_units == 1000
     assert (cfg.loc_samples, cfg.nav_samples) == (900_000, 300_000)
     assert cfg.hierarchy.loc.leak_rate == default.hierarchy.loc.leak_rate
@@ -372,3 +383,103 @@ def test_reproduce_size_options_reject_nonsense(tmp_path, capsys):
     assert e.value.code == 2
     assert "--loc-units" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_blas_runs_on_one_thread_inside_the_pipeline(e1):
+    """Controller-driven recordings, fits and closed loops pin BLAS to one thread."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from rcnav import datasets, evaluation
+
+    seen = []
+
+    def probe(readings, goal, sim_state):
+        seen.append({i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"})
+        return np.zeros((readings.shape[0], 2))
+
+    with threadpool_limits(limits=2, user_api="blas"):
+        datasets.record(e1, 40, n_robots=2, seed=0, driver=probe)
+    assert seen and all(s <= {1} for s in seen)
+    # the supervisor alone is not pinned: its drives are the same on one or two threads
+    drives = []
+    for n in (1, 2):
+        with threadpool_limits(limits=n, user_api="blas"):
+            drives.append(datasets.record(e1, 8_000, n_robots=8, seed=4))
+    for name in ("sensors", "command", "pose"):
+        np.testing.assert_array_equal(getattr(drives[0], name), getattr(drives[1], name))
+    for fn in (
+        RCHC.fit_localization,
+        RCHC.fit_navigation,
+        evaluation.closed_loop,
+        evaluation.drive,
+        evaluation.localization_accuracy,
+    ):
+        assert hasattr(fn, "__wrapped__"), fn.__name__
+
+
+def test_closed_loop_does_not_depend_on_the_callers_thread_count(e1):
+    """The same seed gives bit-identical closed-loop poses with 1 or 2 BLAS threads outside."""
+    from threadpoolctl import threadpool_limits
+
+    from rcnav.evaluation import closed_loop
+    from rcnav.pipeline import train
+
+    model = train(e1, TINY).model
+    poses = []
+    for n in (1, 2):
+        with threadpool_limits(limits=n, user_api="blas"):
+            poses.append(closed_loop(model, 4, seed=3, n_robots=4).poses)
+    assert poses[0].shape[1] > 0
+    np.testing.assert_array_equal(poses[0], poses[1])
+
+
+def test_navigation_selection_keeps_the_best_validation_draw(e1):
+    """Each candidate's validation score is recomputed independently; the best one is kept."""
+    import dataclasses
+
+    from rcnav.evaluation import closed_loop
+    from rcnav.pipeline import train, validation_seed
+
+    cfg = dataclasses.replace(TINY, nav_candidates=3, validation_runs=4)
+    tr = train(e1, cfg)
+    sel = tr.model.info["navigation_selection"]
+    assert sel["runs"] == 4 and sel["validation_seed"] == validation_seed(cfg.seed)
+    assert [c["draw"] for c in sel["candidates"]] == [0, 1, 2]
+    assert tr.model.config.nav_draw == sel["chosen"]
+    assert validation_seed(cfg.seed) not in (cfg.seed + 1, cfg.seed + 2)
+    scores = []
+    for c in sel["candidates"]:
+        # rebuild the candidate from the seed's draw 0 and the same data, then drive it again
+        cand = tr.model.redraw_navigation(c["draw"])
+        cand.fit_navigation(tr.nav_sets)
+        s = closed_loop(cand, 4, seed=sel["validation_seed"]).summary()
+        assert (s["shortest_path"], s["completed"], s["collisions"]) == (
+            c["shortest_path"], c["completed"], c["collisions"]
+        )
+        scores.append((s["shortest_path"], s["completed"], -s["collisions"]))
+    assert sel["chosen"] == scores.index(max(scores))
+    chosen = tr.model.redraw_navigation(sel["chosen"])
+    np.testing.assert_array_equal(tr.model.nav.W_in, chosen.nav.W_in)
+    np.testing.assert_array_equal(tr.model.mem.W, chosen.mem.W)
+
+
+def test_redraw_navigation_keeps_localization_and_is_deterministic(e1):
+    from rcnav.hierarchy import RCHC, HierarchyConfig
+
+    m = RCHC.create(e1, HierarchyConfig(seed=3))
+    a, b = m.redraw_navigation(2), m.redraw_navigation(2)
+    assert a.loc is m.loc and a.config.nav_draw == 2 and a.nav_readout is None
+    np.testing.assert_array_equal(a.nav.W, b.nav.W)
+    assert not np.array_equal(a.nav.W_in, m.nav.W_in)
+    assert not np.array_equal(a.mem.W_in, m.mem.W_in)
+    direct = RCHC.create(e1, HierarchyConfig(seed=3, nav_draw=2))
+    np.testing.assert_array_equal(direct.mem.W_in, a.mem.W_in)
+    np.testing.assert_array_equal(direct.loc.W_in, m.loc.W_in)
+
+
+@pytest.mark.parametrize("kw", [{"nav_candidates": 0}, {"validation_runs": -1}])
+def test_selection_options_reject_nonsense(kw):
+    from rcnav.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=next(iter(kw))):
+        ExperimentConfig(**kw)

@@ -383,3 +383,16 @@ def test_save_checks_module_consistency(tmp_path):
         save_esn(tmp_path / "m.npz", res, Readout(np.zeros((2, 5)), np.zeros(2)))
     with pytest.raises(ConfigError, match="module name"):
         save_modules(tmp_path / "m.npz", {"bad name": trained_pair()})
+
+
+def test_weights_do_not_depend_on_the_callers_blas_threads():
+    """The spectral radius comes from an eigen-solver whose result depends on the BLAS thread
+    count; the weights are generated on one thread, so they are the same however it is set."""
+    from threadpoolctl import threadpool_limits
+
+    cfg = ReservoirConfig(n_inputs=30, n_units=800, spectral_radius=0.9, seed=3)
+    weights = []
+    for n in (1, 2):
+        with threadpool_limits(limits=n, user_api="blas"):
+            weights.append(Reservoir(cfg).W)
+    np.testing.assert_array_equal(weights[0], weights[1])

@@ -72,7 +72,8 @@ def _experiment_config(args: argparse.Namespace):
     from rcnav.pipeline import ExperimentConfig
 
     kw = {}
-    for name in ("dagger_rounds", "nav_runs", "kidnap_runs", "loc_samples", "nav_samples"):
+    names = ("dagger_rounds", "nav_runs", "kidnap_runs", "loc_samples", "nav_samples")
+    for name in (*names, "nav_candidates"):
         v = getattr(args, name, None)
         if v is not None:
             kw[name] = v
@@ -268,6 +269,14 @@ def build_parser() -> argparse.ArgumentParser:
         type=_positive_int,
         default=None,
         help="navigation training samples (default: the paper's 100,000)",
+    )
+    r.add_argument(
+        "--nav-candidates",
+        dest="nav_candidates",
+        type=_positive_int,
+        default=None,
+        help="random draws of the navigation reservoirs to train; the best on validation "
+        "runs is kept (default 1: the seed's own draw)",
     )
     r.add_argument(
         "--ablations",

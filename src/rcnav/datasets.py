@@ -16,6 +16,7 @@ from rcnav.fileio import load_bundle, save_bundle
 from rcnav.robot import RobotParams, SensorParams
 from rcnav.simulator import SimState, Simulator
 from rcnav.supervisor import Supervisor, SupervisorConfig
+from rcnav.threads import single_blas_thread
 from rcnav.world import World
 
 DATASET_KIND = "rcnav-dataset"
@@ -149,20 +150,21 @@ def record(
         name: np.empty((T, B) + tuple(n_s if t == "n_sensors" else int(t) for t in trail), dtype)
         for name, (dtype, trail) in _FIELDS.items()
     }
-    for t in tqdm(range(T), desc=desc, disable=not progress, unit="step", mininterval=0.5):
-        cmd, executed, perturbed = sup.act(sim.state, readings, perturb=perturb)
-        if driver is not None:
-            executed = np.clip(driver(readings, sup.state.goal, sim.state), -lim, lim)
-        out["sensors"][t] = readings
-        out["goal"][t] = sup.state.goal
-        out["room"][t] = sim.state.room
-        out["prev_room"][t] = sim.state.prev_room
-        out["pose"][t] = sim.state.pose
-        out["segment"][t] = sup.state.segment
-        out["command"][t] = cmd
-        out["executed"][t] = executed
-        out["perturbed"][t] = perturbed
-        readings = sim.step(executed)
+    with single_blas_thread(active=driver is not None):
+        for t in tqdm(range(T), desc=desc, disable=not progress, unit="step", mininterval=0.5):
+            cmd, executed, perturbed = sup.act(sim.state, readings, perturb=perturb)
+            if driver is not None:
+                executed = np.clip(driver(readings, sup.state.goal, sim.state), -lim, lim)
+            out["sensors"][t] = readings
+            out["goal"][t] = sup.state.goal
+            out["room"][t] = sim.state.room
+            out["prev_room"][t] = sim.state.prev_room
+            out["pose"][t] = sim.state.pose
+            out["segment"][t] = sup.state.segment
+            out["command"][t] = cmd
+            out["executed"][t] = executed
+            out["perturbed"][t] = perturbed
+            readings = sim.step(executed)
     arrays = {k: np.ascontiguousarray(np.swapaxes(v, 0, 1)) for k, v in out.items()}
     meta = {
         "world": {"name": world.name, "source": world.source, "sha256": world.sha256},

@@ -23,6 +23,7 @@ from tqdm.auto import tqdm
 from rcnav.datasets import Dataset
 from rcnav.hierarchy import RCHC, Controller
 from rcnav.simulator import Simulator, sample_poses
+from rcnav.threads import one_blas_thread
 
 
 @dataclass
@@ -94,6 +95,7 @@ def _per_route(runs: list[Run]) -> dict[str, dict[str, int]]:
     return dict(sorted(out.items()))
 
 
+@one_blas_thread
 def localization_accuracy(model: RCHC, data: Dataset, washout: int | None = None) -> dict:
     """Accuracy of the predicted current / previous room on a dataset (at the localization rate).
 
@@ -156,6 +158,7 @@ def _time_limit(sim: Simulator, start_xy: np.ndarray, rooms: list[int]) -> int:
     return int(3 * length / per_step + 20 / robot.dt)
 
 
+@one_blas_thread
 def closed_loop(
     model: RCHC,
     n_runs: int,
@@ -288,7 +291,7 @@ def closed_loop(
     )
 
 
-
+@one_blas_thread
 def drive(
     model: RCHC,
     start: int,

@@ -25,6 +25,7 @@ from rcnav.datasets import Dataset
 from rcnav.errors import ConfigError, FileFormatError
 from rcnav.readout import Readout, RidgeAccumulator, group_argmax, winner_take_all
 from rcnav.reservoir import Reservoir, ReservoirConfig, load_modules, save_modules
+from rcnav.threads import one_blas_thread
 from rcnav.world import World
 
 MODEL_FORMAT = "rc-hc"
@@ -118,7 +119,8 @@ class HierarchyConfig:
     reads the same input u and the navigation readout reads both, y = W_out [x_nav; x_mem] + b,
     so the controller remembers the last few seconds (a turn begun, the doorway it came through).
     Its d_t must be the navigation's; the navigation's ridge and washout apply. None: the
-    paper's single navigation reservoir.
+    paper's single navigation reservoir. `nav_draw` picks another random draw of the navigation
+    and memory reservoirs for the same seed (0: the seed's own; the localization draw is kept).
     """
 
     loc: ModuleConfig = field(default_factory=_loc_default)
@@ -128,12 +130,17 @@ class HierarchyConfig:
     room_scaling: float = 1.0
     goal_scaling: float = 3.0
     seed: int = 0
+    nav_draw: int = 0
 
     def __post_init__(self) -> None:
         for name in ("sensor_scaling", "room_scaling", "goal_scaling"):
             v = getattr(self, name)
             if not np.isfinite(v):
                 raise ConfigError(f"HierarchyConfig.{name}: must be finite, got {v!r}")
+        if not (isinstance(self.nav_draw, int) and self.nav_draw >= 0):
+            raise ConfigError(
+                f"HierarchyConfig.nav_draw: must be an integer >= 0, got {self.nav_draw!r}"
+            )
         if self.memory is not None and self.memory.d_t != self.nav.d_t:
             raise ConfigError(
                 f"HierarchyConfig.memory.d_t: must equal nav.d_t ({self.nav.d_t}), "
@@ -185,6 +192,9 @@ class RCHC:
         config = config or HierarchyConfig()
         ss = np.random.SeedSequence(config.seed)
         seed_loc, seed_nav, seed_mem = (int(s.generate_state(1)[0]) for s in ss.spawn(3))
+        if config.nav_draw:
+            other = np.random.SeedSequence([config.seed, config.nav_draw]).spawn(2)
+            seed_nav, seed_mem = (int(s.generate_state(1)[0]) for s in other)
         R, G = world.n_rooms, len(world.goal_rooms)
         n_nav = world_sensor_count() + 2 * R + G
         scaling = (
@@ -199,6 +209,14 @@ class RCHC:
         if config.memory is not None:
             mem = Reservoir(config.memory.reservoir_config(n_nav, seed_mem, tuple(scaling)))
         return cls(world, config, loc, nav, mem=mem)
+
+    def redraw_navigation(self, draw: int) -> RCHC:
+        """This model with draw `draw` of the navigation (+ memory) reservoirs, untrained."""
+        config = dataclasses.replace(self.config, nav_draw=draw)
+        fresh = RCHC.create(self.world, config)
+        return dataclasses.replace(
+            fresh, loc=self.loc, loc_readout=self.loc_readout, info=dict(self.info)
+        )
 
     @property
     def room_groups(self) -> tuple[int, int]:
@@ -242,6 +260,7 @@ class RCHC:
         out[:, ok] = wta[:, j[ok]]
         return out
 
+    @one_blas_thread
     def fit_localization(self, datasets: Sequence[Dataset]) -> dict:
         """Train the localization readout on datasets (states from the zero state, washout)."""
         cfg = self.config.loc
@@ -274,6 +293,7 @@ class RCHC:
             return x
         return np.concatenate([x, self.mem.run(u)], axis=-1)
 
+    @one_blas_thread
     def fit_navigation(self, datasets: Sequence[Dataset], oracle: bool = False) -> dict:
         """Train the navigation readout on the localization module's own predictions.
 

@@ -53,6 +53,8 @@ class ExperimentConfig:
     dagger_samples: int = 100_000
     dagger_localization: bool = True
     self_loc_rounds: int = 0
+    nav_candidates: int = 1
+    validation_runs: int = 0
     nav_runs: int = 0
     kidnap_runs: int = 12
     oracle: bool = True
@@ -63,11 +65,13 @@ class ExperimentConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("loc_samples", "nav_samples", "test_samples", "robots", "dagger_samples"):
+        names = ("loc_samples", "nav_samples", "test_samples", "robots", "dagger_samples")
+        for name in (*names, "nav_candidates"):
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 1):
                 raise ConfigError(f"ExperimentConfig.{name}: must be a positive integer, got {v!r}")
-        for name in ("dagger_rounds", "nav_runs", "kidnap_runs", "self_loc_rounds"):
+        counts = ("dagger_rounds", "nav_runs", "kidnap_runs", "self_loc_rounds", "validation_runs")
+        for name in counts:
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 0):
                 raise ConfigError(f"ExperimentConfig.{name}: must be an integer >= 0, got {v!r}")
@@ -94,6 +98,10 @@ class ExperimentConfig:
         if self.nav_runs:
             return self.nav_runs
         return {"e1": 63, "e2": 23}.get(world.name, 10 * len(world.routes))
+
+    def validation_runs_for(self, world: World) -> int:
+        """Closed-loop runs that choose among navigation draws (default: half the scored runs)."""
+        return self.validation_runs or (self.runs_for(world) + 1) // 2
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict."""
@@ -122,6 +130,7 @@ class TrainResult:
     test_set: Dataset
     timings: dict[str, float]
     rounds: list[dict[str, Any]]
+    test_set_perturbed: Dataset | None = None
 
 
 def train(
@@ -133,7 +142,7 @@ def train(
     """Record the datasets and train localization then navigation (plus optional DAgger rounds)."""
     timings: dict[str, float] = {}
     ss = np.random.SeedSequence(cfg.seed)
-    s_loc, s_nav, s_test, s_dag = (int(s.generate_state(1)[0]) for s in ss.spawn(4))
+    s_loc, s_nav, s_test, s_dag, s_test_p = (int(s.generate_state(1)[0]) for s in ss.spawn(5))
 
     t = time.perf_counter()
     sup = cfg.supervisor
@@ -159,16 +168,24 @@ def train(
         desc="data: navigation",
         supervisor=sup,
     )
-    # Few long test sequences, as in the paper's single 50,000-step test drive.
+    # Few long test sequences, as in the paper's single 50,000-step test drive: the supervisor's
+    # own drives (the paper's had no perturbation bursts), and a second drive with bursts.
     test_robots = int(np.clip(cfg.test_samples // 12_500, 1, cfg.robots))
-    test_set = record(
-        world,
-        cfg.test_samples,
-        test_robots,
-        s_test,
-        progress=progress,
-        desc="data: test",
-        supervisor=loc_sup,
+    test_set, test_set_perturbed = (
+        record(
+            world,
+            cfg.test_samples,
+            test_robots,
+            seed,
+            perturb=perturb,
+            progress=progress,
+            desc=desc,
+            supervisor=loc_sup,
+        )
+        for seed, perturb, desc in (
+            (s_test, False, "data: test"),
+            (s_test_p, True, "data: test, perturbed"),
+        )
     )
     timings["datasets"] = time.perf_counter() - t
 
@@ -179,6 +196,10 @@ def train(
     t = time.perf_counter()
     model.fit_navigation([nav_set])
     timings["train_navigation"] = time.perf_counter() - t
+    if cfg.nav_candidates > 1:
+        t = time.perf_counter()
+        model = select_navigation(model, [nav_set], cfg, progress=progress)
+        timings["select_navigation"] = time.perf_counter() - t
 
     loc_sets, nav_sets, rounds = [loc_set], [nav_set], []
     t = time.perf_counter()
@@ -236,7 +257,47 @@ def train(
         ]
         for name, sets in (("localization", loc_sets), ("navigation", nav_sets))
     }
-    return TrainResult(model, loc_sets, nav_sets, test_set, timings, rounds)
+    return TrainResult(model, loc_sets, nav_sets, test_set, timings, rounds, test_set_perturbed)
+
+
+def validation_seed(seed: int) -> int:
+    """Closed-loop seed of the validation runs: never one of the evaluation's (seed + 1, + 2)."""
+    return int(np.random.SeedSequence([seed, 7]).generate_state(1)[0]) + 1_000_000
+
+
+def select_navigation(
+    model: RCHC, nav_sets: Sequence[Dataset], cfg: ExperimentConfig, progress: bool = False
+) -> RCHC:
+    """Train `cfg.nav_candidates` draws of the navigation reservoirs; keep the best in closed loop.
+
+    Draw 0 is `model` itself (already trained on `nav_sets`); each candidate drives the same
+    validation runs (seed `validation_seed(cfg.seed)`, not the evaluation's), and the most
+    shortest paths win, then the most completions, then the fewest collisions. The scores are
+    kept in the chosen model's `info["navigation_selection"]`.
+    """
+    n_val, vseed = cfg.validation_runs_for(model.world), validation_seed(cfg.seed)
+    best: tuple[tuple[int, int, int], RCHC] | None = None
+    rows = []
+    for k in range(cfg.nav_candidates):
+        cand = model
+        if k:
+            cand = model.redraw_navigation(k)
+            cand.fit_navigation(nav_sets)
+        s = closed_loop(cand, n_val, seed=vseed, progress=progress, desc=f"validation: draw {k}")
+        s = s.summary()
+        row = {key: s[key] for key in ("shortest_path", "completed", "collisions")}
+        rows.append({"draw": k, **row})
+        score = (row["shortest_path"], row["completed"], -row["collisions"])
+        if best is None or score > best[0]:
+            best = (score, cand)
+    chosen = best[1]
+    chosen.info["navigation_selection"] = {
+        "validation_seed": vseed,
+        "runs": n_val,
+        "chosen": chosen.config.nav_draw,
+        "candidates": rows,
+    }
+    return chosen
 
 
 def _nav_block(res: ClosedLoopResult) -> dict[str, Any]:
@@ -252,8 +313,12 @@ def evaluate(
     progress: bool = False,
     seed: int = 0,
     nav_sets: list[Dataset] | None = None,
+    perturbed_test_set: Dataset | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Localization accuracy, closed-loop navigation, oracle ablation and kidnapping.
+
+    Localization is scored on `test_set` and, if given, also on `perturbed_test_set` (a drive
+    with perturbation bursts, reported as `localization_perturbed`).
 
     The oracle ablation drives with the true rooms as input; given `nav_sets`, its navigation
     readout is retrained on the true rooms first (otherwise the model's own readout is used).
@@ -269,6 +334,10 @@ def evaluate(
         acc = localization_accuracy(model, test_set)
         raw["loc_trace"] = acc.pop("trace")
         out["localization"] = acc
+        if perturbed_test_set is not None:
+            acc_p = localization_accuracy(model, perturbed_test_set)
+            acc_p.pop("trace")
+            out["localization_perturbed"] = acc_p
         timings["eval_localization"] = time.perf_counter() - t
     t = time.perf_counter()
     nav = closed_loop(
@@ -360,6 +429,16 @@ def markdown_report(report: dict[str, Any]) -> str:
     if "kidnapping" in report:
         k = report["kidnapping"]
         rows.append(("Kidnapping, recovered", frac(k["recovered"], k["runs"]), "shown (Fig. 6c)"))
+    if "localization_perturbed" in report:
+        lp = report["localization_perturbed"]
+        rows.insert(
+            2,
+            (
+                "Localization on a test drive with perturbation bursts, current / previous",
+                f"{pct(lp['current_accuracy'])} / {pct(lp['previous_accuracy'])}",
+                "-",
+            ),
+        )
     cl = nav.get("closed_loop_localization", {})
     rows.append(
         (
@@ -390,6 +469,16 @@ def markdown_report(report: dict[str, Any]) -> str:
         + ", ".join(f"{k}: {v}" for k, v in sorted(nav.get("failure_categories", {}).items())),
         "",
     ]
+    if "navigation_selection" in report:
+        sel = report["navigation_selection"]
+        scores = ", ".join(
+            f"draw {c['draw']}: {c['shortest_path']} / {c['completed']}" for c in sel["candidates"]
+        )
+        lines += [
+            f"Navigation reservoirs: draw {sel['chosen']} chosen on {sel['runs']} validation runs "
+            f"(shortest / completed: {scores}).",
+            "",
+        ]
     if "seeds" in report:
         s = report["seeds"]
         lines += [
@@ -487,10 +576,18 @@ def reproduce(
             evaluate_round=partial(_round_eval, cfg=scfg) if cfg.dagger_rounds else None,
         )
         rep, raw = evaluate(
-            tr.model, scfg, tr.test_set, progress=progress, seed=scfg.seed, nav_sets=tr.nav_sets
+            tr.model,
+            scfg,
+            tr.test_set,
+            progress=progress,
+            seed=scfg.seed,
+            nav_sets=tr.nav_sets,
+            perturbed_test_set=tr.test_set_perturbed,
         )
         rep["timings"] = {**tr.timings, **rep["timings"]}
         rep["dagger_rounds"] = tr.rounds
+        if "navigation_selection" in tr.model.info:
+            rep["navigation_selection"] = tr.model.info["navigation_selection"]
         per_seed.append(rep)
         if k == 0:
             first = {"train": tr, "raw": raw}
@@ -578,6 +675,11 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         lambda c: dataclasses.replace(
             _abl_hierarchy(c, "loc", n_units=1000), loc_samples=2 * PAPER_SIZES["loc_train"]
         ),
+    ),
+    "nav_draw_selection_4": (
+        "four draws of the navigation reservoirs, the best on validation runs kept (default: "
+        "the seed's own draw)",
+        lambda c: dataclasses.replace(c, nav_candidates=4),
     ),
     "float32_reservoirs": (
         "both reservoirs in float32 (default float64)",

@@ -45,6 +45,7 @@ from numpy.typing import ArrayLike
 from rcnav.errors import ConfigError, FileFormatError
 from rcnav.fileio import load_bundle, save_bundle
 from rcnav.readout import Readout
+from rcnav.threads import one_blas_thread
 
 LEAK_FORMS = ("paper", "standard")
 DTYPES = {"float64": np.float64, "float32": np.float32}
@@ -382,6 +383,7 @@ class Reservoir:
         )
 
 
+@one_blas_thread
 def _generate_weights(c: ReservoirConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(W_in, W, bias) in float64 from the config's seed (see the module docstring)."""
     rng_in, rng_w, rng_b = np.random.default_rng(c.seed).spawn(3)
