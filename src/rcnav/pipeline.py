@@ -139,7 +139,11 @@ def train(
     progress: bool = False,
     evaluate_round: Callable[[RCHC], dict[str, Any]] | None = None,
 ) -> TrainResult:
-    """Record the datasets and train localization then navigation (plus optional DAgger rounds)."""
+    """Record the datasets and train localization then navigation.
+
+    Optional extras: a choice among `nav_candidates` navigation draws on validation runs, rounds
+    of localization on the controller's own drives, and DAgger rounds.
+    """
     timings: dict[str, float] = {}
     ss = np.random.SeedSequence(cfg.seed)
     s_loc, s_nav, s_test, s_dag, s_test_p = (int(s.generate_state(1)[0]) for s in ss.spawn(5))
