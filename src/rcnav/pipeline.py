@@ -673,6 +673,13 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
             c, supervisor=dataclasses.replace(c.supervisor, goal_dwell_steps=150)
         ),
     ),
+    "avoid_gain_250": (
+        "supervisor with the weaker Braitenberg term of earlier versions (avoid_gain 250, "
+        "default 400)",
+        lambda c: dataclasses.replace(
+            c, supervisor=dataclasses.replace(c.supervisor, avoid_gain=250.0)
+        ),
+    ),
     "loc_1000_units": (
         "localization reservoir of 1000 units trained on 1,000,000 samples (Table I: 400 units; "
         "the paper's 500,000 samples)",

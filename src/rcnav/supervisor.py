@@ -43,7 +43,9 @@ class SupervisorConfig:
     front_route_damp: float = 0.0
     front_bias: float = 0.0
     max_turn: float = 1000.0
-    avoid_gain: float = 250.0
+    # Braitenberg gain: 400 against 250 gave E2 69 / 276 shortest paths against 43 over seeds
+    # 0-11 (E1 648 / 756 against 660, within the seed noise).
+    avoid_gain: float = 400.0
     front_slowdown: float = 0.6
     smoothing: float = 0.6
     grid: float = 2.0
