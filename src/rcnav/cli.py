@@ -72,8 +72,14 @@ def _experiment_config(args: argparse.Namespace):
     from rcnav.pipeline import ExperimentConfig
 
     kw = {}
-    names = ("dagger_rounds", "nav_runs", "kidnap_runs", "loc_samples", "nav_samples")
-    for name in (*names, "nav_candidates"):
+    for name in (
+        "dagger_rounds",
+        "nav_runs",
+        "kidnap_runs",
+        "loc_samples",
+        "nav_samples",
+        "nav_candidates",
+    ):
         v = getattr(args, name, None)
         if v is not None:
             kw[name] = v

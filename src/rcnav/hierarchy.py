@@ -99,7 +99,7 @@ def _nav_default() -> ModuleConfig:
 
 
 def _memory_default() -> ModuleConfig:
-    # seeds 0-5: E1 328 / 378 shortest paths against 266 without it, E2 34 / 138 against 23
+    # seeds 0-5 (supervisor avoid_gain 250): E1 328 / 378 shortest paths against 266 without it
     return ModuleConfig(
         n_units=800,
         leak_rate=0.1,
@@ -190,32 +190,17 @@ class RCHC:
     def create(cls, world: World, config: HierarchyConfig | None = None) -> RCHC:
         """Fresh random reservoirs sized for `world` (no readouts yet)."""
         config = config or HierarchyConfig()
-        ss = np.random.SeedSequence(config.seed)
-        seed_loc, seed_nav, seed_mem = (int(s.generate_state(1)[0]) for s in ss.spawn(3))
-        if config.nav_draw:
-            other = np.random.SeedSequence([config.seed, config.nav_draw]).spawn(2)
-            seed_nav, seed_mem = (int(s.generate_state(1)[0]) for s in other)
-        R, G = world.n_rooms, len(world.goal_rooms)
-        n_nav = world_sensor_count() + 2 * R + G
-        scaling = (
-            [config.sensor_scaling] * world_sensor_count()
-            + [config.room_scaling] * (2 * R)
-            + [config.goal_scaling] * G
-        )
-        scaling = [s * config.nav.input_scaling for s in scaling]
+        seed_loc = int(np.random.SeedSequence(config.seed).spawn(1)[0].generate_state(1)[0])
         loc = Reservoir(config.loc.reservoir_config(world_sensor_count(), seed_loc))
-        nav = Reservoir(config.nav.reservoir_config(n_nav, seed_nav, tuple(scaling)))
-        mem = None
-        if config.memory is not None:
-            mem = Reservoir(config.memory.reservoir_config(n_nav, seed_mem, tuple(scaling)))
+        nav, mem = _navigation_reservoirs(world, config)
         return cls(world, config, loc, nav, mem=mem)
 
     def redraw_navigation(self, draw: int) -> RCHC:
         """This model with draw `draw` of the navigation (+ memory) reservoirs, untrained."""
         config = dataclasses.replace(self.config, nav_draw=draw)
-        fresh = RCHC.create(self.world, config)
+        nav, mem = _navigation_reservoirs(self.world, config)
         return dataclasses.replace(
-            fresh, loc=self.loc, loc_readout=self.loc_readout, info=dict(self.info)
+            self, config=config, nav=nav, mem=mem, nav_readout=None, info=dict(self.info)
         )
 
     @property
@@ -402,6 +387,29 @@ class RCHC:
             )
         info = dict(meta.get("info", {}))
         return cls(world, config, loc, nav, loc_ro, nav_ro, info, mem=mem)
+
+
+def _navigation_reservoirs(
+    world: World, config: HierarchyConfig
+) -> tuple[Reservoir, Reservoir | None]:
+    """The navigation and memory reservoirs of `config` (its seed and `nav_draw`) for `world`."""
+    children = np.random.SeedSequence(config.seed).spawn(3)[1:]
+    if config.nav_draw:
+        children = np.random.SeedSequence([config.seed, config.nav_draw]).spawn(2)
+    seed_nav, seed_mem = (int(s.generate_state(1)[0]) for s in children)
+    R, G = world.n_rooms, len(world.goal_rooms)
+    n_nav = world_sensor_count() + 2 * R + G
+    scaling = (
+        [config.sensor_scaling] * world_sensor_count()
+        + [config.room_scaling] * (2 * R)
+        + [config.goal_scaling] * G
+    )
+    scaling = tuple(s * config.nav.input_scaling for s in scaling)
+    nav = Reservoir(config.nav.reservoir_config(n_nav, seed_nav, scaling))
+    mem = None
+    if config.memory is not None:
+        mem = Reservoir(config.memory.reservoir_config(n_nav, seed_mem, scaling))
+    return nav, mem
 
 
 def world_sensor_count() -> int:

@@ -65,8 +65,15 @@ class ExperimentConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        names = ("loc_samples", "nav_samples", "test_samples", "robots", "dagger_samples")
-        for name in (*names, "nav_candidates"):
+        positive = (
+            "loc_samples",
+            "nav_samples",
+            "test_samples",
+            "robots",
+            "dagger_samples",
+            "nav_candidates",
+        )
+        for name in positive:
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 1):
                 raise ConfigError(f"ExperimentConfig.{name}: must be a positive integer, got {v!r}")
