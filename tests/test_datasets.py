@@ -203,6 +203,28 @@ def test_record_deterministic(e1):
     assert not np.array_equal(a.pose, c.pose)
 
 
+def test_driver_hands_robots_back_with_nan_and_masks_its_own_steps(e1):
+    """Robot 0 is always handed back: it drives exactly as the supervisor alone would."""
+    alone = record(e1, 3000, n_robots=3, seed=4, perturb=False)
+    turn = np.array([-80.0, 900.0])  # beyond the wheel limit: clipped
+
+    def driver(readings, goal, state):
+        out = np.tile(turn, (3, 1))
+        out[0] = np.nan
+        return out
+
+    d = record(e1, 3000, n_robots=3, seed=4, perturb=False, driver=driver, mask_driver=True)
+    for k in ("sensors", "pose", "command", "executed", "room"):
+        np.testing.assert_array_equal(getattr(d, k)[0], getattr(alone, k)[0], err_msg=k)
+    assert not d.perturbed[0].any() and d.perturbed[1:].all()
+    lim = d.meta["robot"]["max_speed"]
+    np.testing.assert_array_equal(d.executed[1:], np.broadcast_to([-80.0, lim], (2, 1000, 2)))
+    assert not np.array_equal(d.command[1], d.executed[1])  # the labels stay the supervisor's
+    assert d.meta["mask_driver"] is True
+    unmasked = record(e1, 3000, n_robots=3, seed=4, perturb=False, driver=driver)
+    assert not unmasked.perturbed.any()  # DAgger: the driver's steps are targets
+
+
 @pytest.mark.parametrize(
     ("kwargs", "field"),
     [

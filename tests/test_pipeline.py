@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from rcnav.cli import main
+from rcnav.errors import ConfigError
 from rcnav.hierarchy import RCHC
 from rcnav.pipeline import PAPER_RESULTS, ExperimentConfig, markdown_report
 
@@ -203,6 +204,23 @@ def test_reproduce_user_world_with_kidnapping(tmp_path, two_room_text):
     _check_outputs(out, report)
 
 
+def test_seed_table_lists_every_seed_and_starts_with_the_reported_one(tmp_path, two_room_text):
+    from rcnav.pipeline import reproduce
+    from rcnav.world import parse_world
+
+    world = parse_world(two_room_text, "two.toml")
+    cfg = ExperimentConfig.quick(kidnap_runs=0, nav_runs=4)
+    rep = reproduce(world, tmp_path / "out", cfg, n_seeds=2, figures=False)
+    vals = rep["seeds"]["values"]
+    assert rep["seeds"]["seeds"] == [0, 1]
+    assert all(len(v) == 2 for v in vals.values())
+    nav = rep["navigation"]
+    assert vals["navigation.runs"][0] == nav["runs"]
+    assert vals["navigation.collisions"][0] == nav["collisions"]
+    assert vals["navigation.shortest_path_rate"][0] == nav["shortest_path"] / nav["runs"]
+    assert "navigation.collisions" in (tmp_path / "out" / "report.md").read_text()
+
+
 def test_reproduce_bad_world(tmp_path, capsys):
     rc = _reproduce(tmp_path / "out", tmp_path / "missing.toml")
     assert rc == 2
@@ -281,13 +299,48 @@ def test_own_drive_localization_round_adds_controller_data(e1):
     """self_loc_rounds records the controller's own drives and trains localization on them."""
     from rcnav.pipeline import train
 
-    cfg = ExperimentConfig.quick(self_loc_rounds=1, dagger_samples=4_000)
+    cfg = ExperimentConfig.quick(self_loc_rounds=1, dagger_samples=4_000, recovery_rounds=0)
     tr = train(e1, cfg)
     assert len(tr.loc_sets) == 2 and len(tr.nav_sets) == 1
     assert tr.loc_sets[1].meta["driver"] == "rc-hc"
     assert tr.loc_sets[0].meta["driver"] == "supervisor"
     # the controller, not the supervisor, moved the robots: executed differs from the labels
     assert not np.allclose(tr.loc_sets[1].executed, tr.loc_sets[1].command)
+
+
+def test_recovery_round_masks_the_controller_and_keeps_the_supervisors_recoveries(e1):
+    from rcnav.pipeline import _ControllerDriver, train
+
+    cfg = ExperimentConfig.quick(
+        recovery_rounds=1, recovery_samples=48_000, recovery_steps=(20, 40, 30, 60)
+    )
+    tr = train(e1, cfg)
+    assert len(tr.nav_sets) == 2 and len(tr.loc_sets) == 1
+    assert ExperimentConfig().recovery_rounds == 1  # the default trains one round
+    rec = tr.nav_sets[1]
+    assert rec.meta["driver"] == "rc-hc+supervisor" and rec.meta["mask_driver"]
+    # the supervisor drives first (1,000-2,000 steps), then the two alternate
+    assert not rec.perturbed[:, :1000].any()
+    later = rec.perturbed[:, 2000:]
+    assert 0.2 < later.mean() < 0.5  # controller phases of 20-40 steps, supervisor ones of 30-60
+    # where the supervisor drives, what is executed is its own command
+    sup = ~rec.perturbed
+    np.testing.assert_array_equal(rec.executed[sup], rec.command[sup])
+    # and the driver alone alternates as documented
+    drv = _ControllerDriver(tr.model, 2, ((5, 5), (7, 7), 0))
+    rows = [drv(np.zeros((2, 8)), e1.goal_rooms[:2], None) for _ in range(2500)]
+    driving = ~np.isnan(np.array(rows)[:, :, 0])
+    start = np.argmax(driving, axis=0)
+    assert (start >= 1000).all() and (start <= 2001).all()
+    for b in range(2):
+        runs = np.diff(np.flatnonzero(np.diff(driving[start[b] :, b].astype(int)) != 0))
+        assert set(runs[:-1].tolist()) <= {5, 7} and len(runs) > 10
+
+
+@pytest.mark.parametrize("steps", [(0, 5, 1, 2), (5, 4, 1, 2), (1, 2, 3), (1.5, 2, 3, 4)])
+def test_recovery_steps_reject_nonsense(steps):
+    with pytest.raises(ConfigError, match="recovery_steps"):
+        ExperimentConfig(recovery_steps=steps)
 
 
 def test_localization_supervisor_records_the_localization_and_test_drives(e1):
@@ -451,7 +504,7 @@ def test_navigation_selection_keeps_the_best_validation_draw(e1):
     for c in sel["candidates"]:
         # rebuild the candidate from the seed's draw 0 and the same data, then drive it again
         cand = tr.model.redraw_navigation(c["draw"])
-        cand.fit_navigation(tr.nav_sets)
+        cand.fit_navigation(tr.nav_sets[:1])  # selection precedes the recovery round's data
         s = closed_loop(cand, 4, seed=sel["validation_seed"]).summary()
         assert (s["shortest_path"], s["completed"], s["collisions"]) == (
             c["shortest_path"], c["completed"], c["collisions"]

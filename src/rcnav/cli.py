@@ -74,6 +74,8 @@ def _experiment_config(args: argparse.Namespace):
     kw = {}
     for name in (
         "dagger_rounds",
+        "recovery_rounds",
+        "nav_robots",
         "nav_runs",
         "kidnap_runs",
         "loc_samples",
@@ -255,6 +257,20 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", required=True, help="output directory")
     r.add_argument("--seeds", type=_positive_int, default=1, help="random reservoirs to try")
     r.add_argument("--dagger-rounds", dest="dagger_rounds", type=int, default=None)
+    r.add_argument(
+        "--recovery-rounds",
+        dest="recovery_rounds",
+        type=int,
+        default=None,
+        help="rounds of supervisor recoveries from the controller's own drives (default 0)",
+    )
+    r.add_argument(
+        "--nav-robots",
+        dest="nav_robots",
+        type=_positive_int,
+        default=None,
+        help="robots recording the navigation data at once (default 32, as for the other data)",
+    )
     r.add_argument(
         "--loc-units",
         dest="loc_units",

@@ -125,13 +125,17 @@ def record(
     progress: bool = False,
     desc: str = "recording",
     driver: Callable[[np.ndarray, np.ndarray, SimState], np.ndarray] | None = None,
+    mask_driver: bool = False,
 ) -> Dataset:
     """Drive `n_robots` robots under the supervisor until at least `n_samples` steps are recorded.
 
     Each robot starts at a random pose in a random goal room; the T = ceil(n_samples / n_robots)
     steps of every robot form one sequence. With `driver(readings (B, 8), goal (B,), sim_state)
     -> commands (B, 2)`, the driver's commands are executed instead of the supervisor's (which are
-    still recorded as `command`, the labels): data aggregation (DAgger) rounds.
+    still recorded as `command`, the labels): data aggregation (DAgger) rounds. A driver row of
+    NaN hands that robot back to the supervisor for the step; with `mask_driver` the steps the
+    driver executed are marked `perturbed`, so that only the supervisor's recoveries from where
+    the driver left the robot become targets.
     """
     if not (isinstance(n_samples, int | np.integer) and n_samples >= 1):
         raise ConfigError(f"samples: must be a positive integer, got {n_samples!r}")
@@ -154,7 +158,11 @@ def record(
         for t in tqdm(range(T), desc=desc, disable=not progress, unit="step", mininterval=0.5):
             cmd, executed, perturbed = sup.act(sim.state, readings, perturb=perturb)
             if driver is not None:
-                executed = np.clip(driver(readings, sup.state.goal, sim.state), -lim, lim)
+                d = np.asarray(driver(readings, sup.state.goal, sim.state), dtype=np.float64)
+                drives = ~np.isnan(d).any(axis=1)
+                executed = np.where(drives[:, None], np.clip(d, -lim, lim), executed)
+                if mask_driver:
+                    perturbed = perturbed | drives
             out["sensors"][t] = readings
             out["goal"][t] = sup.state.goal
             out["room"][t] = sim.state.room
@@ -173,6 +181,7 @@ def record(
         "n_steps": T,
         "requested_samples": int(n_samples),
         "perturb": bool(perturb),
+        "mask_driver": bool(mask_driver),
         "driver": "supervisor" if driver is None else getattr(driver, "name", "external"),
         "collisions": int(sim.state.collisions.sum()),
         "collisions_per_robot": sim.state.collisions.tolist(),

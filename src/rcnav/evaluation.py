@@ -4,13 +4,17 @@ Closed-loop protocol (the same for every evaluation): each robot starts at a ran
 random goal room and first drives one *warm-up segment* to a random other goal room, which is not
 scored (the slow localization reservoir needs ~1,000 steps of driving). On reaching a goal room
 the robot keeps its goal for `dwell` steps (it drives into the room), then gets a new goal room,
-drawn at random among the other goal rooms: each such route segment is one scored run. A run is
-*completed* if the robot reaches the goal room within its time limit (3x the doorway-to-doorway
-path length at 70 % of top speed, plus 20 s), *shortest* if the rooms it visited form a shortest
-path of the door graph, and its collisions are the contact events during the run. In kidnapping
-runs the robot is moved, `kidnap_delay` steps after its new goal was given, to a random pose in a
-random room that is neither its current room nor the goal; the run counts as recovered if the
-robot then reaches the goal within the limit.
+drawn at random among the other goal rooms: each such route segment is one scored run. A robot
+whose segment times out (a failed run or a failed warm-up) starts afresh by the same rule
+(`restart`): it is moved to a random pose in a random goal room, its reservoir states are zeroed
+and it drives a new warm-up segment. So every scored run starts in a goal room, as in the paper
+(its E2 runs never start in intermediate rooms), and a failure does not strand the next run
+where it ended. A run is *completed* if the robot reaches the goal room within its time limit
+(3x the doorway-to-doorway path length at 70 % of top speed, plus 20 s), *shortest* if the rooms
+it visited form a shortest path of the door graph, and its collisions are the contact events
+during the run. In kidnapping runs the robot is moved, `kidnap_delay` steps after its new goal
+was given, to a random pose in a random room that is neither its current room nor the goal; the
+run counts as recovered if the robot then reaches the goal within the limit.
 """
 
 from __future__ import annotations
@@ -62,6 +66,7 @@ class ClosedLoopResult:
     loc_previous_total: int = 0
     poses: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
     predicted: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 2), dtype=np.int64))
+    restarts: int = 0
 
     def summary(self) -> dict:
         """Counts for the report."""
@@ -76,6 +81,7 @@ class ClosedLoopResult:
             "collisions": sum(r.collisions for r in runs),
             "runs_with_collision": sum(r.collisions > 0 for r in runs),
             "failure_categories": cats,
+            "restarts": self.restarts,
             "closed_loop_localization": {
                 "current_accuracy": self.loc_current_correct / max(self.loc_current_total, 1),
                 "previous_accuracy": self.loc_previous_correct / max(self.loc_previous_total, 1),
@@ -168,6 +174,7 @@ def closed_loop(
     kidnap: bool = False,
     dwell: int = 150,
     kidnap_delay: int = 30,
+    restart: bool = True,
     progress: bool = False,
     desc: str = "closed loop",
 ) -> ClosedLoopResult:
@@ -204,7 +211,10 @@ def closed_loop(
     runs: list[Run] = []
     poses, preds = [], []
     cur_ok = prev_ok = cur_n = prev_n = 0
-    max_steps = int(limit.max() * (n_runs // B + 3) + 10_000)
+    # room for every scored run to time out and be followed by failed and good warm-ups; a
+    # model that fails more often than that scores fewer runs (`summary()["runs"]`)
+    max_steps = int(limit.max() * (4 * (n_runs // B + 1) + 4) + 10_000)
+    restarts = 0
     bar = tqdm(total=n_runs, desc=desc, disable=not progress, unit="run")
     dl = model.config.loc.d_t
     t = 0
@@ -266,7 +276,13 @@ def closed_loop(
                     )
                     done[b] += 1
                     bar.update(1)
-                scored[b] = True
+                if timeout and restart:
+                    # a fresh start, as at t = 0: a goal room, zero states, a warm-up segment
+                    r = int(rng.choice(goals_all))
+                    sim.teleport([b], sample_poses(sim.params, [r], rng), fresh=True)
+                    ctrl.reset([b])
+                    restarts += 1
+                scored[b] = arrived or not restart
                 dwell_left[b] = dwell if arrived else 0
             if dwell_left[b] == 0:
                 dwell_left[b] = -1
@@ -276,7 +292,7 @@ def closed_loop(
                 seg_coll[b] = sim.state.collisions[b]
                 kidnapped_to[b] = 0
                 limit[b] = _time_limit(sim, sim.state.pose[b, :2], world.route(r, int(goal[b])))
-                if kidnap:
+                if kidnap and scored[b]:
                     kidnap_at[b] = kidnap_delay
     bar.close()
     runs.sort(key=lambda run: (run.robot, run.start_step))
@@ -288,6 +304,7 @@ def closed_loop(
         loc_previous_total=prev_n,
         poses=np.stack(poses, axis=1) if poses else np.zeros((B, 0, 3)),
         predicted=np.stack(preds, axis=1) if preds else np.zeros((B, 0, 2), dtype=np.int64),
+        restarts=restarts,
     )
 
 

@@ -438,6 +438,12 @@ class Controller:
         self.max_speed = float(model.info.get("max_speed", 300.0))
         self.t = 0
 
+    def reset(self, robots: np.ndarray) -> None:
+        """Zero the reservoir states and held outputs of robots (K,), as at the start."""
+        for a in (self.x_loc, self.x_nav, self.x_mem, self.loc_out, self.loc_raw, self.command):
+            if a is not None:
+                a[robots] = 0
+
     def predicted_rooms(self) -> np.ndarray:
         """Latest predicted (current, previous) room ids (B, 2); 0 before the first update."""
         if self.t < self.model.config.loc.d_t:

@@ -49,10 +49,17 @@ class ExperimentConfig:
     nav_samples: int = PAPER_SIZES["nav_train"]
     test_samples: int = PAPER_SIZES["loc_test"]
     robots: int = 32
+    nav_robots: int = 0
     dagger_rounds: int = 0
     dagger_samples: int = 100_000
     dagger_localization: bool = True
     self_loc_rounds: int = 0
+    # one round of supervisor recoveries from the controller's drives: E2 98 / 413 shortest paths
+    # against 88 / 409 (69 runs a seed, seeds 0-5), E1 330 and 334 / 378 against 323 and 330
+    recovery_rounds: int = 1
+    recovery_samples: int = 30_000
+    recovery_steps: tuple[int, int, int, int] = (50, 300, 100, 400)
+    recovery_localization: bool = False
     nav_candidates: int = 1
     validation_runs: int = 0
     nav_runs: int = 0
@@ -71,13 +78,33 @@ class ExperimentConfig:
             "test_samples",
             "robots",
             "dagger_samples",
+            "recovery_samples",
             "nav_candidates",
         )
         for name in positive:
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 1):
                 raise ConfigError(f"ExperimentConfig.{name}: must be a positive integer, got {v!r}")
-        counts = ("dagger_rounds", "nav_runs", "kidnap_runs", "self_loc_rounds", "validation_runs")
+        rs = tuple(self.recovery_steps)
+        if not (
+            len(rs) == 4
+            and all(isinstance(x, int) for x in rs)
+            and 1 <= rs[0] <= rs[1]
+            and 1 <= rs[2] <= rs[3]
+        ):
+            raise ConfigError(
+                "ExperimentConfig.recovery_steps: need 1 <= controller min <= max and "
+                f"1 <= supervisor min <= max, got {self.recovery_steps!r}"
+            )
+        counts = (
+            "nav_robots",
+            "recovery_rounds",
+            "dagger_rounds",
+            "nav_runs",
+            "kidnap_runs",
+            "self_loc_rounds",
+            "validation_runs",
+        )
         for name in counts:
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 0):
@@ -93,6 +120,7 @@ class ExperimentConfig:
             robots=16,
             dagger_rounds=0,
             dagger_samples=10_000,
+            recovery_samples=8_000,
             nav_runs=8,
             kidnap_runs=2,
             oracle=False,
@@ -116,15 +144,47 @@ class ExperimentConfig:
 
 
 class _ControllerDriver:
-    """Adapter: the RC-HC controller as a `record` driver (DAgger rounds)."""
+    """Adapter: the RC-HC controller as a `record` driver (DAgger and recovery rounds).
+
+    With `handover` ((c_lo, c_hi), (s_lo, s_hi), seed) each robot alternates between the
+    controller driving for U[c_lo, c_hi] steps and the supervisor for U[s_lo, s_hi] steps
+    (NaN rows), the supervisor first for 1,000-2,000 steps; the controller runs every step, so
+    its reservoirs follow the whole drive.
+    """
 
     name = "rc-hc"
 
-    def __init__(self, model: RCHC, n_robots: int):
+    def __init__(
+        self,
+        model: RCHC,
+        n_robots: int,
+        handover: tuple[tuple[int, int], tuple[int, int], int] | None = None,
+    ):
         self.ctrl = Controller(model, n_robots)
+        self.handover = handover
+        if handover is not None:
+            self.name = "rc-hc+supervisor"
+            self.rng = np.random.default_rng(handover[2])
+            self.driving = np.zeros(n_robots, dtype=bool)
+            self.left = self.rng.integers(1000, 2001, n_robots)
 
     def __call__(self, readings: np.ndarray, goal: np.ndarray, sim_state: Any) -> np.ndarray:
-        return self.ctrl.act(readings, goal)
+        cmd = self.ctrl.act(readings, goal)
+        if self.handover is None:
+            return cmd
+        out = np.where(self.driving[:, None], cmd, np.nan)
+        self.left -= 1
+        switch = self.left <= 0
+        if switch.any():
+            self.driving[switch] = ~self.driving[switch]
+            (c_lo, c_hi), (s_lo, s_hi), _ = self.handover
+            n = int(switch.sum())
+            self.left[switch] = np.where(
+                self.driving[switch],
+                self.rng.integers(c_lo, c_hi + 1, n),
+                self.rng.integers(s_lo, s_hi + 1, n),
+            )
+        return out
 
 
 @dataclass
@@ -148,8 +208,10 @@ def train(
 ) -> TrainResult:
     """Record the datasets and train localization then navigation.
 
-    Optional extras: a choice among `nav_candidates` navigation draws on validation runs, rounds
-    of localization on the controller's own drives, and DAgger rounds.
+    Then `recovery_rounds` (default one) add the supervisor's recoveries from the controller's
+    own drives to the navigation data. Optional extras: a choice among `nav_candidates`
+    navigation draws on validation runs, rounds of localization on the controller's own drives,
+    and DAgger rounds.
     """
     timings: dict[str, float] = {}
     ss = np.random.SeedSequence(cfg.seed)
@@ -172,7 +234,7 @@ def train(
     nav_set = record(
         world,
         cfg.nav_samples,
-        cfg.robots,
+        cfg.nav_robots or cfg.robots,
         s_nav,
         perturb=cfg.perturb,
         progress=progress,
@@ -232,6 +294,32 @@ def train(
         model.fit_localization(loc_sets)
         model.fit_navigation(nav_sets)
     timings["self_localization"] = time.perf_counter() - t
+    t = time.perf_counter()
+    lo_c, hi_c, lo_s, hi_s = cfg.recovery_steps
+    for r in range(cfg.recovery_rounds):
+        # The controller drives for a while (masked out of the targets), then the supervisor
+        # takes over: it demonstrates recoveries from where the controller itself strays.
+        s_rec, s_hand = (
+            int(x.generate_state(1)[0]) for x in np.random.SeedSequence([s_dag, 2000 + r]).spawn(2)
+        )
+        rec = record(
+            world,
+            cfg.recovery_samples,
+            cfg.robots,
+            s_rec,
+            perturb=False,
+            driver=_ControllerDriver(model, cfg.robots, ((lo_c, hi_c), (lo_s, hi_s), s_hand)),
+            mask_driver=True,
+            progress=progress,
+            desc=f"data: recovery round {r + 1}",
+            supervisor=sup,
+        )
+        nav_sets.append(rec)
+        if cfg.recovery_localization:
+            loc_sets.append(rec)
+            model.fit_localization(loc_sets)
+        model.fit_navigation(nav_sets)
+    timings["recovery"] = time.perf_counter() - t
     t = time.perf_counter()
     for r in range(cfg.dagger_rounds):
         if evaluate_round is not None:
@@ -546,10 +634,12 @@ _PROTOCOL = (
     "Each closed-loop robot starts at a random pose in a random goal room and first drives a "
     "warm-up segment to another goal room, which is not scored (the slow localization reservoir "
     "needs ~1,000 control steps). After reaching a goal room it keeps the goal for 150 steps, then "
-    "a new goal room is drawn; every such segment is one run. Completion: the goal room is reached "
-    "within 3x the doorway path length at 70 % top speed + 20 s. Shortest path: the rooms visited "
-    "form a shortest path of the door graph. Kidnapping: 30 steps after a new goal, the robot is "
-    "moved to a random room other than its current one and the goal."
+    "a new goal room is drawn; every such segment is one run. A robot whose run or warm-up times "
+    "out starts afresh by the same rule (a random pose in a random goal room, zeroed reservoir "
+    "states, a new warm-up), so every run starts in a goal room. Completion: the goal room is "
+    "reached within 3x the doorway path length at 70 % top speed + 20 s. Shortest path: the rooms "
+    "visited form a shortest path of the door graph. Kidnapping: 30 steps after a new goal, the "
+    "robot is moved to a random room other than its current one and the goal."
 )
 
 
@@ -619,6 +709,8 @@ def reproduce(
             "navigation.completion_rate": lambda r: (
                 r["navigation"]["completed"] / max(r["navigation"]["runs"], 1)
             ),
+            "navigation.runs": lambda r: r["navigation"]["runs"],
+            "navigation.collisions": lambda r: r["navigation"]["collisions"],
         }
         report["seeds"] = {
             "seeds": [cfg.seed + k for k in range(n_seeds)],
@@ -702,6 +794,11 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
     "float32_reservoirs": (
         "both reservoirs in float32 (default float64)",
         lambda c: _abl_hierarchy(_abl_hierarchy(c, "loc", dtype="float32"), "nav", dtype="float32"),
+    ),
+    "no_recovery": (
+        "no recovery round (default: one, 30,000 samples in which the controller drives for "
+        "50-300 steps, masked out, then the supervisor for 100-400 steps)",
+        lambda c: dataclasses.replace(c, recovery_rounds=0),
     ),
     "dagger_1_round": (
         "one DAgger round: the controller drives, the supervisor labels",

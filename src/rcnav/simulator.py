@@ -421,14 +421,20 @@ class Simulator:
         step_inplace(self.params, state, c, self._next_noise(), self._readings)
         return self._readings.copy()
 
-    def teleport(self, index: np.ndarray, pose: np.ndarray) -> None:
-        """Move robots `index` (K,) to poses (K, 3) (kidnapping); labels follow the geometry."""
+    def teleport(self, index: np.ndarray, pose: np.ndarray, fresh: bool = False) -> None:
+        """Move robots `index` (K,) to poses (K, 3); labels follow the geometry.
+
+        Kidnapping keeps the room it came from as the previous room; `fresh` (a restart) leaves
+        the previous room undefined, as at `reset`.
+        """
         state = self._state()
         index = np.asarray(index, dtype=np.int64).reshape(-1)
         moved = initial_state(self.params, np.asarray(pose).reshape(-1, 3))
         for k, b in enumerate(index):
             new_room = moved.room[k]
-            if new_room != state.room[b]:
+            if fresh:
+                state.room[b], state.prev_room[b] = new_room, moved.prev_room[k]
+            elif new_room != state.room[b]:
                 state.prev_room[b] = state.room[b]
                 state.room[b] = new_room
             state.pose[b] = moved.pose[k]

@@ -1,0 +1,94 @@
+"""Closed-loop protocol: warm-up segments, restarts after a timeout, scored runs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rcnav import evaluation
+from rcnav.datasets import record
+from rcnav.hierarchy import RCHC, Controller, HierarchyConfig
+from rcnav.simulator import Simulator
+
+
+@pytest.fixture(scope="module")
+def model(e1):
+    data = record(e1, 32_000, n_robots=16, seed=11)
+    m = RCHC.create(e1, HierarchyConfig(seed=3))
+    m.fit_localization([data])
+    m.fit_navigation([data])
+    return m
+
+
+def _states(ctrl: Controller) -> list[np.ndarray]:
+    return [ctrl.x_loc, ctrl.x_nav, ctrl.x_mem, ctrl.loc_out, ctrl.loc_raw, ctrl.command]
+
+
+def test_controller_reset_restarts_one_robot_as_a_fresh_controller(model):
+    rng = np.random.default_rng(0)
+    readings = rng.random((50, 3, 8)) * 0.5
+    goal = model.world.goal_rooms[[0, 1, 2]]
+    ctrl = Controller(model, 3)
+    for t in range(20):
+        ctrl.act(readings[t], goal)
+    before = [a.copy() for a in _states(ctrl)]
+    ctrl.reset(np.array([1]))
+    for a, b in zip(_states(ctrl), before, strict=True):
+        assert not a[1].any()
+        np.testing.assert_array_equal(a[[0, 2]], b[[0, 2]])
+    # from here robot 1 acts exactly as a new controller fed the same readings
+    fresh = Controller(model, 1)
+    for t in range(20, 50):
+        got = ctrl.act(readings[t], goal)[1]
+        want = fresh.act(readings[t, 1:2], goal[1:2])[0]
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)  # batch of 3 against 1
+    assert np.abs(fresh.command).max() > 0
+
+
+@pytest.fixture
+def spinning(monkeypatch):
+    """Robots that turn on the spot (never leave their room); teleports are recorded."""
+    moves: list[tuple[list[int], np.ndarray, bool]] = []
+    teleport = Simulator.teleport
+
+    def act(self, readings, goal, true_rooms=None):
+        self.t += 1
+        return np.tile([-150.0, 150.0], (self.n_robots, 1))
+
+    def spy(self, index, pose, fresh=False):
+        teleport(self, index, pose, fresh=fresh)
+        moves.append((list(index), self.state.room[list(index)].copy(), fresh))
+
+    monkeypatch.setattr(Controller, "act", act)
+    monkeypatch.setattr(Simulator, "teleport", spy)
+    return moves
+
+
+def test_a_timed_out_robot_restarts_in_a_goal_room_and_is_not_scored(model, spinning):
+    res = evaluation.closed_loop(model, 4, seed=0, n_robots=2)
+    # warm-ups never end in a goal room, so nothing is scored and every timeout restarts
+    assert res.runs == []
+    assert res.restarts == len(spinning) >= 2
+    assert res.summary()["restarts"] == res.restarts
+    goals = set(model.world.goal_rooms.tolist())
+    for _, rooms, fresh in spinning:
+        assert fresh and set(rooms.tolist()) <= goals
+    assert res.loc_current_total == 0  # warm-up segments are not scored for localization
+
+
+def test_without_restart_a_timeout_is_scored_in_place(model, spinning):
+    res = evaluation.closed_loop(model, 4, seed=0, n_robots=2, restart=False)
+    assert res.restarts == 0 and not spinning
+    assert len(res.runs) == 4
+    assert not any(r.completed for r in res.runs)
+
+
+def test_every_scored_run_starts_in_a_goal_room(model):
+    res = evaluation.closed_loop(model, 6, seed=2, n_robots=3)
+    goals = model.world.goal_rooms.tolist()
+    assert res.runs
+    for r in res.runs:
+        assert r.start_room in goals and r.rooms[0] == r.start_room
+        assert r.goal in goals and r.goal != r.start_room
+        if r.completed:
+            assert r.rooms[-1] == r.goal
