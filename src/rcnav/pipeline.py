@@ -279,20 +279,19 @@ def train(
     for r in range(cfg.self_loc_rounds):
         # The controller's own drives, labelled by geometry, teach localization the paths it
         # will see in closed loop; navigation is refitted on the new predictions.
-        own = record(
+        _controller_round(
             world,
+            model,
+            cfg,
             cfg.dagger_samples,
-            cfg.robots,
             s_dag + 1000 + r,
-            perturb=False,
-            driver=_ControllerDriver(model, cfg.robots),
+            f"data: own drives {r + 1}",
+            loc_sets,
+            nav_sets,
+            to_loc=True,
+            to_nav=False,
             progress=progress,
-            desc=f"data: own drives {r + 1}",
-            supervisor=sup,
         )
-        loc_sets.append(own)
-        model.fit_localization(loc_sets)
-        model.fit_navigation(nav_sets)
     timings["self_localization"] = time.perf_counter() - t
     t = time.perf_counter()
     lo_c, hi_c, lo_s, hi_s = cfg.recovery_steps
@@ -302,45 +301,38 @@ def train(
         s_rec, s_hand = (
             int(x.generate_state(1)[0]) for x in np.random.SeedSequence([s_dag, 2000 + r]).spawn(2)
         )
-        rec = record(
+        _controller_round(
             world,
+            model,
+            cfg,
             cfg.recovery_samples,
-            cfg.robots,
             s_rec,
-            perturb=False,
-            driver=_ControllerDriver(model, cfg.robots, ((lo_c, hi_c), (lo_s, hi_s), s_hand)),
-            mask_driver=True,
+            f"data: recovery round {r + 1}",
+            loc_sets,
+            nav_sets,
+            to_loc=cfg.recovery_localization,
+            to_nav=True,
             progress=progress,
-            desc=f"data: recovery round {r + 1}",
-            supervisor=sup,
+            handover=((lo_c, hi_c), (lo_s, hi_s), s_hand),
         )
-        nav_sets.append(rec)
-        if cfg.recovery_localization:
-            loc_sets.append(rec)
-            model.fit_localization(loc_sets)
-        model.fit_navigation(nav_sets)
     timings["recovery"] = time.perf_counter() - t
     t = time.perf_counter()
     for r in range(cfg.dagger_rounds):
         if evaluate_round is not None:
             rounds.append({"round": r, **evaluate_round(model)})
-        driver = _ControllerDriver(model, cfg.robots)
-        agg = record(
+        _controller_round(
             world,
+            model,
+            cfg,
             cfg.dagger_samples,
-            cfg.robots,
             s_dag + r,
-            perturb=False,
-            driver=driver,
+            f"data: DAgger round {r + 1}",
+            loc_sets,
+            nav_sets,
+            to_loc=cfg.dagger_localization,
+            to_nav=True,
             progress=progress,
-            desc=f"data: DAgger round {r + 1}",
-            supervisor=sup,
         )
-        nav_sets.append(agg)
-        if cfg.dagger_localization:
-            loc_sets.append(agg)
-            model.fit_localization(loc_sets)
-        model.fit_navigation(nav_sets)
     if cfg.dagger_rounds and evaluate_round is not None:
         rounds.append({"round": cfg.dagger_rounds, **evaluate_round(model)})
     timings["dagger"] = time.perf_counter() - t
@@ -357,6 +349,47 @@ def train(
         for name, sets in (("localization", loc_sets), ("navigation", nav_sets))
     }
     return TrainResult(model, loc_sets, nav_sets, test_set, timings, rounds, test_set_perturbed)
+
+
+def _controller_round(
+    world: World,
+    model: RCHC,
+    cfg: ExperimentConfig,
+    n_samples: int,
+    seed: int,
+    desc: str,
+    loc_sets: list[Dataset],
+    nav_sets: list[Dataset],
+    *,
+    to_loc: bool,
+    to_nav: bool,
+    progress: bool,
+    handover: tuple[tuple[int, int], tuple[int, int], int] | None = None,
+) -> None:
+    """Record a drive led by `model`'s controller, add it to the chosen data and refit.
+
+    With `handover` the controller and the supervisor take turns and the controller's steps are
+    masked out of the targets (recovery rounds); without it the controller drives throughout.
+    Localization is refitted if the drive joined its data; navigation is refitted always.
+    """
+    data = record(
+        world,
+        n_samples,
+        cfg.robots,
+        seed,
+        perturb=False,
+        driver=_ControllerDriver(model, cfg.robots, handover),
+        mask_driver=handover is not None,
+        progress=progress,
+        desc=desc,
+        supervisor=cfg.supervisor,
+    )
+    if to_nav:
+        nav_sets.append(data)
+    if to_loc:
+        loc_sets.append(data)
+        model.fit_localization(loc_sets)
+    model.fit_navigation(nav_sets)
 
 
 def validation_seed(seed: int) -> int:
