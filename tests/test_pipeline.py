@@ -327,7 +327,7 @@ def test_recovery_round_masks_the_controller_and_keeps_the_supervisors_recoverie
     sup = ~rec.perturbed
     np.testing.assert_array_equal(rec.executed[sup], rec.command[sup])
     # and the driver alone alternates as documented
-    drv = _ControllerDriver(tr.model, 2, ((5, 5), (7, 7), 0))
+    drv = _ControllerDriver(tr.model, 2, (5, 5, 7, 7), seed=0)
     rows = [drv(np.zeros((2, 8)), e1.goal_rooms[:2], None) for _ in range(2500)]
     driving = ~np.isnan(np.array(rows)[:, :, 0])
     start = np.argmax(driving, axis=0)

@@ -146,7 +146,7 @@ class ExperimentConfig:
 class _ControllerDriver:
     """Adapter: the RC-HC controller as a `record` driver (DAgger and recovery rounds).
 
-    With `handover` ((c_lo, c_hi), (s_lo, s_hi), seed) each robot alternates between the
+    With `handover` (c_lo, c_hi, s_lo, s_hi) and `seed` each robot alternates between the
     controller driving for U[c_lo, c_hi] steps and the supervisor for U[s_lo, s_hi] steps
     (NaN rows), the supervisor first for 1,000-2,000 steps; the controller runs every step, so
     its reservoirs follow the whole drive.
@@ -158,13 +158,14 @@ class _ControllerDriver:
         self,
         model: RCHC,
         n_robots: int,
-        handover: tuple[tuple[int, int], tuple[int, int], int] | None = None,
+        handover: tuple[int, int, int, int] | None = None,
+        seed: int = 0,
     ):
         self.ctrl = Controller(model, n_robots)
         self.handover = handover
         if handover is not None:
             self.name = "rc-hc+supervisor"
-            self.rng = np.random.default_rng(handover[2])
+            self.rng = np.random.default_rng(seed)
             self.driving = np.zeros(n_robots, dtype=bool)
             self.left = self.rng.integers(1000, 2001, n_robots)
 
@@ -177,7 +178,7 @@ class _ControllerDriver:
         switch = self.left <= 0
         if switch.any():
             self.driving[switch] = ~self.driving[switch]
-            (c_lo, c_hi), (s_lo, s_hi), _ = self.handover
+            c_lo, c_hi, s_lo, s_hi = self.handover
             n = int(switch.sum())
             self.left[switch] = np.where(
                 self.driving[switch],
@@ -294,7 +295,6 @@ def train(
         )
     timings["self_localization"] = time.perf_counter() - t
     t = time.perf_counter()
-    lo_c, hi_c, lo_s, hi_s = cfg.recovery_steps
     for r in range(cfg.recovery_rounds):
         # The controller drives for a while (masked out of the targets), then the supervisor
         # takes over: it demonstrates recoveries from where the controller itself strays.
@@ -313,7 +313,8 @@ def train(
             to_loc=cfg.recovery_localization,
             to_nav=True,
             progress=progress,
-            handover=((lo_c, hi_c), (lo_s, hi_s), s_hand),
+            handover=tuple(cfg.recovery_steps),
+            handover_seed=s_hand,
         )
     timings["recovery"] = time.perf_counter() - t
     t = time.perf_counter()
@@ -364,7 +365,8 @@ def _controller_round(
     to_loc: bool,
     to_nav: bool,
     progress: bool,
-    handover: tuple[tuple[int, int], tuple[int, int], int] | None = None,
+    handover: tuple[int, int, int, int] | None = None,
+    handover_seed: int = 0,
 ) -> None:
     """Record a drive led by `model`'s controller, add it to the chosen data and refit.
 
@@ -378,7 +380,7 @@ def _controller_round(
         cfg.robots,
         seed,
         perturb=False,
-        driver=_ControllerDriver(model, cfg.robots, handover),
+        driver=_ControllerDriver(model, cfg.robots, handover, handover_seed),
         mask_driver=handover is not None,
         progress=progress,
         desc=desc,
