@@ -291,6 +291,43 @@ def test_runs_for(e1, e2, two_room_text):
     assert ExperimentConfig(nav_runs=5).runs_for(e1) == 5
 
 
+def test_nav_samples_follow_the_routes(e1, e2, two_room_text):
+    from rcnav.datasets import PAPER_SIZES
+    from rcnav.world import parse_world
+
+    cfg = ExperimentConfig()
+    assert cfg.nav_samples_for(e1) == PAPER_SIZES["nav_train"]  # the paper's E1 data
+    assert cfg.nav_samples_for(parse_world(two_room_text)) == PAPER_SIZES["nav_train"]  # floor
+    n2 = cfg.nav_samples_for(e2)
+    length = sum(e2.path_length(e2.route(a, b)) for a, b in e2.routes)
+    assert n2 % 20_000 == 0 and abs(n2 - 100 * length) <= 10_000
+    assert n2 > 3 * PAPER_SIZES["nav_train"]  # E2's routes are much longer than E1's
+    assert ExperimentConfig(nav_samples=5_000).nav_samples_for(e2) == 5_000
+    # the navigation ridge is per 100,000 samples
+    base = cfg.hierarchy.nav.ridge
+    assert cfg.hierarchy_for(e1).nav.ridge == base
+    assert cfg.hierarchy_for(e2).nav.ridge == pytest.approx(base * n2 / 100_000)
+    assert ExperimentConfig(nav_samples=50_000).hierarchy_for(e2).nav.ridge == base / 2
+    off = ExperimentConfig(scale_nav_ridge=False)
+    assert off.hierarchy_for(e2) == off.hierarchy
+    assert cfg.hierarchy_for(e2).loc == cfg.hierarchy.loc
+
+
+@pytest.mark.parametrize("bad", [0, -5, 2.5, "many"])
+def test_nav_samples_reject_nonsense(bad):
+    with pytest.raises(ConfigError, match="nav_samples"):
+        ExperimentConfig(nav_samples=bad)
+
+
+def test_trained_model_records_the_scaled_ridge(e1):
+    from rcnav.pipeline import train
+
+    cfg = ExperimentConfig.quick(loc_samples=8_000, nav_samples=4_000, recovery_rounds=0)
+    model = train(e1, cfg).model
+    assert model.config.nav.ridge == pytest.approx(cfg.hierarchy.nav.ridge * 4_000 / 100_000)
+    assert model.nav_readout.ridge == pytest.approx(model.config.nav.ridge)
+
+
 def test_runs_for_e2_matches_paper(e2):
     assert ExperimentConfig().runs_for(e2) == PAPER_RESULTS["e2"]["runs"]
 
@@ -418,12 +455,12 @@ def test_reproduce_size_options_reach_the_config():
     from rcnav.cli import _experiment_config, build_parser
 
     argv = ["reproduce", "--world", "e1", "--out", "x", "--loc-units", "1000",
-            "--loc-samples", "900000", "--nav-samples", "300000", "--nav-candidates", "2"]
+            "--loc-samples", "900000", "--nav-samples", "400000", "--nav-candidates", "2"]
     cfg = _experiment_config(build_parser().parse_args(argv))
     default = ExperimentConfig()
     assert cfg.nav_candidates == 2
     assert cfg.hierarchy.loc.n_units == 1000
-    assert (cfg.loc_samples, cfg.nav_samples) == (900_000, 300_000)
+    assert (cfg.loc_samples, cfg.nav_samples) == (900_000, 400_000)
     assert cfg.hierarchy.loc.leak_rate == default.hierarchy.loc.leak_rate
     assert cfg.hierarchy.nav == default.hierarchy.nav
     base = _experiment_config(build_parser().parse_args(argv[:5]))

@@ -527,3 +527,16 @@ def test_locate_e1_property(x, y):
     hits = [r.id for r in world.rooms if MplPath(r.polygon).contains_point((x, y))]
     assert len(hits) == 1
     assert int(world.locate(p)) == hits[0]
+
+
+def test_path_length_by_hand(two_room_text, e2):
+    two = parse_world(two_room_text)
+    # room 1's centroid (25, 25) -> doorway (50, 25) -> room 2's centroid (75, 25)
+    assert two.path_length([1, 2]) == pytest.approx(50.0)
+    assert two.path_length([2]) == pytest.approx(0.0)
+    start = np.array([10.0, 5.0])
+    assert two.path_length([1, 2], start) == pytest.approx(np.hypot(40.0, 20.0) + 25.0)
+    # E2 1 -> 3: room 1's centre (50, 250) -> 1-2 doorway (100, 270) -> 2-3 doorway (200, 230)
+    # -> room 3's centre (250, 250)
+    by_hand = 2 * np.hypot(50.0, 20.0) + np.hypot(100.0, 40.0)
+    assert e2.path_length(e2.route(1, 3)) == pytest.approx(by_hand)

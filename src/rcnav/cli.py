@@ -290,7 +290,8 @@ def build_parser() -> argparse.ArgumentParser:
         dest="nav_samples",
         type=_positive_int,
         default=None,
-        help="navigation training samples (default: the paper's 100,000)",
+        help="navigation training samples (default: 100 per cm of the routes, at least the "
+        "paper's 100,000; E2 380,000); the navigation ridge scales with them",
     )
     r.add_argument(
         "--nav-candidates",

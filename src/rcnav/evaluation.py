@@ -153,13 +153,8 @@ def localization_accuracy(model: RCHC, data: Dataset, washout: int | None = None
 
 def _time_limit(sim: Simulator, start_xy: np.ndarray, rooms: list[int]) -> int:
     """Steps allowed for a route: 3x the doorway polyline length at 70 % top speed, + 20 s."""
-    world, robot = sim.world, sim.params.robot
-    pts = [np.asarray(start_xy)]
-    for a, b in zip(rooms[:-1], rooms[1:], strict=True):
-        pts.append(np.asarray(world.door_between(a, b).center))
-    goal_poly = world.room(rooms[-1]).polygon
-    pts.append(goal_poly.mean(0))
-    length = float(sum(np.linalg.norm(q - p) for p, q in zip(pts[:-1], pts[1:], strict=True)))
+    robot = sim.params.robot
+    length = sim.world.path_length(rooms, np.asarray(start_xy))
     per_step = 0.7 * robot.max_cm_s * robot.dt
     return int(3 * length / per_step + 20 / robot.dt)
 

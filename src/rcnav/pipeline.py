@@ -46,10 +46,13 @@ class ExperimentConfig:
     """Sizes and protocol of one reproduction (defaults: the paper's; `quick()` for smoke runs)."""
 
     loc_samples: int = PAPER_SIZES["loc_train"]
-    nav_samples: int = PAPER_SIZES["nav_train"]
+    # None: sized by the world's routes (`nav_samples_for`): E1 the paper's 100,000, E2 380,000
+    nav_samples: int | None = None
     test_samples: int = PAPER_SIZES["loc_test"]
     robots: int = 32
     nav_robots: int = 0
+    # the navigation ridge of `hierarchy` is per 100,000 navigation samples
+    scale_nav_ridge: bool = True
     dagger_rounds: int = 0
     dagger_samples: int = 100_000
     dagger_localization: bool = True
@@ -72,9 +75,15 @@ class ExperimentConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
+        if self.nav_samples is not None and not (
+            isinstance(self.nav_samples, int) and self.nav_samples >= 1
+        ):
+            raise ConfigError(
+                "ExperimentConfig.nav_samples: must be a positive integer or None, "
+                f"got {self.nav_samples!r}"
+            )
         positive = (
             "loc_samples",
-            "nav_samples",
             "test_samples",
             "robots",
             "dagger_samples",
@@ -133,6 +142,27 @@ class ExperimentConfig:
         if self.nav_runs:
             return self.nav_runs
         return {"e1": 63, "e2": 23}.get(world.name, 10 * len(world.routes))
+
+    def nav_samples_for(self, world: World) -> int:
+        """Navigation samples: as set, else 100 per cm of the routes between goal rooms.
+
+        The paper's E1 data hold 100,000 samples for its six routes, 1,000 cm along the doorways;
+        the same density, to the nearest 20,000 and at least 100,000, gives E2 (3,731 cm over 12
+        routes, some of four rooms) 380,000. With the paper's 100,000 the E2 data never hold a
+        complete four-room route. E2 over seeds 0-11: see the README.
+        """
+        if self.nav_samples is not None:
+            return self.nav_samples
+        length = sum(world.path_length(world.route(a, b)) for a, b in world.routes)
+        return max(PAPER_SIZES["nav_train"], int(round(100 * length / 20_000)) * 20_000)
+
+    def hierarchy_for(self, world: World) -> HierarchyConfig:
+        """`hierarchy` with the navigation ridge scaled to the navigation samples (if enabled)."""
+        h = self.hierarchy
+        if not self.scale_nav_ridge:
+            return h
+        ridge = h.nav.ridge * self.nav_samples_for(world) / PAPER_SIZES["nav_train"]
+        return dataclasses.replace(h, nav=dataclasses.replace(h.nav, ridge=ridge))
 
     def validation_runs_for(self, world: World) -> int:
         """Closed-loop runs that choose among navigation draws (default: half the scored runs)."""
@@ -234,7 +264,7 @@ def train(
     )
     nav_set = record(
         world,
-        cfg.nav_samples,
+        cfg.nav_samples_for(world),
         cfg.nav_robots or cfg.robots,
         s_nav,
         perturb=cfg.perturb,
@@ -263,7 +293,7 @@ def train(
     )
     timings["datasets"] = time.perf_counter() - t
 
-    model = RCHC.create(world, dataclasses.replace(cfg.hierarchy, seed=cfg.seed))
+    model = RCHC.create(world, dataclasses.replace(cfg.hierarchy_for(world), seed=cfg.seed))
     t = time.perf_counter()
     model.fit_localization([loc_set])
     timings["train_localization"] = time.perf_counter() - t
@@ -793,7 +823,7 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         lambda c: _abl_hierarchy(c, "nav", spectral_radius=0.98),
     ),
     "nav_ridge_1e-4": (
-        "navigation readout with ridge 1e-4 (default 10)",
+        "navigation readout with ridge 1e-4 (default 10 per 100,000 samples)",
         lambda c: _abl_hierarchy(c, "nav", ridge=1e-4),
     ),
     "own_drive_localization": (
@@ -829,6 +859,11 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
     "float32_reservoirs": (
         "both reservoirs in float32 (default float64)",
         lambda c: _abl_hierarchy(_abl_hierarchy(c, "loc", dtype="float32"), "nav", dtype="float32"),
+    ),
+    "paper_nav_samples": (
+        "the paper's 100,000 navigation samples in every world (default: 100 per cm of the "
+        "routes, E2 380,000)",
+        lambda c: dataclasses.replace(c, nav_samples=PAPER_SIZES["nav_train"]),
     ),
     "no_recovery": (
         "no recovery round (default: one, 30,000 samples in which the controller drives for "

@@ -176,6 +176,18 @@ class World:
                 return d
         raise KeyError(f"world {self.name!r} has no door between rooms {a} and {b}")
 
+    def path_length(self, rooms: list[int], start_xy: np.ndarray | None = None) -> float:
+        """Length (cm) of the polyline start -> door centres along `rooms` -> goal room centroid.
+
+        `start_xy` (2,) defaults to the centroid of the first room.
+        """
+        first = self.room(rooms[0]).polygon.mean(0) if start_xy is None else start_xy
+        pts = [np.asarray(first, dtype=float)]
+        for a, b in zip(rooms[:-1], rooms[1:], strict=True):
+            pts.append(np.asarray(self.door_between(a, b).center, dtype=float))
+        pts.append(self.room(rooms[-1]).polygon.mean(0))
+        return float(sum(np.linalg.norm(q - p) for p, q in zip(pts[:-1], pts[1:], strict=True)))
+
     @cached_property
     def routes(self) -> list[tuple[int, int]]:
         """All (start, goal) pairs of distinct goal rooms."""
