@@ -43,8 +43,7 @@ PAPER_RESULTS = {
 
 @dataclass(frozen=True)
 class ExperimentConfig:
-    """Sizes and protocol of one reproduction (defaults: the paper's but where a comment says
-    otherwise; `quick()` for smoke runs)."""
+    """Sizes and protocol of one reproduction (the paper's unless noted; `quick()`: smoke runs)."""
 
     loc_samples: int = PAPER_SIZES["loc_train"]
     # None: sized by the world's routes (`nav_samples_for`): E1 the paper's 100,000, E2 380,000
