@@ -336,7 +336,7 @@ def test_own_drive_localization_round_adds_controller_data(e1):
     """self_loc_rounds records the controller's own drives and trains localization on them."""
     from rcnav.pipeline import train
 
-    cfg = ExperimentConfig.quick(self_loc_rounds=1, dagger_samples=4_000, recovery_rounds=0)
+    cfg = ExperimentConfig.quick(self_loc_rounds=1, dagger_samples=4_000, start_samples=0)
     tr = train(e1, cfg)
     assert len(tr.loc_sets) == 2 and len(tr.nav_sets) == 1
     assert tr.loc_sets[1].meta["driver"] == "rc-hc"
@@ -349,12 +349,17 @@ def test_recovery_round_masks_the_controller_and_keeps_the_supervisors_recoverie
     from rcnav.pipeline import _ControllerDriver, train
 
     cfg = ExperimentConfig.quick(
-        recovery_rounds=1, recovery_samples=48_000, recovery_steps=(20, 40, 30, 60)
+        recovery_rounds=1,
+        recovery_samples=48_000,
+        recovery_robots=16,
+        recovery_steps=(20, 40, 30, 60),
+        start_samples=0,
     )
     tr = train(e1, cfg)
     assert len(tr.nav_sets) == 2 and len(tr.loc_sets) == 1
-    assert ExperimentConfig().recovery_rounds == 1  # the default trains one round
+    assert ExperimentConfig().recovery_rounds == 0  # off by default (README)
     rec = tr.nav_sets[1]
+    assert rec.n_sequences == 16
     assert rec.meta["driver"] == "rc-hc+supervisor" and rec.meta["mask_driver"]
     # the supervisor drives first (1,000-2,000 steps), then the two alternate
     assert not rec.perturbed[:, :1000].any()
@@ -372,6 +377,50 @@ def test_recovery_round_masks_the_controller_and_keeps_the_supervisors_recoverie
     for b in range(2):
         runs = np.diff(np.flatnonzero(np.diff(driving[start[b] :, b].astype(int)) != 0))
         assert set(runs[:-1].tolist()) <= {5, 7} and len(runs) > 10
+
+
+def test_recovery_round_too_short_for_the_warm_up_is_rejected():
+    from rcnav.pipeline import HANDOVER_WARMUP
+
+    # 30,000 samples over 32 robots: 938 steps each, all of them the supervisor's warm-up
+    with pytest.raises(ConfigError, match="recovery_samples / recovery_robots.*never drive"):
+        ExperimentConfig(recovery_rounds=1, recovery_robots=32)
+    n = 8 * (HANDOVER_WARMUP[1] + 1)
+    ExperimentConfig(recovery_rounds=1, recovery_samples=n, recovery_robots=8)
+    with pytest.raises(ConfigError, match="recovery_samples / recovery_robots"):
+        ExperimentConfig(recovery_rounds=1, recovery_samples=n - 8, recovery_robots=8)
+    ExperimentConfig(recovery_rounds=0, recovery_robots=32)  # not checked when off
+    with pytest.raises(ConfigError, match="recovery_robots"):
+        ExperimentConfig(recovery_robots=0)
+    with pytest.raises(ConfigError, match="start_samples"):
+        ExperimentConfig(start_samples=-1)
+
+
+def test_fresh_start_drives_join_the_navigation_data(e1):
+    import dataclasses
+
+    from rcnav.pipeline import train
+
+    cfg = dataclasses.replace(TINY, start_samples=3_000)
+    tr = train(e1, cfg)
+    assert len(tr.nav_sets) == 2 and len(tr.loc_sets) == 1
+    starts = tr.nav_sets[1]
+    assert starts.n_sequences == cfg.robots
+    assert starts.n_samples >= 3_000 and starts.n_steps == -(-3_000 // cfg.robots)
+    assert starts.meta["driver"] == "supervisor"
+    # fresh starts: every robot begins in a goal room, and no bursts perturb the drives
+    assert np.isin(starts.room[:, 0], e1.goal_rooms).all()
+    assert not starts.perturbed.any()
+    np.testing.assert_array_equal(starts.executed, starts.command)
+    # the readout is fitted on both recordings: refitting on them gives the same weights
+    m = tr.model.redraw_navigation(0)
+    m.fit_navigation(tr.nav_sets)
+    np.testing.assert_allclose(m.nav_readout.W_out, tr.model.nav_readout.W_out)
+    m.fit_navigation(tr.nav_sets[:1])
+    assert not np.allclose(m.nav_readout.W_out, tr.model.nav_readout.W_out)
+    assert ExperimentConfig().start_samples == 30_000
+    off = train(e1, dataclasses.replace(TINY, start_samples=0))
+    assert len(off.nav_sets) == 1
 
 
 @pytest.mark.parametrize("steps", [(0, 5, 1, 2), (5, 4, 1, 2), (1, 2, 3), (1.5, 2, 3, 4)])
@@ -541,7 +590,7 @@ def test_navigation_selection_keeps_the_best_validation_draw(e1):
     for c in sel["candidates"]:
         # rebuild the candidate from the seed's draw 0 and the same data, then drive it again
         cand = tr.model.redraw_navigation(c["draw"])
-        cand.fit_navigation(tr.nav_sets[:1])  # selection precedes the recovery round's data
+        cand.fit_navigation(tr.nav_sets)  # the long recording and the fresh starts
         s = closed_loop(cand, 4, seed=sel["validation_seed"]).summary()
         assert (s["shortest_path"], s["completed"], s["collisions"]) == (
             c["shortest_path"], c["completed"], c["collisions"]

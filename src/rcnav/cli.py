@@ -262,7 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
         dest="recovery_rounds",
         type=int,
         default=None,
-        help="rounds of supervisor recoveries from the controller's own drives (default 1)",
+        help="rounds of supervisor recoveries from the controller's own drives (default 0)",
     )
     r.add_argument(
         "--nav-robots",

@@ -41,6 +41,10 @@ PAPER_RESULTS = {
 }
 
 
+#: steps the supervisor drives first in a recovery round (U[lo, hi]), for the slow reservoir
+HANDOVER_WARMUP = (1000, 2000)
+
+
 @dataclass(frozen=True)
 class ExperimentConfig:
     """Sizes and protocol of one reproduction (the paper's unless noted; `quick()`: smoke runs)."""
@@ -57,10 +61,12 @@ class ExperimentConfig:
     dagger_samples: int = 100_000
     dagger_localization: bool = True
     self_loc_rounds: int = 0
-    # one round of supervisor recoveries from the controller's drives: E2 98 / 413 shortest paths
-    # against 88 / 409 (69 runs a seed, seeds 0-5), E1 330 and 334 / 378 against 323 and 330
-    recovery_rounds: int = 1
+    # short supervisor drives from fresh starts, added to the navigation data: E2 98 / 413
+    # shortest paths against 88 / 409 (69 runs a seed, seeds 0-5), E1 330 / 378 against 323
+    start_samples: int = 30_000
+    recovery_rounds: int = 0
     recovery_samples: int = 30_000
+    recovery_robots: int = 8
     recovery_steps: tuple[int, int, int, int] = (50, 300, 100, 400)
     recovery_localization: bool = False
     nav_candidates: int = 1
@@ -88,6 +94,7 @@ class ExperimentConfig:
             "robots",
             "dagger_samples",
             "recovery_samples",
+            "recovery_robots",
             "nav_candidates",
         )
         for name in positive:
@@ -113,11 +120,19 @@ class ExperimentConfig:
             "kidnap_runs",
             "self_loc_rounds",
             "validation_runs",
+            "start_samples",
         )
         for name in counts:
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 0):
                 raise ConfigError(f"ExperimentConfig.{name}: must be an integer >= 0, got {v!r}")
+        steps = -(-self.recovery_samples // self.recovery_robots)
+        if self.recovery_rounds and steps <= HANDOVER_WARMUP[1]:
+            raise ConfigError(
+                "ExperimentConfig.recovery_samples / recovery_robots: each recovery robot drives "
+                f"{steps} steps, not more than the supervisor's warm-up of up to "
+                f"{HANDOVER_WARMUP[1]}, so the controller would never drive"
+            )
 
     @classmethod
     def quick(cls, **kw: Any) -> ExperimentConfig:
@@ -129,7 +144,9 @@ class ExperimentConfig:
             robots=16,
             dagger_rounds=0,
             dagger_samples=10_000,
+            start_samples=8_000,
             recovery_samples=8_000,
+            recovery_robots=2,
             nav_runs=8,
             kidnap_runs=2,
             oracle=False,
@@ -178,8 +195,8 @@ class _ControllerDriver:
 
     With `handover` (c_lo, c_hi, s_lo, s_hi) and `seed` each robot alternates between the
     controller driving for U[c_lo, c_hi] steps and the supervisor for U[s_lo, s_hi] steps
-    (NaN rows), the supervisor first for 1,000-2,000 steps; the controller runs every step, so
-    its reservoirs follow the whole drive.
+    (NaN rows), the supervisor first for `HANDOVER_WARMUP` (1,000-2,000) steps; the controller
+    runs every step, so its reservoirs follow the whole drive.
     """
 
     name = "rc-hc"
@@ -197,7 +214,7 @@ class _ControllerDriver:
             self.name = "rc-hc+supervisor"
             self.rng = np.random.default_rng(seed)
             self.driving = np.zeros(n_robots, dtype=bool)
-            self.left = self.rng.integers(1000, 2001, n_robots)
+            self.left = self.rng.integers(HANDOVER_WARMUP[0], HANDOVER_WARMUP[1] + 1, n_robots)
 
     def __call__(self, readings: np.ndarray, goal: np.ndarray, sim_state: Any) -> np.ndarray:
         cmd = self.ctrl.act(readings, goal)
@@ -239,10 +256,11 @@ def train(
 ) -> TrainResult:
     """Record the datasets and train localization then navigation.
 
-    Then `recovery_rounds` (default one) add the supervisor's recoveries from the controller's
-    own drives to the navigation data. Optional extras: a choice among `nav_candidates`
-    navigation draws on validation runs, rounds of localization on the controller's own drives,
-    and DAgger rounds.
+    The navigation data are one long recording plus `start_samples` of short drives from fresh
+    starts (each robot at a random pose in a goal room, no perturbation bursts). Optional
+    extras: a choice among `nav_candidates` navigation draws on validation runs, rounds of
+    localization on the controller's own drives, `recovery_rounds` of the supervisor's
+    recoveries from the controller's drives, and DAgger rounds.
     """
     timings: dict[str, float] = {}
     ss = np.random.SeedSequence(cfg.seed)
@@ -291,6 +309,23 @@ def train(
             (s_test_p, True, "data: test, perturbed"),
         )
     )
+    nav_sets = [nav_set]
+    if cfg.start_samples:
+        # `robots` short sequences (by default 32 of about 940 steps): many segments that begin
+        # at a random pose in a goal room, facing any way
+        s_start = int(np.random.SeedSequence([s_dag, 2000]).spawn(2)[0].generate_state(1)[0])
+        nav_sets.append(
+            record(
+                world,
+                cfg.start_samples,
+                cfg.robots,
+                s_start,
+                perturb=False,
+                progress=progress,
+                desc="data: fresh starts",
+                supervisor=sup,
+            )
+        )
     timings["datasets"] = time.perf_counter() - t
 
     model = RCHC.create(world, dataclasses.replace(cfg.hierarchy_for(world), seed=cfg.seed))
@@ -298,14 +333,14 @@ def train(
     model.fit_localization([loc_set])
     timings["train_localization"] = time.perf_counter() - t
     t = time.perf_counter()
-    model.fit_navigation([nav_set])
+    model.fit_navigation(nav_sets)
     timings["train_navigation"] = time.perf_counter() - t
     if cfg.nav_candidates > 1:
         t = time.perf_counter()
-        model = select_navigation(model, [nav_set], cfg, progress=progress)
+        model = select_navigation(model, nav_sets, cfg, progress=progress)
         timings["select_navigation"] = time.perf_counter() - t
 
-    loc_sets, nav_sets, rounds = [loc_set], [nav_set], []
+    loc_sets, rounds = [loc_set], []
     t = time.perf_counter()
     for r in range(cfg.self_loc_rounds):
         # The controller's own drives, labelled by geometry, teach localization the paths it
@@ -329,7 +364,7 @@ def train(
         # The controller drives for a while (masked out of the targets), then the supervisor
         # takes over: it demonstrates recoveries from where the controller itself strays.
         s_rec, s_hand = (
-            int(x.generate_state(1)[0]) for x in np.random.SeedSequence([s_dag, 2000 + r]).spawn(2)
+            int(x.generate_state(1)[0]) for x in np.random.SeedSequence([s_dag, 3000 + r]).spawn(2)
         )
         _controller_round(
             world,
@@ -345,6 +380,7 @@ def train(
             progress=progress,
             handover=tuple(cfg.recovery_steps),
             handover_seed=s_hand,
+            n_robots=cfg.recovery_robots,
         )
     timings["recovery"] = time.perf_counter() - t
     t = time.perf_counter()
@@ -397,6 +433,7 @@ def _controller_round(
     progress: bool,
     handover: tuple[int, int, int, int] | None = None,
     handover_seed: int = 0,
+    n_robots: int | None = None,
 ) -> None:
     """Record a drive led by `model`'s controller, add it to the chosen data and refit.
 
@@ -404,13 +441,14 @@ def _controller_round(
     masked out of the targets (recovery rounds); without it the controller drives throughout.
     Localization is refitted if the drive joined its data; navigation is refitted always.
     """
+    n_robots = n_robots or cfg.robots
     data = record(
         world,
         n_samples,
-        cfg.robots,
+        n_robots,
         seed,
         perturb=False,
-        driver=_ControllerDriver(model, cfg.robots, handover, handover_seed),
+        driver=_ControllerDriver(model, n_robots, handover, handover_seed),
         mask_driver=handover is not None,
         progress=progress,
         desc=desc,
@@ -865,10 +903,14 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         "routes, E2 380,000)",
         lambda c: dataclasses.replace(c, nav_samples=PAPER_SIZES["nav_train"]),
     ),
-    "no_recovery": (
-        "no recovery round (default: one, 30,000 samples in which the controller drives for "
-        "50-300 steps, masked out, then the supervisor for 100-400 steps)",
-        lambda c: dataclasses.replace(c, recovery_rounds=0),
+    "no_start_drives": (
+        "no short drives from fresh starts in the navigation data (default 30,000 samples)",
+        lambda c: dataclasses.replace(c, start_samples=0),
+    ),
+    "recovery_round": (
+        "one recovery round: 30,000 samples, 8 robots; after a supervisor warm-up the "
+        "controller drives for 50-300 steps, masked out, then the supervisor for 100-400",
+        lambda c: dataclasses.replace(c, recovery_rounds=1),
     ),
     "dagger_1_round": (
         "one DAgger round: the controller drives, the supervisor labels",
