@@ -322,7 +322,7 @@ def test_nav_samples_reject_nonsense(bad):
 def test_trained_model_records_the_scaled_ridge(e1):
     from rcnav.pipeline import train
 
-    cfg = ExperimentConfig.quick(loc_samples=8_000, nav_samples=4_000, recovery_rounds=0)
+    cfg = ExperimentConfig.quick(loc_samples=8_000, nav_samples=4_000)
     model = train(e1, cfg).model
     assert model.config.nav.ridge == pytest.approx(cfg.hierarchy.nav.ridge * 4_000 / 100_000)
     assert model.nav_readout.ridge == pytest.approx(model.config.nav.ridge)
