@@ -431,8 +431,16 @@ def test_recovery_steps_reject_nonsense(steps):
 
 def test_localization_supervisor_records_the_localization_and_test_drives(e1):
     """loc_supervisor drives the localization and test data; navigation keeps `supervisor`."""
+    from rcnav.evaluation import GOAL_DWELL
     from rcnav.pipeline import train
     from rcnav.supervisor import SupervisorConfig
+
+    # by default the navigation demonstrations switch goals as the evaluation does and turn back
+    # always to the left; the localization data keep the interior-point switch
+    default = ExperimentConfig()
+    assert default.supervisor.goal_dwell_steps == GOAL_DWELL
+    assert default.supervisor.turn_back_angle < np.pi
+    assert default.loc_supervisor == SupervisorConfig()
 
     cfg = ExperimentConfig.quick(loc_supervisor=SupervisorConfig(goal_dwell_steps=60))
     tr = train(e1, cfg)
@@ -442,7 +450,11 @@ def test_localization_supervisor_records_the_localization_and_test_drives(e1):
     # the paper's test drive has no perturbation bursts; the second one has
     assert not tr.test_set.meta["perturb"] and not tr.test_set.perturbed.any()
     assert tr.test_set_perturbed.meta["perturb"] and tr.test_set_perturbed.perturbed.any()
-    assert tr.nav_sets[0].meta["supervisor"]["goal_dwell_steps"] == 0
+    for data in tr.nav_sets:  # the long recording and the fresh starts
+        assert data.meta["supervisor"]["goal_dwell_steps"] == GOAL_DWELL
+    # loc_supervisor None: every drive from `supervisor`
+    tr = train(e1, ExperimentConfig.quick(loc_supervisor=None))
+    assert tr.loc_sets[0].meta["supervisor"]["goal_dwell_steps"] == GOAL_DWELL
 
 
 TINY = ExperimentConfig.quick(

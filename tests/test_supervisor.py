@@ -301,6 +301,10 @@ def test_goal_set_all_visits_non_goal_rooms(e2):
         {"interior_points": 0},
         {"max_segment_steps": 0},
         {"goal_set": "corners"},
+        {"turn_back_angle": 0.0},
+        {"turn_back_angle": 4.0},
+        {"turn_back_angle": float("nan")},
+        {"goal_dwell_steps": -1},
     ],
 )
 def test_config_rejects_nonsense(kwargs):
@@ -312,3 +316,52 @@ def test_config_rejects_nonsense(kwargs):
 def test_config_accepts_defaults_and_edges():
     SupervisorConfig()
     SupervisorConfig(smoothing=0.0, noise_start_prob=0.0, noise_min_len=5, noise_max_len=5)
+    SupervisorConfig(turn_back_angle=np.pi, goal_dwell_steps=0)
+
+
+@pytest.mark.parametrize("turn_back_angle", [np.pi, 2.6])
+def test_turn_back_direction(e2, turn_back_angle):
+    """Facing just left or just right of straight away from the route: beyond turn_back_angle
+    the turn is always to the left (right wheel faster); at pi each turns the shorter way."""
+    cfg = SupervisorConfig(turn_back_angle=turn_back_angle, smoothing=0.0)
+    sim = Simulator(e2, n_robots=2, seed=1)
+    sup = Supervisor(sim.params, cfg, seed=2)
+    xy = np.array([[50.0, 250.0], [50.0, 250.0]])  # middle of room 1, far from every wall
+    sim.reset(pose=np.column_stack([xy, np.zeros(2)]))
+    sup.reset(sim.state, goals=np.array([3, 3]))
+    ci, ni = e2.room_index(np.array([1, 2]))
+    d = sup.fields.direction(np.full(2, sup.fields.door_field[ci, ni]), xy)
+    # headings that put the route 0.2 rad short of straight behind, on the left and on the right
+    away = np.arctan2(d[:, 1], d[:, 0]) + np.pi + np.array([0.2, -0.2])
+    sim.reset(pose=np.column_stack([xy, away]))
+    turn = np.diff(sup.steer(sim.state, np.zeros((2, 8))), axis=1)[:, 0]  # right - left wheel
+    if turn_back_angle < np.pi:
+        assert (turn > 0).all()
+    else:
+        assert turn[0] > 0 > turn[1]
+
+
+def test_goal_dwell_switches_a_fixed_time_into_the_goal_room(e1):
+    """With goal_dwell_steps N each goal is replaced on the robot's (N + 1)-th step inside it."""
+    n = 40
+    sim = Simulator(e1, n_robots=4, seed=7)
+    sup = Supervisor(sim.params, SupervisorConfig(goal_dwell_steps=n), seed=8)
+    readings = sim.reset()
+    sup.reset(sim.state)
+    rooms, goals = [], []
+    for _ in range(4000):
+        cmd, executed, _ = sup.act(sim.state, readings, perturb=False)
+        rooms.append(sim.state.room.copy())
+        goals.append(sup.state.goal.copy())
+        readings = sim.step(executed)
+    rooms, goals = np.array(rooms), np.array(goals)
+    switches = 0
+    for b in range(4):
+        for t in np.flatnonzero(goals[1:, b] != goals[:-1, b]) + 1:
+            old = goals[t - 1, b]
+            inside = 0
+            while t - inside >= 0 and rooms[t - inside, b] == old:  # rooms[t]: before act
+                inside += 1
+            assert inside == n + 1, (b, t, inside)
+            switches += 1
+    assert switches >= 4

@@ -29,6 +29,9 @@ from rcnav.hierarchy import RCHC, Controller
 from rcnav.simulator import Simulator, sample_poses
 from rcnav.threads import one_blas_thread
 
+#: steps a robot keeps its goal after entering the goal room before it gets the next one
+GOAL_DWELL = 150
+
 
 @dataclass
 class Run:
@@ -167,7 +170,7 @@ def closed_loop(
     n_robots: int | None = None,
     oracle: bool = False,
     kidnap: bool = False,
-    dwell: int = 150,
+    dwell: int = GOAL_DWELL,
     kidnap_delay: int = 30,
     restart: bool = True,
     progress: bool = False,

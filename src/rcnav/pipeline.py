@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -14,7 +15,7 @@ import numpy as np
 
 from rcnav.datasets import PAPER_SIZES, Dataset, record
 from rcnav.errors import ConfigError
-from rcnav.evaluation import ClosedLoopResult, closed_loop, localization_accuracy
+from rcnav.evaluation import GOAL_DWELL, ClosedLoopResult, closed_loop, localization_accuracy
 from rcnav.fileio import atomic_write_bytes, atomic_write_json
 from rcnav.hierarchy import RCHC, Controller, HierarchyConfig
 from rcnav.supervisor import SupervisorConfig
@@ -39,6 +40,19 @@ PAPER_RESULTS = {
         "collisions": None,
     },
 }
+
+
+def navigation_supervisor() -> SupervisorConfig:
+    """The supervisor of the navigation demonstrations (not in the paper).
+
+    It gives the next goal GOAL_DWELL steps into the goal room, as the evaluation does, so the
+    data show the turn back at a doorway just entered, and every turn towards a route more than
+    2.6 rad (149 degrees) behind goes to the left: turning the shorter way, a turn back goes left
+    or right by a heading error the network cannot see, and an imitator averaging the two
+    answers does not turn at all. Seeds 0-11: E1 700 / 756 shortest paths against 643, E2 280 /
+    828 against 229 (see the README).
+    """
+    return SupervisorConfig(goal_dwell_steps=GOAL_DWELL, turn_back_angle=2.6)
 
 
 #: steps the supervisor drives first in a recovery round (U[lo, hi]), for the slow reservoir
@@ -75,8 +89,9 @@ class ExperimentConfig:
     kidnap_runs: int = 12
     oracle: bool = True
     hierarchy: HierarchyConfig = field(default_factory=HierarchyConfig)
-    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
-    loc_supervisor: SupervisorConfig | None = None
+    # navigation data and fresh starts; localization data and test drives (None: `supervisor`)
+    supervisor: SupervisorConfig = field(default_factory=navigation_supervisor)
+    loc_supervisor: SupervisorConfig | None = field(default_factory=SupervisorConfig)
     perturb: bool = True
     seed: int = 0
 
@@ -842,6 +857,15 @@ def _abl_hierarchy(cfg: ExperimentConfig, part: str, **kw: Any) -> ExperimentCon
     )
 
 
+def _abl_supervisors(cfg: ExperimentConfig, **kw: Any) -> ExperimentConfig:
+    loc = cfg.loc_supervisor
+    return dataclasses.replace(
+        cfg,
+        supervisor=dataclasses.replace(cfg.supervisor, **kw),
+        loc_supervisor=None if loc is None else dataclasses.replace(loc, **kw),
+    )
+
+
 #: Variants measured against the defaults by `reproduce(..., ablations=True)`.
 ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]] = {
     "no_noise_injection": (
@@ -868,19 +892,27 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         "localization also trained on one round of the controller's own drives",
         lambda c: dataclasses.replace(c, self_loc_rounds=1),
     ),
-    "goal_dwell_150": (
-        "supervisor draws the next goal after 150 steps in the goal room (as the evaluation "
-        "does) instead of at a random interior point",
+    "interior_goal_switch": (
+        "navigation supervisor drawing the next goal at a random interior point of the goal "
+        "room and turning back the shorter way, as the localization data's (earlier default)",
         lambda c: dataclasses.replace(
-            c, supervisor=dataclasses.replace(c.supervisor, goal_dwell_steps=150)
+            c,
+            supervisor=dataclasses.replace(
+                c.supervisor, goal_dwell_steps=0, turn_back_angle=math.pi
+            ),
+        ),
+    ),
+    "shorter_turn_back": (
+        "navigation supervisor turning back the shorter way, left or right (default: always "
+        "left beyond 2.6 rad)",
+        lambda c: dataclasses.replace(
+            c, supervisor=dataclasses.replace(c.supervisor, turn_back_angle=math.pi)
         ),
     ),
     "avoid_gain_250": (
-        "supervisor with the weaker Braitenberg term of earlier versions (avoid_gain 250, "
+        "supervisors with the weaker Braitenberg term of earlier versions (avoid_gain 250, "
         "default 400)",
-        lambda c: dataclasses.replace(
-            c, supervisor=dataclasses.replace(c.supervisor, avoid_gain=250.0)
-        ),
+        lambda c: _abl_supervisors(c, avoid_gain=250.0),
     ),
     "loc_1000_units": (
         "localization reservoir of 1000 units trained on 1,000,000 samples (Table I: 400 units; "

@@ -5,8 +5,9 @@ ties broken by the smallest room id), so the same junction and goal always give 
 Steering: inside the current room the robot follows the descent direction of a geodesic distance
 field towards a point just beyond the next doorway (fields are computed once per world on a grid,
 costlier near walls), blended with a linear Braitenberg avoidance on the 8 IR readings. In the goal
-room it drives to a random interior point, then a new goal room is drawn (among the world's goal
-rooms, or among all rooms with `goal_set="all"`, which covers every room and door for localization).
+room it drives to a random interior point (or, with `goal_dwell_steps`, for that many steps), then
+a new goal room is drawn (among the world's goal rooms, or among all rooms with `goal_set="all"`,
+which covers every room and door for localization).
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ class SupervisorConfig:
 
     speed: float = 220.0
     turn_gain: float = 160.0
+    # a route more than this far behind (rad) is turned towards on the left; pi: the shorter way
     turn_back_angle: float = math.pi
     min_speed: float = 0.0
     front_route_damp: float = 0.0
@@ -79,6 +81,16 @@ class SupervisorConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(f"SupervisorConfig.{name}: must be positive, got {v!r}")
+        if not 0 < self.turn_back_angle <= math.pi:
+            raise ConfigError(
+                "SupervisorConfig.turn_back_angle: must be in (0, pi], got "
+                f"{self.turn_back_angle!r}"
+            )
+        if self.goal_dwell_steps < 0:
+            raise ConfigError(
+                "SupervisorConfig.goal_dwell_steps: must be >= 0 (0: interior point), got "
+                f"{self.goal_dwell_steps!r}"
+            )
         if not 0 <= self.smoothing < 1:
             raise ConfigError(
                 f"SupervisorConfig.smoothing: must be in [0, 1), got {self.smoothing}"
