@@ -327,13 +327,12 @@ def test_turn_back_direction(e2, turn_back_angle):
     sim = Simulator(e2, n_robots=2, seed=1)
     sup = Supervisor(sim.params, cfg, seed=2)
     xy = np.array([[50.0, 250.0], [50.0, 250.0]])  # middle of room 1, far from every wall
-    sim.reset(pose=np.column_stack([xy, np.zeros(2)]))
-    sup.reset(sim.state, goals=np.array([3, 3]))
     ci, ni = e2.room_index(np.array([1, 2]))
     d = sup.fields.direction(np.full(2, sup.fields.door_field[ci, ni]), xy)
     # headings that put the route 0.2 rad short of straight behind, on the left and on the right
     away = np.arctan2(d[:, 1], d[:, 0]) + np.pi + np.array([0.2, -0.2])
     sim.reset(pose=np.column_stack([xy, away]))
+    sup.reset(sim.state, goals=np.array([3, 3]))
     turn = np.diff(sup.steer(sim.state, np.zeros((2, 8))), axis=1)[:, 0]  # right - left wheel
     if turn_back_angle < np.pi:
         assert (turn > 0).all()
@@ -350,7 +349,7 @@ def test_goal_dwell_switches_a_fixed_time_into_the_goal_room(e1):
     sup.reset(sim.state)
     rooms, goals = [], []
     for _ in range(4000):
-        cmd, executed, _ = sup.act(sim.state, readings, perturb=False)
+        _, executed, _ = sup.act(sim.state, readings, perturb=False)
         rooms.append(sim.state.room.copy())
         goals.append(sup.state.goal.copy())
         readings = sim.step(executed)
