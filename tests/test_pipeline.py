@@ -435,12 +435,11 @@ def test_localization_supervisor_records_the_localization_and_test_drives(e1):
     from rcnav.pipeline import train
     from rcnav.supervisor import SupervisorConfig
 
-    # by default the navigation demonstrations switch goals as the evaluation does and turn back
-    # always to the left; the localization data keep the interior-point switch
+    # by default one supervisor drives everything; it switches goals as the evaluation does
     default = ExperimentConfig()
-    assert default.supervisor.goal_dwell_steps == GOAL_DWELL
-    assert default.supervisor.turn_back_angle < np.pi
-    assert default.loc_supervisor == SupervisorConfig()
+    assert default.loc_supervisor is None
+    assert default.supervisor == SupervisorConfig()
+    assert SupervisorConfig().goal_dwell_steps == GOAL_DWELL
 
     cfg = ExperimentConfig.quick(loc_supervisor=SupervisorConfig(goal_dwell_steps=60))
     tr = train(e1, cfg)
@@ -455,6 +454,26 @@ def test_localization_supervisor_records_the_localization_and_test_drives(e1):
     # loc_supervisor None: every drive from `supervisor`
     tr = train(e1, ExperimentConfig.quick(loc_supervisor=None))
     assert tr.loc_sets[0].meta["supervisor"]["goal_dwell_steps"] == GOAL_DWELL
+
+
+def test_supervisor_ablations_change_the_supervisors_they_name():
+    from rcnav.pipeline import ABLATIONS
+    from rcnav.supervisor import SupervisorConfig
+
+    base = ExperimentConfig()
+    c = ABLATIONS["interior_goal_switch"][1](base)
+    assert c.supervisor == SupervisorConfig(goal_dwell_steps=0) and c.loc_supervisor is None
+    c = ABLATIONS["loc_interior_goal_switch"][1](base)
+    assert c.supervisor == base.supervisor
+    assert c.loc_supervisor == SupervisorConfig(goal_dwell_steps=0)
+    c = ABLATIONS["shorter_turn_back"][1](base)
+    assert c.supervisor == SupervisorConfig(turn_back_angle=np.pi) and c.loc_supervisor is None
+    # with a localization supervisor of its own, both are changed
+    two = ExperimentConfig(loc_supervisor=SupervisorConfig(avoid_gain=300.0))
+    c = ABLATIONS["shorter_turn_back"][1](two)
+    assert c.loc_supervisor == SupervisorConfig(avoid_gain=300.0, turn_back_angle=np.pi)
+    c = ABLATIONS["loc_interior_goal_switch"][1](two)
+    assert c.loc_supervisor == SupervisorConfig(avoid_gain=300.0, goal_dwell_steps=0)
 
 
 TINY = ExperimentConfig.quick(

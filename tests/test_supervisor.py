@@ -143,7 +143,7 @@ def long_run(world, n_robots: int, n_steps: int, seed: int, perturb: bool = True
     sup = Supervisor(sim.params, seed=seed + 1)
     readings = sim.reset()
     sup.reset(sim.state)
-    out = {k: [] for k in ("cmd", "exec", "pert", "room", "segment", "offset")}
+    out = {k: [] for k in ("cmd", "exec", "pert", "room", "segment", "offset", "goal")}
     starts = []  # (t, b, length) of every burst started
     for t in range(n_steps):
         left_before = sup.state.burst_left.copy()
@@ -155,6 +155,7 @@ def long_run(world, n_robots: int, n_steps: int, seed: int, perturb: bool = True
         out["pert"].append(perturbed.copy())
         out["room"].append(sim.state.room.copy())
         out["segment"].append(sup.state.segment.copy())
+        out["goal"].append(sup.state.goal.copy())
         out["offset"].append(sup.state.burst_offset.copy())
         readings = sim.step(executed)
     res = {k: np.array(v) for k, v in out.items()}
@@ -219,18 +220,22 @@ def test_long_run_commands_bounded_and_smooth(which, request):
     assert np.abs(cmd).max() <= MAX_SPEED and np.abs(ex).max() <= MAX_SPEED
     assert np.all(np.isfinite(cmd)) and np.all(np.isfinite(ex))
     delta = np.abs(np.diff(cmd, axis=0)).max(-1)  # (T - 1, B)
-    # A new goal (often behind the robot) gives the largest jumps, measured ~290 steps/s.
-    assert delta.max() < 330, delta.max()
+    # A new goal (often behind the robot) gives the largest jumps: 305-336 steps/s over four seeds
+    # a world (2 * MAX_SPEED without the smoothing).
+    assert delta.max() < 360, delta.max()
     assert np.percentile(delta[4:], 99.5) < 25  # measured about 13
-    # Away from room and goal changes (and the start) the command is smooth: measured <= 54.
+    # Away from room and goal changes (and the start) the command is smooth: measured <= 37 over
+    # three seeds a world. Not so in the goal room, where during the dwell the robot can pass over
+    # its interior target point and the route direction swings round (jumps of up to 300).
     T, B = room.shape
-    quiet = np.zeros((T, B), dtype=bool)
-    quiet[4:] = True
+    quiet = room != r["goal"]
+    quiet[:4] = False
     for t in range(1, T):
         change = (room[t] != room[t - 1]) | (seg[t] != seg[t - 1])
         if change.any():
             quiet[t : t + 4, change] = False
     m = quiet[1:] & quiet[:-1]
+    assert m.mean() > 0.5
     assert delta[m].max() < 80, delta[m].max()
 
 

@@ -337,7 +337,7 @@ def drive(
         sup.reset(sim.state, goals=np.array([start]))
         for _ in range(20_000):
             cmd, _, _ = sup.act(sim.state, readings, perturb=False)
-            if sup.state.goal[0] != start:  # reached start's interior target
+            if sup.state.goal[0] != start:  # its visit of start is over
                 break
             ctrl.act(readings, np.array([goal]))
             readings = sim.step(cmd)

@@ -15,7 +15,7 @@ import numpy as np
 
 from rcnav.datasets import PAPER_SIZES, Dataset, record
 from rcnav.errors import ConfigError
-from rcnav.evaluation import GOAL_DWELL, ClosedLoopResult, closed_loop, localization_accuracy
+from rcnav.evaluation import ClosedLoopResult, closed_loop, localization_accuracy
 from rcnav.fileio import atomic_write_bytes, atomic_write_json
 from rcnav.hierarchy import RCHC, Controller, HierarchyConfig
 from rcnav.supervisor import SupervisorConfig
@@ -40,19 +40,6 @@ PAPER_RESULTS = {
         "collisions": None,
     },
 }
-
-
-def navigation_supervisor() -> SupervisorConfig:
-    """The supervisor of the navigation demonstrations (not in the paper).
-
-    It gives the next goal GOAL_DWELL steps into the goal room, as the evaluation does, so the
-    data show the turn back at a doorway just entered, and every turn towards a route more than
-    2.6 rad (149 degrees) behind goes to the left: turning the shorter way, a turn back goes left
-    or right by a heading error the network cannot see, and an imitator averaging the two
-    answers does not turn at all. Seeds 0-11: E1 700 / 756 shortest paths against 643, E2 280 /
-    828 against 229 (see the README).
-    """
-    return SupervisorConfig(goal_dwell_steps=GOAL_DWELL, turn_back_angle=2.6)
 
 
 #: steps the supervisor drives first in a recovery round (U[lo, hi]), for the slow reservoir
@@ -90,8 +77,8 @@ class ExperimentConfig:
     oracle: bool = True
     hierarchy: HierarchyConfig = field(default_factory=HierarchyConfig)
     # navigation data and fresh starts; localization data and test drives (None: `supervisor`)
-    supervisor: SupervisorConfig = field(default_factory=navigation_supervisor)
-    loc_supervisor: SupervisorConfig | None = field(default_factory=SupervisorConfig)
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    loc_supervisor: SupervisorConfig | None = None
     perturb: bool = True
     seed: int = 0
 
@@ -893,21 +880,24 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         lambda c: dataclasses.replace(c, self_loc_rounds=1),
     ),
     "interior_goal_switch": (
-        "navigation supervisor drawing the next goal at a random interior point of the goal "
-        "room and turning back the shorter way, as the localization data's (earlier default)",
+        "supervisors drawing the next goal at a random interior point of the goal room "
+        "(default: 150 steps into the goal room, as the evaluation does)",
+        lambda c: _abl_supervisors(c, goal_dwell_steps=0),
+    ),
+    "loc_interior_goal_switch": (
+        "localization data and test drives from a supervisor drawing the next goal at a random "
+        "interior point of the goal room (the navigation data's: 150 steps into it)",
         lambda c: dataclasses.replace(
             c,
-            supervisor=dataclasses.replace(
-                c.supervisor, goal_dwell_steps=0, turn_back_angle=math.pi
+            loc_supervisor=dataclasses.replace(
+                c.loc_supervisor or c.supervisor, goal_dwell_steps=0
             ),
         ),
     ),
     "shorter_turn_back": (
-        "navigation supervisor turning back the shorter way, left or right (default: always "
-        "left beyond 2.6 rad)",
-        lambda c: dataclasses.replace(
-            c, supervisor=dataclasses.replace(c.supervisor, turn_back_angle=math.pi)
-        ),
+        "supervisors turning back the shorter way, left or right (default: always left beyond "
+        "2.6 rad)",
+        lambda c: _abl_supervisors(c, turn_back_angle=math.pi),
     ),
     "avoid_gain_250": (
         "supervisors with the weaker Braitenberg term of earlier versions (avoid_gain 250, "

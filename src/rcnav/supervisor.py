@@ -5,9 +5,9 @@ ties broken by the smallest room id), so the same junction and goal always give 
 Steering: inside the current room the robot follows the descent direction of a geodesic distance
 field towards a point just beyond the next doorway (fields are computed once per world on a grid,
 costlier near walls), blended with a linear Braitenberg avoidance on the 8 IR readings. In the goal
-room it drives to a random interior point (or, with `goal_dwell_steps`, for that many steps), then
-a new goal room is drawn (among the world's goal rooms, or among all rooms with `goal_set="all"`,
-which covers every room and door for localization).
+room it drives towards a random interior point for `goal_dwell_steps` steps (0: until it reaches
+the point), then a new goal room is drawn (among the world's goal rooms, or among all rooms with
+`goal_set="all"`, which covers every room and door for localization).
 """
 
 from __future__ import annotations
@@ -39,8 +39,10 @@ class SupervisorConfig:
 
     speed: float = 220.0
     turn_gain: float = 160.0
-    # a route more than this far behind (rad) is turned towards on the left; pi: the shorter way
-    turn_back_angle: float = math.pi
+    # A route more than this far behind (rad) is turned towards on the left; pi: the shorter way,
+    # which goes left or right by a heading error the imitating network cannot see, and averaged
+    # the two answers do not turn at all (measurements in the README).
+    turn_back_angle: float = 2.6
     min_speed: float = 0.0
     front_route_damp: float = 0.0
     front_bias: float = 0.0
@@ -60,7 +62,9 @@ class SupervisorConfig:
     interior_points: int = 12
     goal_set: str = "goal"
     arrive_radius: float = 8.0
-    goal_dwell_steps: int = 0
+    # the closed-loop evaluation's GOAL_DWELL, so that the data hold its turn back at a doorway
+    # just entered; 0: the next goal when the robot reaches its random interior point
+    goal_dwell_steps: int = 150
     max_segment_steps: int = 6000
     noise_start_prob: float = 0.003
     noise_min_len: int = 15
