@@ -225,8 +225,8 @@ def test_long_run_commands_bounded_and_smooth(which, request):
     assert delta.max() < 360, delta.max()
     assert np.percentile(delta[4:], 99.5) < 25  # measured about 13
     # Away from room and goal changes (and the start) the command is smooth: measured <= 37 over
-    # three seeds a world. Not so in the goal room, where during the dwell the robot can pass over
-    # its interior target point and the route direction swings round (jumps of up to 300).
+    # three seeds a world. Not so in the goal room, where during the dwell the robot turns to a
+    # new interior point whenever it reaches one (jumps of up to 160).
     T, B = room.shape
     quiet = room != r["goal"]
     quiet[:4] = False
@@ -343,6 +343,28 @@ def test_turn_back_direction(e2, turn_back_angle):
         assert (turn > 0).all()
     else:
         assert turn[0] > 0 > turn[1]
+
+
+def test_goal_dwell_moves_on_to_another_point_on_reaching_one(e1):
+    """During a dwell the interior target changes exactly when the robot reaches it."""
+    sim = Simulator(e1, n_robots=8, seed=3)
+    cfg = SupervisorConfig(goal_dwell_steps=600)
+    sup = Supervisor(sim.params, cfg, seed=4)
+    readings = sim.reset()
+    sup.reset(sim.state)
+    changes = 0
+    for _ in range(5000):
+        goal, point = sup.state.goal.copy(), sup.state.interior.copy()
+        xy, room = sim.state.pose[:, :2].copy(), sim.state.room.copy()
+        _, executed, _ = sup.act(sim.state, readings, perturb=False)
+        same_goal = sup.state.goal == goal
+        target = sup.fields.interior_xy[e1.room_index(goal), point]
+        reached = (room == goal) & (np.hypot(*(xy - target).T) < cfg.arrive_radius)
+        moved = same_goal & (sup.state.interior != point)
+        assert not np.any(moved & ~reached)  # a new point only on reaching the old one
+        changes += int(moved.sum())
+        readings = sim.step(executed)
+    assert changes >= 4
 
 
 def test_goal_dwell_switches_a_fixed_time_into_the_goal_room(e1):

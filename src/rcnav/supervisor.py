@@ -5,9 +5,10 @@ ties broken by the smallest room id), so the same junction and goal always give 
 Steering: inside the current room the robot follows the descent direction of a geodesic distance
 field towards a point just beyond the next doorway (fields are computed once per world on a grid,
 costlier near walls), blended with a linear Braitenberg avoidance on the 8 IR readings. In the goal
-room it drives towards a random interior point for `goal_dwell_steps` steps (0: until it reaches
-the point), then a new goal room is drawn (among the world's goal rooms, or among all rooms with
-`goal_set="all"`, which covers every room and door for localization).
+room it drives towards random interior points (the next one whenever it reaches one) for
+`goal_dwell_steps` steps (0: until it reaches the first), then a new goal room is drawn (among the
+world's goal rooms, or among all rooms with `goal_set="all"`, which covers every room and door for
+localization).
 """
 
 from __future__ import annotations
@@ -384,10 +385,15 @@ class Supervisor:
         target = f.interior_xy[gi, st.interior]
         in_goal = sim_state.room == st.goal
         st.in_goal_steps = np.where(in_goal, st.in_goal_steps + 1, 0)
+        at_point = in_goal & (np.hypot(*(sim_state.pose[:, :2] - target).T) < cfg.arrive_radius)
         if cfg.goal_dwell_steps > 0:
             arrived = st.in_goal_steps > cfg.goal_dwell_steps
+            # reached before the dwell ends: on to another point, rather than circling this one
+            near = at_point & ~arrived
+            if near.any():
+                st.interior[near] = self.rng.integers(0, cfg.interior_points, int(near.sum()))
         else:
-            arrived = in_goal & (np.hypot(*(sim_state.pose[:, :2] - target).T) < cfg.arrive_radius)
+            arrived = at_point
         done = arrived | (st.segment_steps > cfg.max_segment_steps)
         if done.any():
             self._new_goal(done, sim_state.room)
