@@ -220,7 +220,7 @@ def test_long_run_commands_bounded_and_smooth(which, request):
     assert np.abs(cmd).max() <= MAX_SPEED and np.abs(ex).max() <= MAX_SPEED
     assert np.all(np.isfinite(cmd)) and np.all(np.isfinite(ex))
     delta = np.abs(np.diff(cmd, axis=0)).max(-1)  # (T - 1, B)
-    # A new goal (often behind the robot) gives the largest jumps: 305-336 steps/s over four seeds
+    # A new goal (often behind the robot) gives the largest jumps: 300-328 steps/s over four seeds
     # a world (2 * MAX_SPEED without the smoothing).
     assert delta.max() < 360, delta.max()
     assert np.percentile(delta[4:], 99.5) < 25  # measured about 13
