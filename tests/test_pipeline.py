@@ -603,6 +603,38 @@ def test_closed_loop_does_not_depend_on_the_callers_thread_count(e1):
     np.testing.assert_array_equal(poses[0], poses[1])
 
 
+def test_evaluation_does_not_depend_on_the_worker_count(e1):
+    """Recordings on 1 or 2 processes, drives on 1, 2 or 3: the same data, report and poses."""
+    import dataclasses
+
+    from rcnav.pipeline import evaluate, train
+
+    cfg = dataclasses.replace(TINY, oracle=True, kidnap_runs=2)
+    tr = train(e1, cfg, workers=2)
+    tr1 = train(e1, cfg, workers=1)
+    for a, b in zip(
+        [tr.loc_sets[0], *tr.nav_sets, tr.test_set, tr.test_set_perturbed],
+        [tr1.loc_sets[0], *tr1.nav_sets, tr1.test_set, tr1.test_set_perturbed],
+        strict=True,
+    ):
+        assert a.meta == b.meta
+        np.testing.assert_array_equal(a.sensors, b.sensors)
+        np.testing.assert_array_equal(a.command, b.command)
+    np.testing.assert_array_equal(tr.model.nav_readout.W_out, tr1.model.nav_readout.W_out)
+    reps, poses = [], []
+    for workers in (1, 2, 3):
+        rep, raw = evaluate(
+            tr.model, cfg, tr.test_set, seed=0, nav_sets=tr.nav_sets, workers=workers
+        )
+        assert {"eval_navigation", "eval_oracle", "eval_kidnapping"} <= set(rep["timings"])
+        reps.append(_strip_timings(rep))
+        poses.append(raw["navigation"].poses)
+    assert reps[0]["kidnapping"]["runs"] == 2 and "navigation_oracle_rooms" in reps[0]
+    assert reps[1] == reps[0] and reps[2] == reps[0]
+    np.testing.assert_array_equal(poses[1], poses[0])
+    np.testing.assert_array_equal(poses[2], poses[0])
+
+
 def test_navigation_selection_keeps_the_best_validation_draw(e1):
     """Each candidate's validation score is recomputed independently; the best one is kept."""
     import dataclasses

@@ -118,6 +118,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         n_seeds=args.seeds,
         progress=not args.quiet,
         ablations=_ablation_names(args.ablations),
+        workers=args.workers,
     )
     nav, loc = rep["navigation"], rep["localization"]
     print(
@@ -149,7 +150,9 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     model, world = _load_model(args)
     cfg = _experiment_config(args)
-    rep, _ = evaluate(model, cfg, None, progress=not args.quiet, seed=args.seed)
+    rep, _ = evaluate(
+        model, cfg, None, progress=not args.quiet, seed=args.seed, workers=args.workers
+    )
     for block in ("navigation", "kidnapping"):
         if block in rep:
             rep[block].pop("runs_detail", None)
@@ -251,6 +254,13 @@ def build_parser() -> argparse.ArgumentParser:
         )
         q.add_argument("--kidnap-runs", dest="kidnap_runs", type=int, default=None)
         q.add_argument("--quiet", action="store_true", help="no progress bars")
+        q.add_argument(
+            "--workers",
+            type=_positive_int,
+            default=None,
+            help="processes for the closed-loop drives (default: one per core; the results "
+            "do not depend on it)",
+        )
 
     r = sub.add_parser("reproduce", help="datasets, training, evaluation, report and figures")
     r.add_argument("--world", default="e1", help="built-in name or TOML path (default e1)")

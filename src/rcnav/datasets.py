@@ -126,6 +126,7 @@ def record(
     desc: str = "recording",
     driver: Callable[[np.ndarray, np.ndarray, SimState], np.ndarray] | None = None,
     mask_driver: bool = False,
+    bar_position: int | None = None,
 ) -> Dataset:
     """Drive `n_robots` robots under the supervisor until at least `n_samples` steps are recorded.
 
@@ -135,7 +136,7 @@ def record(
     still recorded as `command`, the labels): data aggregation (DAgger) rounds. A driver row of
     NaN hands that robot back to the supervisor for the step; with `mask_driver` the steps the
     driver executed are marked `perturbed`, so that only the supervisor's recoveries from where
-    the driver left the robot become targets.
+    the driver left the robot become targets. `bar_position`: the progress bar's line.
     """
     if not (isinstance(n_samples, int | np.integer) and n_samples >= 1):
         raise ConfigError(f"samples: must be a positive integer, got {n_samples!r}")
@@ -155,7 +156,14 @@ def record(
         for name, (dtype, trail) in _FIELDS.items()
     }
     with single_blas_thread(active=driver is not None):
-        for t in tqdm(range(T), desc=desc, disable=not progress, unit="step", mininterval=0.5):
+        for t in tqdm(
+            range(T),
+            desc=desc,
+            disable=not progress,
+            unit="step",
+            mininterval=0.5,
+            position=bar_position,
+        ):
             cmd, executed, perturbed = sup.act(sim.state, readings, perturb=perturb)
             if driver is not None:
                 d = np.asarray(driver(readings, sup.state.goal, sim.state), dtype=np.float64)

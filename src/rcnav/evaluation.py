@@ -175,8 +175,12 @@ def closed_loop(
     restart: bool = True,
     progress: bool = False,
     desc: str = "closed loop",
+    bar_position: int | None = None,
 ) -> ClosedLoopResult:
-    """Drive robots with the trained RC-HC until `n_runs` route segments are scored."""
+    """Drive robots with the trained RC-HC until `n_runs` route segments are scored.
+
+    `bar_position` is the line of the progress bar, for drives shown at once.
+    """
     world = model.world
     B = int(n_robots or min(n_runs, 16))
     quota = np.full(B, n_runs // B)
@@ -213,7 +217,7 @@ def closed_loop(
     # model that fails more often than that scores fewer runs (`summary()["runs"]`)
     max_steps = int(limit.max() * (4 * (n_runs // B + 1) + 4) + 10_000)
     restarts = 0
-    bar = tqdm(total=n_runs, desc=desc, disable=not progress, unit="run")
+    bar = tqdm(total=n_runs, desc=desc, disable=not progress, unit="run", position=bar_position)
     dl = model.config.loc.d_t
     t = 0
     while (done < quota).any() and t < max_steps:

@@ -19,6 +19,7 @@ from rcnav.evaluation import ClosedLoopResult, closed_loop, localization_accurac
 from rcnav.fileio import atomic_write_bytes, atomic_write_json
 from rcnav.hierarchy import RCHC, Controller, HierarchyConfig
 from rcnav.supervisor import SupervisorConfig
+from rcnav.threads import available_cores, run_jobs
 from rcnav.world import World
 
 #: Table II and Section III of the paper, for the report.
@@ -255,8 +256,12 @@ def train(
     cfg: ExperimentConfig,
     progress: bool = False,
     evaluate_round: Callable[[RCHC], dict[str, Any]] | None = None,
+    workers: int | None = None,
 ) -> TrainResult:
     """Record the datasets and train localization then navigation.
+
+    The datasets are recorded on up to `workers` processes at once (default: one per available
+    core); they do not depend on the number.
 
     The navigation data are one long recording plus `start_samples` of short drives from fresh
     starts (each robot at a random pose in a goal room, no perturbation bursts). Optional
@@ -272,62 +277,49 @@ def train(
     sup = cfg.supervisor
     # the localization data and the test drive may come from a supervisor of their own
     loc_sup = cfg.loc_supervisor or sup
-    loc_set = record(
-        world,
-        cfg.loc_samples,
-        cfg.robots,
-        s_loc,
-        perturb=cfg.perturb,
-        progress=progress,
-        desc="data: localization",
-        supervisor=loc_sup,
-    )
-    nav_set = record(
-        world,
-        cfg.nav_samples_for(world),
-        cfg.nav_robots or cfg.robots,
-        s_nav,
-        perturb=cfg.perturb,
-        progress=progress,
-        desc="data: navigation",
-        supervisor=sup,
-    )
     # Few long test sequences, as in the paper's single 50,000-step test drive: the supervisor's
     # own drives (the paper's had no perturbation bursts), and a second drive with bursts.
     test_robots = int(np.clip(cfg.test_samples // 12_500, 1, cfg.robots))
-    test_set, test_set_perturbed = (
-        record(
-            world,
-            cfg.test_samples,
-            test_robots,
-            seed,
-            perturb=perturb,
-            progress=progress,
-            desc=desc,
-            supervisor=loc_sup,
-        )
-        for seed, perturb, desc in (
-            (s_test, False, "data: test"),
-            (s_test_p, True, "data: test, perturbed"),
-        )
-    )
-    nav_sets = [nav_set]
+    # (samples, robots, seed, bursts, description, supervisor) of each recording
+    plan = [
+        (cfg.loc_samples, cfg.robots, s_loc, cfg.perturb, "data: localization", loc_sup),
+        (
+            cfg.nav_samples_for(world),
+            cfg.nav_robots or cfg.robots,
+            s_nav,
+            cfg.perturb,
+            "data: navigation",
+            sup,
+        ),
+        (cfg.test_samples, test_robots, s_test, False, "data: test", loc_sup),
+        (cfg.test_samples, test_robots, s_test_p, True, "data: test, perturbed", loc_sup),
+    ]
     if cfg.start_samples:
         # `robots` short sequences (by default 32 of about 940 steps): many segments that begin
         # at a random pose in a goal room, facing any way
         s_start = int(np.random.SeedSequence([s_dag, 2000]).spawn(2)[0].generate_state(1)[0])
-        nav_sets.append(
-            record(
+        plan.append((cfg.start_samples, cfg.robots, s_start, False, "data: fresh starts", sup))
+    n_workers = available_cores() if workers is None else workers
+    parallel = min(n_workers, len(plan)) > 1
+    loc_set, nav_set, test_set, test_set_perturbed, *starts = run_jobs(
+        [
+            partial(
+                record,
                 world,
-                cfg.start_samples,
-                cfg.robots,
-                s_start,
-                perturb=False,
+                n,
+                n_robots,
+                seed,
+                perturb=perturb,
                 progress=progress,
-                desc="data: fresh starts",
-                supervisor=sup,
+                desc=desc,
+                supervisor=supervisor,
+                bar_position=i if parallel else None,
             )
-        )
+            for i, (n, n_robots, seed, perturb, desc, supervisor) in enumerate(plan)
+        ],
+        n_workers,
+    )
+    nav_sets = [nav_set, *starts]
     timings["datasets"] = time.perf_counter() - t
 
     model = RCHC.create(world, dataclasses.replace(cfg.hierarchy_for(world), seed=cfg.seed))
@@ -504,6 +496,22 @@ def select_navigation(
     return chosen
 
 
+def _timed(fn: Callable[..., Any], **kw: Any) -> tuple[Any, float]:
+    """(fn(**kw), seconds it took)."""
+    t = time.perf_counter()
+    return fn(**kw), time.perf_counter() - t
+
+
+def _oracle_drive(
+    model: RCHC, nav_sets: list[Dataset] | None, n_runs: int, seed: int, **kw: Any
+) -> ClosedLoopResult:
+    """The oracle ablation's drive: the true rooms as input, the readout refitted on them first."""
+    if nav_sets:
+        model = dataclasses.replace(model, info=dict(model.info))
+        model.fit_navigation(nav_sets, oracle=True)
+    return closed_loop(model, n_runs, seed=seed, oracle=True, desc="eval: oracle rooms", **kw)
+
+
 def _nav_block(res: ClosedLoopResult) -> dict[str, Any]:
     s = res.summary()
     s["runs_detail"] = [dataclasses.asdict(r) for r in res.runs]
@@ -518,8 +526,12 @@ def evaluate(
     seed: int = 0,
     nav_sets: list[Dataset] | None = None,
     perturbed_test_set: Dataset | None = None,
+    workers: int | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Localization accuracy, closed-loop navigation, oracle ablation and kidnapping.
+
+    The three closed-loop evaluations run on up to `workers` processes at once (default: one
+    per available core); the results do not depend on the number.
 
     Localization is scored on `test_set` and, if given, also on `perturbed_test_set` (a drive
     with perturbation bursts, reported as `localization_perturbed`).
@@ -543,42 +555,37 @@ def evaluate(
             acc_p.pop("trace")
             out["localization_perturbed"] = acc_p
         timings["eval_localization"] = time.perf_counter() - t
+    # the drives are independent (own seeds, own copy of the model in a worker): any number of
+    # workers gives the same results
+    n_runs = cfg.runs_for(world)
+    drives: dict[str, Callable[..., ClosedLoopResult]] = {
+        "navigation": partial(closed_loop, model, n_runs, seed=seed + 1, desc="eval: navigation")
+    }
+    if cfg.oracle:
+        drives["oracle"] = partial(_oracle_drive, model, nav_sets, n_runs, seed + 1)
+    if cfg.kidnap_runs:
+        drives["kidnapping"] = partial(
+            closed_loop, model, cfg.kidnap_runs, seed=seed + 2, kidnap=True, desc="eval: kidnapping"
+        )
     t = time.perf_counter()
-    nav = closed_loop(
-        model, cfg.runs_for(world), seed=seed + 1, progress=progress, desc="eval: navigation"
-    )
+    n_workers = available_cores() if workers is None else workers
+    parallel = min(n_workers, len(drives)) > 1
+    jobs = [
+        partial(_timed, fn, progress=progress, bar_position=i if parallel else None)
+        for i, fn in enumerate(drives.values())
+    ]
+    results = dict(zip(drives, run_jobs(jobs, n_workers), strict=True))
+    timings["eval_drives_wall"] = time.perf_counter() - t
+    nav, timings["eval_navigation"] = results["navigation"]
     out["navigation"] = _nav_block(nav)
     raw["navigation"] = nav
-    timings["eval_navigation"] = time.perf_counter() - t
-    if cfg.oracle:
-        t = time.perf_counter()
-        oracle_model = model
-        if nav_sets:
-            # navigation retrained on the true rooms, then driven with the true rooms
-            oracle_model = dataclasses.replace(model, info=dict(model.info))
-            oracle_model.fit_navigation(nav_sets, oracle=True)
-        orc = closed_loop(
-            oracle_model,
-            cfg.runs_for(world),
-            seed=seed + 1,
-            oracle=True,
-            progress=progress,
-            desc="eval: oracle rooms",
-        )
+    if "oracle" in results:
+        orc, timings["eval_oracle"] = results["oracle"]
         out["navigation_oracle_rooms"] = {
             k: v for k, v in orc.summary().items() if k != "closed_loop_localization"
         }
-        timings["eval_oracle"] = time.perf_counter() - t
-    if cfg.kidnap_runs:
-        t = time.perf_counter()
-        kid = closed_loop(
-            model,
-            cfg.kidnap_runs,
-            seed=seed + 2,
-            kidnap=True,
-            progress=progress,
-            desc="eval: kidnapping",
-        )
+    if "kidnapping" in results:
+        kid, timings["eval_kidnapping"] = results["kidnapping"]
         out["kidnapping"] = {
             "runs": len(kid.runs),
             "recovered": sum(r.completed for r in kid.runs),
@@ -586,7 +593,6 @@ def evaluate(
             "runs_detail": [dataclasses.asdict(r) for r in kid.runs],
         }
         raw["kidnapping"] = kid
-        timings["eval_kidnapping"] = time.perf_counter() - t
     out["timings"] = timings
     return out, raw
 
@@ -756,8 +762,12 @@ def reproduce(
     progress: bool = False,
     figures: bool = True,
     ablations: Sequence[str] = (),
+    workers: int | None = None,
 ) -> dict[str, Any]:
     """Run the whole experiment; write report.json, report.md, figures and the model to out_dir.
+
+    `workers`: processes for the recordings and the closed-loop drives of each seed (default:
+    one per available core); the results do not depend on it.
 
     Each variant named in `ablations` (keys of ABLATIONS) is trained and evaluated too, on the
     same seeds as the defaults, and compared with them seed by seed.
@@ -780,6 +790,7 @@ def reproduce(
             scfg,
             progress=progress,
             evaluate_round=partial(_round_eval, cfg=scfg) if cfg.dagger_rounds else None,
+            workers=workers,
         )
         rep, raw = evaluate(
             tr.model,
@@ -789,6 +800,7 @@ def reproduce(
             seed=scfg.seed,
             nav_sets=tr.nav_sets,
             perturbed_test_set=tr.test_set_perturbed,
+            workers=workers,
         )
         rep["timings"] = {**tr.timings, **rep["timings"]}
         rep["dagger_rounds"] = tr.rounds
@@ -825,7 +837,13 @@ def reproduce(
         baseline = [_ablation_row({**r, "seed": cfg.seed + k}) for k, r in enumerate(per_seed)]
         report["ablations_baseline"] = _ablation_totals(baseline)
         report["ablations"] = run_ablations(
-            world, cfg, ablations, n_seeds=n_seeds, progress=progress, baseline=baseline
+            world,
+            cfg,
+            ablations,
+            n_seeds=n_seeds,
+            progress=progress,
+            baseline=baseline,
+            workers=workers,
         )
     model_path = first["train"].model.save(out / "model.npz", {"experiment": cfg.to_dict()})
     report["model"] = model_path.name
@@ -963,6 +981,7 @@ def run_ablations(
     n_seeds: int = 1,
     progress: bool = False,
     baseline: list[dict[str, Any]] | None = None,
+    workers: int | None = None,
 ) -> list[dict[str, Any]]:
     """Train and evaluate the ABLATIONS variants `names` on seeds cfg.seed .. cfg.seed + n - 1.
 
@@ -975,8 +994,10 @@ def run_ablations(
         per_seed, t = [], time.perf_counter()
         for k in range(n_seeds):
             vcfg = dataclasses.replace(change(cfg), seed=cfg.seed + k, kidnap_runs=0, oracle=False)
-            tr = train(world, vcfg, progress=progress)
-            rep, _ = evaluate(tr.model, vcfg, tr.test_set, progress=progress, seed=vcfg.seed)
+            tr = train(world, vcfg, progress=progress, workers=workers)
+            rep, _ = evaluate(
+                tr.model, vcfg, tr.test_set, progress=progress, seed=vcfg.seed, workers=workers
+            )
             per_seed.append(_ablation_row({**rep, "seed": vcfg.seed}))
         row: dict[str, Any] = {
             "name": name,

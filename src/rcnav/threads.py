@@ -1,4 +1,6 @@
-"""One BLAS thread for the numerical pipeline, so that results do not depend on the core count.
+"""One BLAS thread per process, and independent jobs on worker processes.
+
+Results must not depend on the core count.
 
 The closed loop amplifies rounding differences, and a multi-threaded BLAS sums in an order that
 depends on its thread count: the same seed gave other navigation figures with two threads than
@@ -7,12 +9,19 @@ drives, recordings driven by a controller) hold BLAS to one thread, so a seed gi
 results on any core count with the same BLAS build. The supervisor's own drives use only tiny
 products (identical with one or two threads) and keep the faster default. A loop of your own
 around `Controller.act` can use `single_blas_thread()` for the same guarantee.
+
+Jobs that do not depend on each other (the closed-loop drives of an evaluation) can run at once
+on forked worker processes (`run_jobs`); each job draws from its own seeds and holds BLAS to one
+thread, so the results are the same with any number of workers.
 """
 
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+import multiprocessing
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from contextlib import AbstractContextManager, nullcontext
 from typing import ParamSpec, TypeVar
 
@@ -36,3 +45,43 @@ def one_blas_thread(fn: Callable[P, R]) -> Callable[P, R]:
             return fn(*args, **kwargs)
 
     return wrapper
+
+
+def available_cores() -> int:
+    """CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+# the jobs of the running `run_jobs` call: forked workers inherit them, so that only an index
+# (not a model or a dataset) crosses to a worker
+_JOBS: Sequence[Callable[[], object]] = ()
+_JOBS_PID = 0
+
+
+def _run_job(i: int) -> object:
+    return _JOBS[i]()
+
+
+def run_jobs(jobs: Sequence[Callable[[], R]], workers: int = 1) -> list[R]:
+    """[job() for job in jobs], on up to `workers` forked processes; in order.
+
+    With one worker or job, or where processes cannot be forked, the jobs run here one after
+    the other, as they do when called from within a job. The results come back by pickle.
+    """
+    global _JOBS, _JOBS_PID
+    workers = min(int(workers), len(jobs))
+    in_worker = bool(_JOBS) and os.getpid() != _JOBS_PID
+    if workers <= 1 or in_worker or "fork" not in multiprocessing.get_all_start_methods():
+        return [job() for job in jobs]
+    if _JOBS:
+        raise RuntimeError("run_jobs: already running in this process")
+    _JOBS, _JOBS_PID = jobs, os.getpid()
+    try:
+        ctx = multiprocessing.get_context("fork")
+        with ProcessPoolExecutor(workers, mp_context=ctx) as ex:
+            return list(ex.map(_run_job, range(len(jobs))))
+    finally:
+        _JOBS = ()

@@ -1,0 +1,39 @@
+"""run_jobs: independent jobs on forked worker processes."""
+
+import os
+
+import pytest
+
+from rcnav.threads import run_jobs
+
+
+def _pid_and(x):
+    return lambda: (os.getpid(), x * x)
+
+
+def test_run_jobs_keeps_order_and_uses_other_processes():
+    out = run_jobs([_pid_and(x) for x in range(5)], workers=2)
+    assert [v for _, v in out] == [x * x for x in range(5)]
+    assert os.getpid() not in {pid for pid, _ in out}
+
+
+def test_run_jobs_with_one_worker_runs_here():
+    out = run_jobs([_pid_and(x) for x in range(3)], workers=1)
+    assert out == [(os.getpid(), x * x) for x in range(3)]
+
+
+def test_run_jobs_inside_a_job_runs_in_that_worker():
+    def outer():
+        return os.getpid(), run_jobs([_pid_and(2), _pid_and(3)], workers=2)
+
+    (pid, inner), _ = run_jobs([outer, _pid_and(0)], workers=2)
+    assert inner == [(pid, 4), (pid, 9)]
+
+
+def test_run_jobs_raises_the_jobs_error():
+    def bad():
+        raise ValueError("job failed: field 'x'")
+
+    with pytest.raises(ValueError, match="field 'x'"):
+        run_jobs([_pid_and(1), bad], workers=2)
+    assert run_jobs([_pid_and(1)], workers=2) == [(os.getpid(), 1)]
