@@ -336,7 +336,9 @@ def test_own_drive_localization_round_adds_controller_data(e1):
     """self_loc_rounds records the controller's own drives and trains localization on them."""
     from rcnav.pipeline import train
 
-    cfg = ExperimentConfig.quick(self_loc_rounds=1, dagger_samples=4_000, start_samples=0)
+    cfg = ExperimentConfig.quick(
+        self_loc_rounds=1, dagger_samples=4_000, start_samples=0, recovery_rounds=0
+    )
     tr = train(e1, cfg)
     assert len(tr.loc_sets) == 2 and len(tr.nav_sets) == 1
     assert tr.loc_sets[1].meta["driver"] == "rc-hc"
@@ -357,7 +359,7 @@ def test_recovery_round_masks_the_controller_and_keeps_the_supervisors_recoverie
     )
     tr = train(e1, cfg)
     assert len(tr.nav_sets) == 2 and len(tr.loc_sets) == 1
-    assert ExperimentConfig().recovery_rounds == 0  # off by default (README)
+    assert ExperimentConfig().recovery_rounds == 1  # one round by default (README)
     rec = tr.nav_sets[1]
     assert rec.n_sequences == 16
     assert rec.meta["driver"] == "rc-hc+supervisor" and rec.meta["mask_driver"]
@@ -382,7 +384,7 @@ def test_recovery_round_masks_the_controller_and_keeps_the_supervisors_recoverie
 def test_recovery_round_too_short_for_the_warm_up_is_rejected():
     from rcnav.pipeline import HANDOVER_WARMUP
 
-    # 30,000 samples over 32 robots: 938 steps each, all of them the supervisor's warm-up
+    # 60,000 samples over 32 robots: 1,875 steps each, all of them the supervisor's warm-up
     with pytest.raises(ConfigError, match="recovery_samples / recovery_robots.*never drive"):
         ExperimentConfig(recovery_rounds=1, recovery_robots=32)
     n = 8 * (HANDOVER_WARMUP[1] + 1)
@@ -477,7 +479,12 @@ def test_supervisor_ablations_change_the_supervisors_they_name():
 
 
 TINY = ExperimentConfig.quick(
-    loc_samples=16_000, nav_samples=8_000, test_samples=4_000, nav_runs=4, kidnap_runs=0
+    loc_samples=16_000,
+    nav_samples=8_000,
+    test_samples=4_000,
+    nav_runs=4,
+    kidnap_runs=0,
+    recovery_rounds=0,
 )
 
 

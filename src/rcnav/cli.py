@@ -272,7 +272,7 @@ def build_parser() -> argparse.ArgumentParser:
         dest="recovery_rounds",
         type=int,
         default=None,
-        help="rounds of supervisor recoveries from the controller's own drives (default 0)",
+        help="rounds of supervisor recoveries from the controller's own drives (default 1)",
     )
     r.add_argument(
         "--nav-robots",

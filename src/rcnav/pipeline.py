@@ -66,9 +66,11 @@ class ExperimentConfig:
     # short supervisor drives from fresh starts, added to the navigation data: E2 98 / 413
     # shortest paths against 88 / 409 (69 runs a seed, seeds 0-5), E1 330 / 378 against 323
     start_samples: int = 30_000
-    recovery_rounds: int = 0
-    recovery_samples: int = 30_000
-    recovery_robots: int = 8
+    # the supervisor's recoveries from where the controller strays, added to the navigation data:
+    # E2 442 / 828 shortest paths against 398, E1 744 / 756 against 730 (seeds 0-11)
+    recovery_rounds: int = 1
+    recovery_samples: int = 60_000
+    recovery_robots: int = 16
     recovery_steps: tuple[int, int, int, int] = (50, 300, 100, 400)
     recovery_localization: bool = False
     nav_candidates: int = 1
@@ -947,10 +949,10 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         "no short drives from fresh starts in the navigation data (default 30,000 samples)",
         lambda c: dataclasses.replace(c, start_samples=0),
     ),
-    "recovery_round": (
-        "one recovery round: 30,000 samples, 8 robots; after a supervisor warm-up the "
-        "controller drives for 50-300 steps, masked out, then the supervisor for 100-400",
-        lambda c: dataclasses.replace(c, recovery_rounds=1),
+    "no_recovery_round": (
+        "no recovery round (default one: 60,000 samples, 16 robots; after a supervisor warm-up "
+        "the controller drives for 50-300 steps, masked out, then the supervisor for 100-400)",
+        lambda c: dataclasses.replace(c, recovery_rounds=0),
     ),
     "dagger_1_round": (
         "one DAgger round: the controller drives, the supervisor labels",
