@@ -258,8 +258,8 @@ def build_parser() -> argparse.ArgumentParser:
             "--workers",
             type=_positive_int,
             default=None,
-            help="processes for the closed-loop drives (default: one per core; the results "
-            "do not depend on it)",
+            help="processes for the recordings and closed-loop drives (default: one per core; "
+            "the results do not depend on it)",
         )
 
     r = sub.add_parser("reproduce", help="datasets, training, evaluation, report and figures")
