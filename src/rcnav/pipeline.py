@@ -19,7 +19,7 @@ from rcnav.evaluation import ClosedLoopResult, closed_loop, localization_accurac
 from rcnav.fileio import atomic_write_bytes, atomic_write_json
 from rcnav.hierarchy import RCHC, Controller, HierarchyConfig
 from rcnav.supervisor import SupervisorConfig
-from rcnav.threads import available_cores, run_jobs
+from rcnav.threads import job_lines, run_jobs
 from rcnav.world import World
 
 #: Table II and Section III of the paper, for the report.
@@ -301,8 +301,6 @@ def train(
         # at a random pose in a goal room, facing any way
         s_start = int(np.random.SeedSequence([s_dag, 2000]).spawn(2)[0].generate_state(1)[0])
         plan.append((cfg.start_samples, cfg.robots, s_start, False, "data: fresh starts", sup))
-    n_workers = available_cores() if workers is None else workers
-    parallel = min(n_workers, len(plan)) > 1
     loc_set, nav_set, test_set, test_set_perturbed, *starts = run_jobs(
         [
             partial(
@@ -315,11 +313,13 @@ def train(
                 progress=progress,
                 desc=desc,
                 supervisor=supervisor,
-                bar_position=i if parallel else None,
+                bar_position=line,
             )
-            for i, (n, n_robots, seed, perturb, desc, supervisor) in enumerate(plan)
+            for (n, n_robots, seed, perturb, desc, supervisor), line in zip(
+                plan, job_lines(len(plan), workers), strict=True
+            )
         ],
-        n_workers,
+        workers,
     )
     nav_sets = [nav_set, *starts]
     timings["datasets"] = time.perf_counter() - t
@@ -570,13 +570,11 @@ def evaluate(
             closed_loop, model, cfg.kidnap_runs, seed=seed + 2, kidnap=True, desc="eval: kidnapping"
         )
     t = time.perf_counter()
-    n_workers = available_cores() if workers is None else workers
-    parallel = min(n_workers, len(drives)) > 1
     jobs = [
-        partial(_timed, fn, progress=progress, bar_position=i if parallel else None)
-        for i, fn in enumerate(drives.values())
+        partial(_timed, fn, progress=progress, bar_position=line)
+        for fn, line in zip(drives.values(), job_lines(len(drives), workers), strict=True)
     ]
-    results = dict(zip(drives, run_jobs(jobs, n_workers), strict=True))
+    results = dict(zip(drives, run_jobs(jobs, workers), strict=True))
     timings["eval_drives_wall"] = time.perf_counter() - t
     nav, timings["eval_navigation"] = results["navigation"]
     out["navigation"] = _nav_block(nav)

@@ -10,7 +10,7 @@ results on any core count with the same BLAS build. The supervisor's own drives 
 products (identical with one or two threads) and keep the faster default. A loop of your own
 around `Controller.act` can use `single_blas_thread()` for the same guarantee.
 
-Jobs that do not depend on each other (the closed-loop drives of an evaluation) can run at once
+Jobs that do not depend on each other (a seed's recordings, its evaluation drives) can run at once
 on forked worker processes (`run_jobs`); each job draws from its own seeds and holds BLAS to one
 thread, so the results are the same with any number of workers.
 """
@@ -65,23 +65,36 @@ def _run_job(i: int) -> object:
     return _JOBS[i]()
 
 
-def run_jobs(jobs: Sequence[Callable[[], R]], workers: int = 1) -> list[R]:
-    """[job() for job in jobs], on up to `workers` forked processes; in order.
+def _processes(n_jobs: int, workers: int | None) -> int:
+    """Processes `run_jobs` uses for n_jobs jobs (1: here, one after the other)."""
+    n = min(available_cores() if workers is None else int(workers), n_jobs)
+    in_worker = bool(_JOBS) and os.getpid() != _JOBS_PID
+    if n <= 1 or in_worker or "fork" not in multiprocessing.get_all_start_methods():
+        return 1
+    return n
+
+
+def job_lines(n_jobs: int, workers: int | None = None) -> list[int | None]:
+    """Progress-bar line of each job: its index where `run_jobs` runs them at once, else None."""
+    return list(range(n_jobs)) if _processes(n_jobs, workers) > 1 else [None] * n_jobs
+
+
+def run_jobs(jobs: Sequence[Callable[[], R]], workers: int | None = None) -> list[R]:
+    """[job() for job in jobs], on up to `workers` forked processes (None: one per core); in order.
 
     With one worker or job, or where processes cannot be forked, the jobs run here one after
     the other, as they do when called from within a job. The results come back by pickle.
     """
     global _JOBS, _JOBS_PID
-    workers = min(int(workers), len(jobs))
-    in_worker = bool(_JOBS) and os.getpid() != _JOBS_PID
-    if workers <= 1 or in_worker or "fork" not in multiprocessing.get_all_start_methods():
+    n = _processes(len(jobs), workers)
+    if n == 1:
         return [job() for job in jobs]
     if _JOBS:
         raise RuntimeError("run_jobs: already running in this process")
     _JOBS, _JOBS_PID = jobs, os.getpid()
     try:
         ctx = multiprocessing.get_context("fork")
-        with ProcessPoolExecutor(workers, mp_context=ctx) as ex:
+        with ProcessPoolExecutor(n, mp_context=ctx) as ex:
             return list(ex.map(_run_job, range(len(jobs))))
     finally:
         _JOBS = ()
