@@ -81,7 +81,10 @@ def e1_model(e1, e1_data):
 def test_sizes_follow_e1(e1, fresh_e1, e1_model):
     m = fresh_e1
     assert m.loc.n_inputs == N_SENSORS
-    assert m.nav.n_inputs == 8 + 2 * 4 + 3 == 19
+    # the paper's n_i = 19, and 4 more for the previous-room trace (default)
+    assert m.nav.n_inputs == 8 + 2 * 4 + 4 + 3 == 23
+    paper = RCHC.create(e1, HierarchyConfig(room_trace_leak=0.0))
+    assert paper.nav.n_inputs == 8 + 2 * 4 + 3 == 19
     assert m.loc_readout is None and m.nav_readout is None
     assert e1_model.loc_readout.n_outputs == 2 * e1.n_rooms == 8
     assert e1_model.loc_readout.n_features == e1_model.loc.n_units
@@ -92,7 +95,8 @@ def test_sizes_follow_e1(e1, fresh_e1, e1_model):
 def test_sizes_follow_e2(e2):
     m = RCHC.create(e2)
     assert m.loc.n_inputs == N_SENSORS
-    assert m.nav.n_inputs == 8 + 18 + 4 == 30
+    assert m.nav.n_inputs == 8 + 18 + 9 + 4 == 39
+    assert RCHC.create(e2, HierarchyConfig(room_trace_leak=0.0)).nav.n_inputs == 8 + 18 + 4 == 30
     data = record(e2, 16_000, n_robots=8, seed=0)
     m.fit_localization([data])
     m.fit_navigation([data])
@@ -103,7 +107,7 @@ def test_sizes_follow_e2(e2):
 
 def test_sizes_follow_user_world(two_room):
     m = RCHC.create(two_room)
-    assert m.nav.n_inputs == 8 + 4 + 2
+    assert m.nav.n_inputs == 8 + 4 + 2 + 2
     data = record(two_room, 12_000, n_robots=8, seed=0)
     m.fit_localization([data])
     m.fit_navigation([data])
@@ -142,7 +146,7 @@ def test_nav_input_scalings(e1):
     cfg = _small(0, sensor_scaling=3.0, room_scaling=1.5, goal_scaling=2.0)
     m = RCHC.create(e1, cfg)
     mags = np.abs(m.nav.W_in)
-    want = [3.0] * 8 + [1.5] * 8 + [2.0] * 3
+    want = [3.0] * 8 + [1.5] * 8 + [1.5] * 4 + [2.0] * 3  # the trace is scaled like the rooms
     for col, w in enumerate(want):
         nz = mags[:, col][mags[:, col] > 0]
         assert nz.size > 0
@@ -204,8 +208,8 @@ def test_controller_reproduces_offline_computation(e1_model):
     np.testing.assert_array_equal(rooms, offline_rooms)
     # navigation: the offline path on held localization outputs at the navigation samples
     loc = m.held_loc(S)
-    u = m.nav_inputs(S[:, 4::5], loc[:, 4::5], goal[:, 4::5])
-    assert m.mem is not None  # the default navigation module has its memory reservoir
+    u = m.nav_inputs(S[:, 4::5], m.nav_rooms(loc[:, 4::5]), goal[:, 4::5])
+    assert m.mem is not None and m.trace_inputs == 4  # memory reservoir and trace by default
     X = np.concatenate([m.nav.run(u), m.mem.run(u)], axis=-1)
     y = m.nav_readout.predict(X) * MAX_SPEED
     want = np.clip(y, -MAX_SPEED, MAX_SPEED)
@@ -319,7 +323,7 @@ def test_fit_navigation_matches_independent_ridge(e1_model, e1_data):
     cfg = m.config.nav
     loc = m.held_loc(data.sensors)
     sl = slice(4, None, 5)
-    u = m.nav_inputs(data.sensors[:, sl], loc[:, sl], data.goal[:, sl])
+    u = m.nav_inputs(data.sensors[:, sl], m.nav_rooms(loc[:, sl]), data.goal[:, sl])
     states = np.concatenate([m.nav.run(u), m.mem.run(u)], axis=-1)
     assert states.shape[-1] == m.nav_readout.n_features == m.nav.n_units + m.mem.n_units
     Y = data.command[:, sl] / MAX_SPEED
@@ -495,6 +499,51 @@ def test_memory_d_t_must_match_navigation():
         HierarchyConfig(memory=dataclasses.replace(base.memory, d_t=10))
 
 
+def test_room_trace_is_a_leaky_integral_of_the_previous_room(e1_model):
+    """nav_rooms appends r(n) = (1 - a) r(n - 1) + a p(n), checked against scipy's lfilter."""
+    from scipy.signal import lfilter
+
+    m = e1_model
+    a = m.config.room_trace_leak
+    assert a == 0.05
+    rng = np.random.default_rng(5)
+    R = m.world.n_rooms
+    loc = np.where(rng.random((3, 200, 2 * R)) < 0.3, 1.0, -1.0)
+    out = m.nav_rooms(loc)
+    assert out.shape == (3, 200, 3 * R)
+    np.testing.assert_array_equal(out[..., : 2 * R], loc)
+    want = lfilter([a], [1.0, -(1.0 - a)], loc[..., R:], axis=1)
+    np.testing.assert_allclose(out[..., 2 * R :], want, rtol=0, atol=1e-12)
+    # the trace of a held code tends to it; without the trace the codes pass unchanged
+    held = m.nav_rooms(np.ones((1, 400, 2 * R)))
+    np.testing.assert_allclose(held[0, -1, 2 * R :], 1.0, atol=1e-8)
+    off = dataclasses.replace(m, config=dataclasses.replace(m.config, room_trace_leak=0.0))
+    assert off.trace_inputs == 0 and off.nav_rooms(loc) is loc
+
+
+@pytest.mark.parametrize("leak", [-0.1, 1.5, float("nan")])
+def test_room_trace_leak_is_validated(leak):
+    with pytest.raises(ConfigError, match="room_trace_leak"):
+        HierarchyConfig(room_trace_leak=leak)
+
+
+def test_config_saved_before_the_trace_loads_without_it():
+    d = HierarchyConfig().to_dict()
+    del d["room_trace_leak"]
+    assert HierarchyConfig.from_dict(d).room_trace_leak == 0.0
+
+
+def test_controller_trace_restarts_with_reset(e1_model):
+    m = e1_model
+    data = record(m.world, 2 * 300, n_robots=2, seed=4)
+    ctrl = Controller(m, 2)
+    for t in range(300):
+        ctrl.act(data.sensors[:, t], data.goal[:, t])
+    assert np.abs(ctrl.trace).max() > 0.1
+    ctrl.reset(np.array([1]))
+    assert not ctrl.trace[1].any() and ctrl.trace[0].any()
+
+
 def test_config_without_memory_key_loads_as_single_reservoir():
     d = HierarchyConfig().to_dict()
     del d["memory"]
@@ -509,7 +558,7 @@ def test_single_reservoir_model_trains_saves_and_reloads(e1, e1_data, tmp_path):
     assert m.nav_readout.n_features == m.nav.n_units == 400
     S, goal = e1_data.sensors[:4, :300], e1_data.goal[:4, :300]
     cmds, _ = _run_controller(m, S, goal)
-    u = m.nav_inputs(S[:, 4::5], m.held_loc(S)[:, 4::5], goal[:, 4::5])
+    u = m.nav_inputs(S[:, 4::5], m.nav_rooms(m.held_loc(S)[:, 4::5]), goal[:, 4::5])
     want = np.clip(m.nav_readout.predict(m.nav.run(u)) * MAX_SPEED, -MAX_SPEED, MAX_SPEED)
     np.testing.assert_allclose(cmds[:, 4::5], want, rtol=0, atol=1e-8)
     back = RCHC.load(m.save(tmp_path / "single.npz"), e1)

@@ -91,7 +91,7 @@ def test_reproduce_quick_e1(e1_run, e1):
     _check_outputs(out, report)
     # the saved model loads into E1 and is a trained RC-HC model
     model = RCHC.load(out / "model.npz", e1)
-    assert model.loc_readout.n_outputs == 8 and model.nav.n_inputs == 19
+    assert model.loc_readout.n_outputs == 8 and model.nav.n_inputs == 19 + 4
 
 
 def test_reproduce_is_reproducible(e1_run, tmp_path):

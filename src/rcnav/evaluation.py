@@ -3,8 +3,9 @@
 Closed-loop protocol (the same for every evaluation): each robot starts at a random pose in a
 random goal room and first drives one *warm-up segment* to a random other goal room, which is not
 scored (the slow localization reservoir needs ~1,000 steps of driving). On reaching a goal room
-the robot keeps its goal for `dwell` steps (it drives into the room), then gets a new goal room,
-drawn at random among the other goal rooms: each such route segment is one scored run. A robot
+the robot keeps its goal for `dwell` steps (it drives into the room), or until it leaves the room
+again if that comes first, then gets a new goal room, drawn at random among the other goal rooms:
+each such route segment, from that goal room, is one scored run. A robot
 whose segment times out (a failed run or a failed warm-up) starts afresh by the same rule
 (`restart`): it is moved to a random pose in a random goal room, its reservoir states are zeroed
 and it drives a new warm-up segment. So every scored run starts in a goal room, as in the paper
@@ -252,9 +253,13 @@ def closed_loop(
                     sim, sim.state.pose[b, :2], world.route(dest, int(goal[b]))
                 )
                 continue
+            left_goal = False
             if dwell_left[b] > 0:
-                dwell_left[b] -= 1
-                continue
+                if r == goal[b]:
+                    dwell_left[b] -= 1
+                    continue
+                # it left the goal room before the dwell ended: the next run starts there, now
+                left_goal, dwell_left[b] = True, 0
             arrived = dwell_left[b] < 0 and r == goal[b]
             timeout = dwell_left[b] < 0 and t - seg_start[b] >= limit[b]
             if arrived or timeout:
@@ -287,13 +292,14 @@ def closed_loop(
                 scored[b] = arrived or not restart
                 dwell_left[b] = dwell if arrived else 0
             if dwell_left[b] == 0:
+                start = int(goal[b]) if left_goal else r
                 dwell_left[b] = -1
-                goal[b] = draw_goal(r)
+                goal[b] = draw_goal(start)
                 seg_start[b] = t
-                seg_rooms[b] = [r]
+                seg_rooms[b] = [start] if start == r else [start, r]
                 seg_coll[b] = sim.state.collisions[b]
                 kidnapped_to[b] = 0
-                limit[b] = _time_limit(sim, sim.state.pose[b, :2], world.route(r, int(goal[b])))
+                limit[b] = _time_limit(sim, sim.state.pose[b, :2], world.route(start, int(goal[b])))
                 if kidnap and scored[b]:
                     kidnap_at[b] = kidnap_delay
     bar.close()

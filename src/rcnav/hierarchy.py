@@ -6,9 +6,11 @@ are held until its next update; the navigation reservoir consumes u = [sensors, 
 room, predicted previous room, goal] at every t % d_nav == d_nav - 1 (d_nav = 5) and its wheel
 speeds are applied from that step on, for d_nav steps. By default a slower memory reservoir
 (800 units, leak 0.1, not in the paper) reads the same u at the same steps and the navigation
-readout reads both: y = W_out [x_nav; x_mem] + b. Before the first localization update the
-predicted rooms are all zeros. Training uses exactly these samples and this causal hold, so the
-closed loop sees what the readouts were fitted on.
+readout reads both: y = W_out [x_nav; x_mem] + b. By default u also holds, after the rooms, a
+trace of the predicted previous room p, r(n) = (1 - a) r(n - 1) + a p(n) at every navigation
+update n (a = 0.05, r = 0 at the start; not in the paper). Before the first localization update
+the predicted rooms are all zeros. Training uses exactly these samples and this causal hold, so
+the closed loop sees what the readouts were fitted on.
 """
 
 from __future__ import annotations
@@ -119,8 +121,13 @@ class HierarchyConfig:
     reads the same input u and the navigation readout reads both, y = W_out [x_nav; x_mem] + b,
     so the controller remembers the last few seconds (a turn begun, the doorway it came through).
     Its d_t must be the navigation's; the navigation's ridge and washout apply. None: the
-    paper's single navigation reservoir. `nav_draw` picks another random draw of the navigation
-    and memory reservoirs for the same seed (0: the seed's own; the localization draw is kept).
+    paper's single navigation reservoir. `room_trace_leak` a > 0 adds R navigation inputs (not in
+    the paper), a leaky trace of the previous-room code p, r(n) = (1 - a) r(n - 1) + a p(n) per
+    navigation update (scaled like the rooms): on entering a room the previous-room input names
+    the room just left, and the trace still holds the one before it for about 1 / a updates, so
+    the module knows which way it came through the room before. 0: the paper's input.
+    `nav_draw` picks another random draw of the navigation and memory reservoirs for the same
+    seed (0: the seed's own; the localization draw is kept).
     """
 
     loc: ModuleConfig = field(default_factory=_loc_default)
@@ -129,6 +136,8 @@ class HierarchyConfig:
     sensor_scaling: float = 3.0
     room_scaling: float = 1.0
     goal_scaling: float = 3.0
+    # E2 277 / 414 shortest paths against 222 without it (69 runs a seed, seeds 0-5)
+    room_trace_leak: float = 0.05
     seed: int = 0
     nav_draw: int = 0
 
@@ -137,6 +146,11 @@ class HierarchyConfig:
             v = getattr(self, name)
             if not np.isfinite(v):
                 raise ConfigError(f"HierarchyConfig.{name}: must be finite, got {v!r}")
+        if not (np.isfinite(self.room_trace_leak) and 0 <= self.room_trace_leak <= 1):
+            raise ConfigError(
+                "HierarchyConfig.room_trace_leak: must be in [0, 1] (0: no trace), got "
+                f"{self.room_trace_leak!r}"
+            )
         if not (isinstance(self.nav_draw, int) and self.nav_draw >= 0):
             raise ConfigError(
                 f"HierarchyConfig.nav_draw: must be an integer >= 0, got {self.nav_draw!r}"
@@ -156,6 +170,7 @@ class HierarchyConfig:
         """Inverse of to_dict."""
         d = dict(d)
         memory = d.pop("memory", None)
+        d.setdefault("room_trace_leak", 0.0)  # saved before the trace existed
         return cls(
             loc=ModuleConfig(**d.pop("loc")),
             nav=ModuleConfig(**d.pop("nav")),
@@ -263,8 +278,29 @@ class RCHC:
 
     # ---- navigation ----
     def nav_inputs(self, sensors: np.ndarray, loc: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        """u = [sensors, rooms (WTA +-1, or zeros), goal one-hot +-1] (..., n_nav) at any rate."""
+        """u = [sensors, rooms (from `nav_rooms`), goal one-hot +-1] (..., n_nav) at any rate."""
         return np.concatenate([sensors, loc, one_hot_pm(goal, self.world.goal_rooms)], axis=-1)
+
+    @property
+    def trace_inputs(self) -> int:
+        """Navigation inputs of the previous-room trace: R, or 0 without it."""
+        return self.world.n_rooms if self.config.room_trace_leak > 0 else 0
+
+    def nav_rooms(self, loc: np.ndarray) -> np.ndarray:
+        """Room inputs at the navigation updates: codes (B, N, 2R) -> (B, N, 2R + trace_inputs).
+
+        The trace starts at zero and follows `trace_step` over the N updates of each sequence.
+        """
+        if not self.trace_inputs:
+            return loc
+        R = self.world.n_rooms
+        prev = loc[..., R : 2 * R]
+        trace = np.empty_like(prev)
+        r = np.zeros_like(prev[:, 0])
+        for n in range(prev.shape[1]):
+            r = trace_step(r, prev[:, n], self.config.room_trace_leak)
+            trace[:, n] = r
+        return np.concatenate([loc, trace], axis=-1)
 
     @property
     def nav_features(self) -> int:
@@ -294,7 +330,7 @@ class RCHC:
                 self.true_loc(data.room, data.prev_room) if oracle else self.held_loc(data.sensors)
             )
             sl = slice(d - 1, None, d)
-            u = self.nav_inputs(data.sensors[:, sl], loc[:, sl], data.goal[:, sl])
+            u = self.nav_inputs(data.sensors[:, sl], self.nav_rooms(loc[:, sl]), data.goal[:, sl])
             states = self.nav_states(u)
             Y = data.command[:, sl] / max_speed
             mask = ~data.perturbed[:, sl]
@@ -370,7 +406,8 @@ class RCHC:
         loc, loc_ro = modules["localization"]
         nav, nav_ro = modules["navigation"]
         R, G = world.n_rooms, len(world.goal_rooms)
-        if loc_ro.n_outputs != 2 * R or nav.n_inputs != world_sensor_count() + 2 * R + G:
+        n_trace = R if config.room_trace_leak > 0 else 0
+        if loc_ro.n_outputs != 2 * R or nav.n_inputs != world_sensor_count() + 2 * R + n_trace + G:
             raise FileFormatError(f"{path}: module sizes do not fit world {world.name!r}")
         mem = None
         if (config.memory is None) != ("memory" not in modules):
@@ -398,10 +435,11 @@ def _navigation_reservoirs(
         children = np.random.SeedSequence([config.seed, config.nav_draw]).spawn(2)
     seed_nav, seed_mem = (int(s.generate_state(1)[0]) for s in children)
     R, G = world.n_rooms, len(world.goal_rooms)
-    n_nav = world_sensor_count() + 2 * R + G
+    n_rooms = 3 * R if config.room_trace_leak > 0 else 2 * R
+    n_nav = world_sensor_count() + n_rooms + G
     scaling = (
         [config.sensor_scaling] * world_sensor_count()
-        + [config.room_scaling] * (2 * R)
+        + [config.room_scaling] * n_rooms
         + [config.goal_scaling] * G
     )
     scaling = tuple(s * config.nav.input_scaling for s in scaling)
@@ -410,6 +448,11 @@ def _navigation_reservoirs(
     if config.memory is not None:
         mem = Reservoir(config.memory.reservoir_config(n_nav, seed_mem, scaling))
     return nav, mem
+
+
+def trace_step(trace: np.ndarray, prev_code: np.ndarray, leak: float) -> np.ndarray:
+    """One navigation update of the previous-room trace, (1 - a) r + a p: (B, R) -> (B, R)."""
+    return (1.0 - leak) * trace + leak * prev_code
 
 
 def world_sensor_count() -> int:
@@ -435,12 +478,14 @@ class Controller:
         self.loc_out = np.zeros((n_robots, 2 * model.world.n_rooms))
         self.loc_raw = np.zeros((n_robots, 2 * model.world.n_rooms))
         self.command = np.zeros((n_robots, 2))
+        self.trace = np.zeros((n_robots, model.trace_inputs))
         self.max_speed = float(model.info.get("max_speed", 300.0))
         self.t = 0
 
     def reset(self, robots: np.ndarray) -> None:
         """Zero the reservoir states and held outputs of robots (K,), as at the start."""
-        for a in (self.x_loc, self.x_nav, self.x_mem, self.loc_out, self.loc_raw, self.command):
+        state = (self.x_loc, self.x_nav, self.x_mem, self.loc_out, self.loc_raw, self.command)
+        for a in (*state, self.trace):
             if a is not None:
                 a[robots] = 0
 
@@ -469,6 +514,10 @@ class Controller:
                 if true_rooms is None:
                     raise ConfigError("oracle controller needs true_rooms")
                 loc = m.true_loc(true_rooms[:, 0], true_rooms[:, 1])
+            if m.trace_inputs:
+                R = m.world.n_rooms
+                self.trace = trace_step(self.trace, loc[:, R:], m.config.room_trace_leak)
+                loc = np.concatenate([loc, self.trace], axis=-1)
             u = m.nav_inputs(readings, loc, goal)
             self.x_nav = m.nav.step(self.x_nav, u)
             x = self.x_nav

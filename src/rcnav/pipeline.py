@@ -881,6 +881,12 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         "localization in the standard leaky form (input scaling 10)",
         lambda c: _abl_hierarchy(c, "loc", leak_form="standard", input_scaling=10.0),
     ),
+    "no_room_trace": (
+        "navigation without the previous-room trace (the paper's inputs; default leak 0.05)",
+        lambda c: dataclasses.replace(
+            c, hierarchy=dataclasses.replace(c.hierarchy, room_trace_leak=0.0)
+        ),
+    ),
     "no_nav_memory": (
         "the paper's single navigation reservoir (no slower memory reservoir beside it)",
         lambda c: dataclasses.replace(c, hierarchy=dataclasses.replace(c.hierarchy, memory=None)),
