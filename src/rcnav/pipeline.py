@@ -744,8 +744,9 @@ def markdown_report(report: dict[str, Any]) -> str:
 _PROTOCOL = (
     "Each closed-loop robot starts at a random pose in a random goal room and first drives a "
     "warm-up segment to another goal room, which is not scored (the slow localization reservoir "
-    "needs ~1,000 control steps). After reaching a goal room it keeps the goal for 150 steps, then "
-    "a new goal room is drawn; every such segment is one run. A robot whose run or warm-up times "
+    "needs ~1,000 control steps). After reaching a goal room it keeps the goal for 150 steps (or "
+    "until it leaves the room again), then a new goal room is drawn; every such segment, from "
+    "that goal room, is one run. A robot whose run or warm-up times "
     "out starts afresh by the same rule (a random pose in a random goal room, zeroed reservoir "
     "states, a new warm-up), so every run starts in a goal room. Completion: the goal room is "
     "reached within 3x the doorway path length at 70 % top speed + 20 s. Shortest path: the rooms "
