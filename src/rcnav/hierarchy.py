@@ -284,7 +284,7 @@ class RCHC:
     @property
     def trace_inputs(self) -> int:
         """Navigation inputs of the previous-room trace: R, or 0 without it."""
-        return self.world.n_rooms if self.config.room_trace_leak > 0 else 0
+        return trace_size(self.world, self.config)
 
     def nav_rooms(self, loc: np.ndarray) -> np.ndarray:
         """Room inputs at the navigation updates: codes (B, N, 2R) -> (B, N, 2R + trace_inputs).
@@ -406,8 +406,8 @@ class RCHC:
         loc, loc_ro = modules["localization"]
         nav, nav_ro = modules["navigation"]
         R, G = world.n_rooms, len(world.goal_rooms)
-        n_trace = R if config.room_trace_leak > 0 else 0
-        if loc_ro.n_outputs != 2 * R or nav.n_inputs != world_sensor_count() + 2 * R + n_trace + G:
+        n_nav = world_sensor_count() + 2 * R + trace_size(world, config) + G
+        if loc_ro.n_outputs != 2 * R or nav.n_inputs != n_nav:
             raise FileFormatError(f"{path}: module sizes do not fit world {world.name!r}")
         mem = None
         if (config.memory is None) != ("memory" not in modules):
@@ -435,7 +435,7 @@ def _navigation_reservoirs(
         children = np.random.SeedSequence([config.seed, config.nav_draw]).spawn(2)
     seed_nav, seed_mem = (int(s.generate_state(1)[0]) for s in children)
     R, G = world.n_rooms, len(world.goal_rooms)
-    n_rooms = 3 * R if config.room_trace_leak > 0 else 2 * R
+    n_rooms = 2 * R + trace_size(world, config)
     n_nav = world_sensor_count() + n_rooms + G
     scaling = (
         [config.sensor_scaling] * world_sensor_count()
@@ -448,6 +448,11 @@ def _navigation_reservoirs(
     if config.memory is not None:
         mem = Reservoir(config.memory.reservoir_config(n_nav, seed_mem, scaling))
     return nav, mem
+
+
+def trace_size(world: World, config: HierarchyConfig) -> int:
+    """Navigation inputs of the previous-room trace: the number of rooms, or 0 without it."""
+    return world.n_rooms if config.room_trace_leak > 0 else 0
 
 
 def trace_step(trace: np.ndarray, prev_code: np.ndarray, leak: float) -> np.ndarray:
