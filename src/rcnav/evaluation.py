@@ -5,10 +5,10 @@ random goal room and first drives one *warm-up segment* to a random other goal r
 scored (the slow localization reservoir needs ~1,000 steps of driving). On reaching a goal room
 the robot keeps its goal for `dwell` steps (it drives into the room), or until it leaves the room
 again if that comes first, then gets a new goal room, drawn at random among the other goal rooms:
-each such route segment, from that goal room, is one scored run. A robot
-whose segment times out (a failed run or a failed warm-up) starts afresh by the same rule
-(`restart`): it is moved to a random pose in a random goal room, its reservoir states are zeroed
-and it drives a new warm-up segment. So every scored run starts in a goal room, as in the paper
+each such route segment, from that goal room, is one scored run. A robot whose segment times out
+(a failed run or a failed warm-up) starts afresh by the same rule (`restart`): it is moved to a
+random pose in a random goal room, its reservoir states are zeroed and it drives a new warm-up
+segment. So every scored run starts in a goal room, as in the paper
 (its E2 runs never start in intermediate rooms), and a failure does not strand the next run
 where it ended. A run is *completed* if the robot reaches the goal room within its time limit
 (3x the doorway-to-doorway path length at 70 % of top speed, plus 20 s), *shortest* if the rooms

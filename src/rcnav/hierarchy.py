@@ -489,8 +489,15 @@ class Controller:
 
     def reset(self, robots: np.ndarray) -> None:
         """Zero the reservoir states and held outputs of robots (K,), as at the start."""
-        state = (self.x_loc, self.x_nav, self.x_mem, self.loc_out, self.loc_raw, self.command)
-        for a in (*state, self.trace):
+        for a in (
+            self.x_loc,
+            self.x_nav,
+            self.x_mem,
+            self.loc_out,
+            self.loc_raw,
+            self.command,
+            self.trace,
+        ):
             if a is not None:
                 a[robots] = 0
 
