@@ -261,6 +261,8 @@ def test_suffix_added(tmp_path, small):
     path = save_dataset(tmp_path / "d", small)
     assert path.name == "d.npz" and bundle_files(tmp_path) == ["d.json", "d.npz"]
     load_dataset(path)
+    # loading by the name given to save finds the same files
+    np.testing.assert_array_equal(load_dataset(tmp_path / "d").sensors, small.sensors)
 
 
 def test_failed_write_leaves_nothing(tmp_path, small, monkeypatch):

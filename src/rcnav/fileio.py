@@ -100,8 +100,13 @@ def _json_default(obj: Any) -> Any:
 def load_bundle(
     path: str | Path, kind: str, version: int, required: tuple[str, ...] = ()
 ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Load a bundle written by `save_bundle`, checking kind, version, hash and required arrays."""
+    """Load a bundle written by `save_bundle`, checking kind, version, hash and required arrays.
+
+    `path` names the `.npz`; without that suffix it gets it, as in `save_bundle`.
+    """
     path = Path(path)
+    if path.suffix != ".npz":
+        path = path.with_suffix(".npz")
     sidecar = sidecar_path(path)
     if not path.is_file():
         raise FileFormatError(f"{path}: file not found")
