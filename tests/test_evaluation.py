@@ -7,6 +7,7 @@ import pytest
 
 from rcnav import evaluation
 from rcnav.datasets import record
+from rcnav.errors import ConfigError
 from rcnav.hierarchy import RCHC, Controller, HierarchyConfig
 from rcnav.simulator import Simulator
 
@@ -53,6 +54,7 @@ def spinning(monkeypatch):
 
     def act(self, readings, goal, true_rooms=None):
         self.t += 1
+        self.calls = getattr(self, "calls", 0) + 1
         return np.tile([-150.0, 150.0], (self.n_robots, 1))
 
     def spy(self, index, pose, fresh=False):
@@ -65,7 +67,7 @@ def spinning(monkeypatch):
 
 
 def test_a_timed_out_robot_restarts_in_a_goal_room_and_is_not_scored(model, spinning):
-    res = evaluation.closed_loop(model, 4, seed=0, n_robots=2)
+    res = evaluation.closed_loop(model, 4, seed=0, n_robots=2, warmup="controller")
     # warm-ups never end in a goal room, so nothing is scored and every timeout restarts
     assert res.runs == []
     assert res.restarts == len(spinning) >= 2
@@ -76,11 +78,43 @@ def test_a_timed_out_robot_restarts_in_a_goal_room_and_is_not_scored(model, spin
     assert res.loc_current_total == 0  # warm-up segments are not scored for localization
 
 
-def test_without_restart_a_timeout_is_scored_in_place(model, spinning):
-    res = evaluation.closed_loop(model, 4, seed=0, n_robots=2, restart=False)
+@pytest.mark.parametrize("warmup", evaluation.WARMUP_DRIVERS)
+def test_without_restart_a_timeout_is_scored_in_place(model, spinning, warmup):
+    res = evaluation.closed_loop(model, 4, seed=0, n_robots=2, restart=False, warmup=warmup)
     assert res.restarts == 0 and not spinning
     assert len(res.runs) == 4
     assert not any(r.completed for r in res.runs)
+
+
+def test_the_supervisor_drives_the_warm_ups_while_the_controller_listens(model, spinning):
+    """With a controller that only spins, every warm-up (the supervisor's) reaches its goal room
+    and every scored run (the controller's) times out and is followed by a restart and a new
+    warm-up; the controller is called at every step of the drive."""
+    calls = []
+    act = Controller.act
+
+    def counting(self, readings, goal, true_rooms=None):
+        calls.append(1)
+        return act(self, readings, goal, true_rooms)
+
+    Controller.act = counting
+    try:
+        res = evaluation.closed_loop(model, 4, seed=0, n_robots=2)
+    finally:
+        Controller.act = act
+    assert len(res.runs) == 4
+    assert not any(r.completed for r in res.runs)
+    goals = model.world.goal_rooms.tolist()
+    assert all(r.start_room in goals and r.rooms == [r.start_room] for r in res.runs)
+    # one restart per failed run, except the last of each robot (the drive ends first)
+    assert res.restarts >= len(res.runs) - 2 and len(spinning) == res.restarts
+    assert len(calls) == res.poses.shape[1]
+    assert res.loc_current_total > 0
+
+
+def test_warmup_driver_is_checked(model):
+    with pytest.raises(ConfigError, match="warmup"):
+        evaluation.closed_loop(model, 2, warmup="robot")
 
 
 def test_every_scored_run_starts_in_a_goal_room(model):

@@ -692,3 +692,31 @@ def test_selection_options_reject_nonsense(kw):
 
     with pytest.raises(ConfigError, match=next(iter(kw))):
         ExperimentConfig(**kw)
+
+
+def test_warmup_option_reaches_every_closed_loop_drive(e1, monkeypatch):
+    """`ExperimentConfig.warmup` (and `--warmup`) is what the evaluation's drives are given."""
+    import dataclasses
+
+    from rcnav import pipeline
+    from rcnav.cli import _experiment_config, build_parser
+    from rcnav.evaluation import ClosedLoopResult
+    from rcnav.hierarchy import HierarchyConfig
+
+    argv = ["reproduce", "--world", "e1", "--out", "x", "--warmup", "controller"]
+    cfg = _experiment_config(build_parser().parse_args(argv))
+    assert cfg.warmup == "controller" and ExperimentConfig().warmup == "supervisor"
+    with pytest.raises(ConfigError, match="warmup"):
+        ExperimentConfig(warmup="robot")
+    seen = []
+
+    def spy(model, n_runs, **kw):
+        seen.append((kw.get("warmup"), kw.get("supervisor")))
+        return ClosedLoopResult(runs=[])
+
+    monkeypatch.setattr(pipeline, "closed_loop", spy)
+    model = RCHC.create(e1, HierarchyConfig(seed=1))
+    cfg = dataclasses.replace(cfg, kidnap_runs=2, oracle=True)
+    pipeline.evaluate(model, cfg, None, seed=0, workers=1)
+    assert len(seen) == 3 and all(w == "controller" for w, _ in seen)
+    assert all(s == cfg.supervisor for _, s in seen)

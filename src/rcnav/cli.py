@@ -81,6 +81,7 @@ def _experiment_config(args: argparse.Namespace):
         "loc_samples",
         "nav_samples",
         "nav_candidates",
+        "warmup",
     ):
         v = getattr(args, name, None)
         if v is not None:
@@ -253,6 +254,13 @@ def build_parser() -> argparse.ArgumentParser:
             help="scored navigation runs (default: 63 in e1, 23 in e2, else 10/route)",
         )
         q.add_argument("--kidnap-runs", dest="kidnap_runs", type=int, default=None)
+        q.add_argument(
+            "--warmup",
+            choices=("supervisor", "controller"),
+            default=None,
+            help="who drives the unscored warm-up segments of the closed-loop drives (default: "
+            "the supervisor, the controller listening)",
+        )
         q.add_argument("--quiet", action="store_true", help="no progress bars")
         q.add_argument(
             "--workers",

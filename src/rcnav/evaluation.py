@@ -2,12 +2,15 @@
 
 Closed-loop protocol (the same for every evaluation): each robot starts at a random pose in a
 random goal room and first drives one *warm-up segment* to a random other goal room, which is not
-scored (the slow localization reservoir needs ~1,000 steps of driving). On reaching a goal room
+scored (the slow localization reservoir needs ~1,000 steps of driving): the supervisor drives it,
+and its dwell in the goal room, while the controller only listens (its reservoirs update, its
+commands are ignored), as in `drive`; the first scored run begins where the supervisor hands over
+(`warmup="controller"`: the controller drives the warm-up too). On reaching a goal room
 the robot keeps its goal for `dwell` steps (it drives into the room), or until it leaves the room
 again if that comes first, then gets a new goal room, drawn at random among the other goal rooms:
 each such route segment, from that goal room, is one scored run. A robot whose segment times out
 (a failed run or a failed warm-up) starts afresh by the same rule (`restart`): it is moved to a
-random pose in a random goal room, its reservoir states are zeroed and it drives a new warm-up
+random pose in a random goal room, its reservoir states are zeroed and it begins a new warm-up
 segment. So every scored run starts in a goal room, as in the paper
 (its E2 runs never start in intermediate rooms), and a failure does not strand the next run
 where it ended. A run is *completed* if the robot reaches the goal room within its time limit
@@ -20,18 +23,23 @@ run counts as recovered if the robot then reaches the goal within the limit.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from rcnav.datasets import Dataset
+from rcnav.errors import ConfigError
 from rcnav.hierarchy import RCHC, Controller
 from rcnav.simulator import Simulator, sample_poses
+from rcnav.supervisor import Supervisor, SupervisorConfig
 from rcnav.threads import one_blas_thread
 
 #: steps a robot keeps its goal after entering the goal room before it gets the next one
 GOAL_DWELL = 150
+#: who drives the warm-up segments of `closed_loop`
+WARMUP_DRIVERS = ("supervisor", "controller")
 
 
 @dataclass
@@ -177,16 +185,22 @@ def closed_loop(
     progress: bool = False,
     desc: str = "closed loop",
     bar_position: int | None = None,
+    warmup: str = "supervisor",
+    supervisor: SupervisorConfig | None = None,
 ) -> ClosedLoopResult:
     """Drive robots with the trained RC-HC until `n_runs` route segments are scored.
 
-    `bar_position` is the line of the progress bar, for drives shown at once.
+    `warmup`: who drives the warm-up segments, "supervisor" (`supervisor`'s steering, default
+    settings if None, no perturbation bursts) or "controller". `bar_position` is the line of
+    the progress bar, for drives shown at once.
     """
+    if warmup not in WARMUP_DRIVERS:
+        raise ConfigError(f"closed_loop warmup: must be one of {WARMUP_DRIVERS}, got {warmup!r}")
     world = model.world
     B = int(n_robots or min(n_runs, 16))
     quota = np.full(B, n_runs // B)
     quota[: n_runs % B] += 1
-    ss_sim, ss_goal = np.random.SeedSequence(seed).spawn(2)
+    ss_sim, ss_goal, ss_sup = np.random.SeedSequence(seed).spawn(3)
     rng = np.random.default_rng(ss_goal)
     sim = Simulator(world, B, seed=ss_sim)
     readings = sim.reset()
@@ -197,6 +211,16 @@ def closed_loop(
         return int(rng.choice(goals_all[goals_all != current]))
 
     goal = np.array([draw_goal(r) for r in sim.state.room])
+    # the supervisor's own goal changes are switched off: it follows `goal`
+    sup = None
+    warm = np.zeros(B, dtype=bool)
+    if warmup == "supervisor":
+        cfg = dataclasses.replace(
+            supervisor or SupervisorConfig(), goal_dwell_steps=2**62, max_segment_steps=2**62
+        )
+        sup = Supervisor(sim.params, cfg, seed=ss_sup)
+        sup.reset(sim.state, goals=goal)
+        warm[:] = True
     scored = np.zeros(B, dtype=bool)  # False during the warm-up segment
     done = np.zeros(B, dtype=np.int64)
     seg_start = np.zeros(B, dtype=np.int64)
@@ -224,6 +248,9 @@ def closed_loop(
     while (done < quota).any() and t < max_steps:
         true_rooms = np.column_stack([sim.state.room, sim.state.prev_room])
         cmd = ctrl.act(readings, goal, true_rooms)
+        if warm.any():
+            sup.state.goal[:] = goal
+            cmd = np.where(warm[:, None], sup.act(sim.state, readings, perturb=False)[0], cmd)
         readings = sim.step(cmd)
         t += 1
         poses.append(sim.state.pose.copy())
@@ -289,11 +316,14 @@ def closed_loop(
                     sim.teleport([b], sample_poses(sim.params, [r], rng), fresh=True)
                     ctrl.reset([b])
                     restarts += 1
+                    if sup is not None:
+                        sup.state.last_command[b] = 0
                 scored[b] = arrived or not restart
                 dwell_left[b] = dwell if arrived else 0
             if dwell_left[b] == 0:
                 start = int(goal[b]) if left_goal else r
                 dwell_left[b] = -1
+                warm[b] = sup is not None and not scored[b]  # a warm-up segment begins
                 goal[b] = draw_goal(start)
                 seg_start[b] = t
                 seg_rooms[b] = [start] if start == r else [start, r]

@@ -136,7 +136,7 @@ class HierarchyConfig:
     sensor_scaling: float = 3.0
     room_scaling: float = 1.0
     goal_scaling: float = 3.0
-    # E2 510 / 828 shortest paths against 438 without it (69 runs a seed, seeds 0-11)
+    # E2 672 / 828 shortest paths against 526 without it (69 runs a seed, seeds 0-11)
     room_trace_leak: float = 0.05
     seed: int = 0
     nav_draw: int = 0

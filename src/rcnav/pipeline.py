@@ -15,7 +15,12 @@ import numpy as np
 
 from rcnav.datasets import PAPER_SIZES, Dataset, record
 from rcnav.errors import ConfigError
-from rcnav.evaluation import ClosedLoopResult, closed_loop, localization_accuracy
+from rcnav.evaluation import (
+    WARMUP_DRIVERS,
+    ClosedLoopResult,
+    closed_loop,
+    localization_accuracy,
+)
 from rcnav.fileio import atomic_write_bytes, atomic_write_json
 from rcnav.hierarchy import RCHC, Controller, HierarchyConfig
 from rcnav.supervisor import SupervisorConfig
@@ -78,6 +83,9 @@ class ExperimentConfig:
     nav_runs: int = 0
     kidnap_runs: int = 12
     oracle: bool = True
+    # who drives the closed-loop warm-up segments (`evaluation.closed_loop`): E2 672 / 828
+    # shortest paths over seeds 0-11 with the supervisor, 510 / 828 with the controller
+    warmup: str = "supervisor"
     hierarchy: HierarchyConfig = field(default_factory=HierarchyConfig)
     # navigation data and fresh starts; localization data and test drives (None: `supervisor`)
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
@@ -106,6 +114,10 @@ class ExperimentConfig:
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 1):
                 raise ConfigError(f"ExperimentConfig.{name}: must be a positive integer, got {v!r}")
+        if self.warmup not in WARMUP_DRIVERS:
+            raise ConfigError(
+                f"ExperimentConfig.warmup: must be one of {WARMUP_DRIVERS}, got {self.warmup!r}"
+            )
         rs = tuple(self.recovery_steps)
         if not (
             len(rs) == 4
@@ -481,7 +493,15 @@ def select_navigation(
         if k:
             cand = model.redraw_navigation(k)
             cand.fit_navigation(nav_sets)
-        s = closed_loop(cand, n_val, seed=vseed, progress=progress, desc=f"validation: draw {k}")
+        s = closed_loop(
+            cand,
+            n_val,
+            seed=vseed,
+            progress=progress,
+            desc=f"validation: draw {k}",
+            supervisor=cfg.supervisor,
+            warmup=cfg.warmup,
+        )
         s = s.summary()
         row = {key: s[key] for key in ("shortest_path", "completed", "collisions")}
         rows.append({"draw": k, **row})
@@ -561,13 +581,36 @@ def evaluate(
     # workers gives the same results
     n_runs = cfg.runs_for(world)
     drives: dict[str, Callable[..., ClosedLoopResult]] = {
-        "navigation": partial(closed_loop, model, n_runs, seed=seed + 1, desc="eval: navigation")
+        "navigation": partial(
+            closed_loop,
+            model,
+            n_runs,
+            seed=seed + 1,
+            desc="eval: navigation",
+            supervisor=cfg.supervisor,
+            warmup=cfg.warmup,
+        )
     }
     if cfg.oracle:
-        drives["oracle"] = partial(_oracle_drive, model, nav_sets, n_runs, seed + 1)
+        drives["oracle"] = partial(
+            _oracle_drive,
+            model,
+            nav_sets,
+            n_runs,
+            seed + 1,
+            supervisor=cfg.supervisor,
+            warmup=cfg.warmup,
+        )
     if cfg.kidnap_runs:
         drives["kidnapping"] = partial(
-            closed_loop, model, cfg.kidnap_runs, seed=seed + 2, kidnap=True, desc="eval: kidnapping"
+            closed_loop,
+            model,
+            cfg.kidnap_runs,
+            seed=seed + 2,
+            kidnap=True,
+            desc="eval: kidnapping",
+            supervisor=cfg.supervisor,
+            warmup=cfg.warmup,
         )
     t = time.perf_counter()
     jobs = [
@@ -742,16 +785,18 @@ def markdown_report(report: dict[str, Any]) -> str:
 
 
 _PROTOCOL = (
-    "Each closed-loop robot starts at a random pose in a random goal room and first drives a "
+    "Each closed-loop robot starts at a random pose in a random goal room and first makes a "
     "warm-up segment to another goal room, which is not scored (the slow localization reservoir "
-    "needs ~1,000 control steps). After reaching a goal room it keeps the goal for 150 steps (or "
-    "until it leaves the room again), then a new goal room is drawn; every such segment, from "
-    "that goal room, is one run. A robot whose run or warm-up times "
-    "out starts afresh by the same rule (a random pose in a random goal room, zeroed reservoir "
-    "states, a new warm-up), so every run starts in a goal room. Completion: the goal room is "
-    "reached within 3x the doorway path length at 70 % top speed + 20 s. Shortest path: the rooms "
-    "visited form a shortest path of the door graph. Kidnapping: 30 steps after a new goal, the "
-    "robot is moved to a random room other than its current one and the goal."
+    "needs ~1,000 control steps): the supervisor drives it and its 150 steps in the goal room "
+    "while the controller only listens (its reservoirs run, its commands are ignored). After "
+    "reaching a goal room a robot keeps the goal for 150 steps (or until it leaves the room "
+    "again), then a new goal room is drawn; every such segment, from that goal room, is one run, "
+    "driven by the controller. A robot whose run times out starts afresh by the same rule (a "
+    "random pose in a random goal room, zeroed reservoir states, a new warm-up), so every run "
+    "starts in a goal room. Completion: the goal room is reached within 3x the doorway path "
+    "length at 70 % top speed + 20 s. Shortest path: the rooms visited form a shortest path of "
+    "the door graph. Kidnapping: 30 steps after a new goal, the robot is moved to a random room "
+    "other than its current one and the goal."
 )
 
 
@@ -959,6 +1004,11 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         "the controller drives for 50-300 steps, masked out, then the supervisor for 100-400)",
         lambda c: dataclasses.replace(c, recovery_rounds=0),
     ),
+    "controller_warmup": (
+        "evaluation only: the controller drives the closed-loop warm-up segments too (default: "
+        "the supervisor, the controller listening)",
+        lambda c: dataclasses.replace(c, warmup="controller"),
+    ),
     "dagger_1_round": (
         "one DAgger round: the controller drives, the supervisor labels",
         lambda c: dataclasses.replace(c, dagger_rounds=1),
@@ -1036,7 +1086,13 @@ def _ablation_totals(per_seed: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _round_eval(model: RCHC, cfg: ExperimentConfig) -> dict[str, Any]:
-    res = closed_loop(model, cfg.runs_for(model.world), seed=cfg.seed + 1).summary()
+    res = closed_loop(
+        model,
+        cfg.runs_for(model.world),
+        seed=cfg.seed + 1,
+        supervisor=cfg.supervisor,
+        warmup=cfg.warmup,
+    ).summary()
     return {k: res[k] for k in ("runs", "completed", "shortest_path", "collisions")}
 
 
