@@ -269,6 +269,18 @@ def test_markdown_report_puts_paper_beside_ours():
     assert _table(markdown_report(rep))[perturbed] == ("75.00 % / 50.00 %", "-")
 
 
+def test_markdown_report_lists_the_routes():
+    rep = _fake_report("e1")
+    assert "| route" not in markdown_report(rep)
+    rep["navigation"]["per_route"] = {
+        "1->3": {"runs": 6, "completed": 5, "shortest": 4},
+        "3->1": {"runs": 4, "completed": 2, "shortest": 1},
+    }
+    lines = markdown_report(rep).splitlines()
+    assert "| 1->3 | 6 | 5 | 4 |" in lines and "| 3->1 | 4 | 2 | 1 |" in lines
+    assert lines.index("| 1->3 | 6 | 5 | 4 |") + 1 == lines.index("| 3->1 | 4 | 2 | 1 |")
+
+
 def test_markdown_report_e2_and_unknown_world():
     rows = _table(markdown_report(_fake_report("e2")))
     assert rows["Localization, current room (test set)"][1] == "96.33 %"

@@ -1,7 +1,7 @@
 """Evaluation: localization accuracy on datasets, and closed-loop navigation and kidnapping runs.
 
 Closed-loop protocol (the same for every evaluation): each robot starts at a random pose in a
-random goal room and first drives one *warm-up segment* to a random other goal room, which is not
+random goal room and first makes one *warm-up segment* to a random other goal room, which is not
 scored (the slow localization reservoir needs ~1,000 steps of driving): the supervisor drives it,
 and its dwell in the goal room, while the controller only listens (its reservoirs update, its
 commands are ignored), as in `drive`; the first scored run begins where the supervisor hands over

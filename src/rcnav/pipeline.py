@@ -722,6 +722,16 @@ def markdown_report(report: dict[str, Any]) -> str:
         + ", ".join(f"{k}: {v}" for k, v in sorted(nav.get("failure_categories", {}).items())),
         "",
     ]
+    if nav.get("per_route"):
+        lines += [
+            "| route (start -> goal) | runs | completed | shortest path |",
+            "|---|---|---|---|",
+            *[
+                f"| {k} | {v['runs']} | {v['completed']} | {v['shortest']} |"
+                for k, v in nav["per_route"].items()
+            ],
+            "",
+        ]
     if "navigation_selection" in report:
         sel = report["navigation_selection"]
         scores = ", ".join(
