@@ -120,13 +120,14 @@ def test_sizes_follow_user_world(two_room):
 
 
 def test_table_one_defaults(fresh_e1):
+    """Table I's values, but for the localization reservoir's 1000 units (Table I: 400)."""
     cfg = HierarchyConfig()
     assert fresh_e1.config == cfg
     loc, nav = cfg.loc, cfg.nav
-    assert (loc.n_units, loc.leak_rate, loc.d_t, loc.input_density) == (400, 0.01, 10, 0.3)
+    assert (loc.n_units, loc.leak_rate, loc.d_t, loc.input_density) == (1000, 0.01, 10, 0.3)
     assert (nav.n_units, nav.leak_rate, nav.d_t, nav.input_density) == (400, 1.0, 5, 0.5)
     m = fresh_e1
-    assert m.loc.n_units == 400 and m.nav.n_units == 400
+    assert m.loc.n_units == 1000 and m.nav.n_units == 400
     assert m.loc.leak_rate == 0.01 and m.nav.leak_rate == 1.0
     assert m.loc.dtype == np.float64 and m.nav.dtype == np.float64
     radius = np.max(np.abs(np.linalg.eigvals(m.loc.W)))
@@ -357,8 +358,10 @@ def test_fit_localization_targets_and_previous_room_mask(e1_model, e1_data):
         A = M[rows].T @ M[rows]
         A[np.arange(p), np.arange(p)] += cfg.ridge
         sol = np.linalg.solve(A, M[rows].T @ y[rows])
-        np.testing.assert_allclose(m.loc_readout.W_out[k], sol[:-1], rtol=1e-5, atol=1e-6)
-        assert m.loc_readout.bias[k] == pytest.approx(sol[-1], rel=1e-5, abs=1e-6)
+        # 1000 units on 1,600 rows: the weights are less well determined than the fit itself
+        np.testing.assert_allclose(m.loc_readout.W_out[k], sol[:-1], rtol=1e-4, atol=1e-5)
+        assert m.loc_readout.bias[k] == pytest.approx(sol[-1], rel=1e-4, abs=1e-5)
+        np.testing.assert_allclose(m.loc_readout.predict(X)[:, k], M @ sol, rtol=0, atol=1e-6)
 
 
 # ---------------------------------------------------------------- persistence

@@ -553,12 +553,12 @@ def test_markdown_report_ablation_table():
 def test_reproduce_size_options_reach_the_config():
     from rcnav.cli import _experiment_config, build_parser
 
-    argv = ["reproduce", "--world", "e1", "--out", "x", "--loc-units", "1000",
+    argv = ["reproduce", "--world", "e1", "--out", "x", "--loc-units", "400",
             "--loc-samples", "900000", "--nav-samples", "400000", "--nav-candidates", "2"]
     cfg = _experiment_config(build_parser().parse_args(argv))
     default = ExperimentConfig()
     assert cfg.nav_candidates == 2
-    assert cfg.hierarchy.loc.n_units == 1000
+    assert cfg.hierarchy.loc.n_units == 400 and default.hierarchy.loc.n_units == 1000
     assert (cfg.loc_samples, cfg.nav_samples) == (900_000, 400_000)
     assert cfg.hierarchy.loc.leak_rate == default.hierarchy.loc.leak_rate
     assert cfg.hierarchy.nav == default.hierarchy.nav

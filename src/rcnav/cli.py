@@ -294,14 +294,14 @@ def build_parser() -> argparse.ArgumentParser:
         dest="loc_units",
         type=_positive_int,
         default=None,
-        help="localization reservoir size (default: Table I's 400)",
+        help="localization reservoir size (default 1000; Table I: 400)",
     )
     r.add_argument(
         "--loc-samples",
         dest="loc_samples",
         type=_positive_int,
         default=None,
-        help="localization training samples (default: the paper's 500,000)",
+        help="localization training samples (default 1,000,000; the paper: 500,000)",
     )
     r.add_argument(
         "--nav-samples",

@@ -76,7 +76,10 @@ class ModuleConfig:
 
 
 def _loc_default() -> ModuleConfig:
+    # 1000 units (Table I: 400), trained on 1,000,000 samples (`ExperimentConfig.loc_samples`):
+    # E2 732 / 828 shortest paths over seeds 0-11 against 672, E1 747 / 756 against 745
     return ModuleConfig(
+        n_units=1000,
         leak_rate=0.01,
         input_density=0.3,
         input_scaling=30.0,

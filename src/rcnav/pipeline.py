@@ -56,7 +56,8 @@ HANDOVER_WARMUP = (1000, 2000)
 class ExperimentConfig:
     """Sizes and protocol of one reproduction (the paper's unless noted; `quick()`: smoke runs)."""
 
-    loc_samples: int = PAPER_SIZES["loc_train"]
+    # twice the paper's 500,000, for the 1000-unit localization reservoir (see HierarchyConfig)
+    loc_samples: int = 2 * PAPER_SIZES["loc_train"]
     # None: sized by the world's routes (`nav_samples_for`): E1 the paper's 100,000, E2 380,000
     nav_samples: int | None = None
     test_samples: int = PAPER_SIZES["loc_test"]
@@ -984,11 +985,11 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         "default 400)",
         lambda c: _abl_supervisors(c, avoid_gain=250.0),
     ),
-    "loc_1000_units": (
-        "localization reservoir of 1000 units trained on 1,000,000 samples (Table I: 400 units; "
-        "the paper's 500,000 samples)",
+    "loc_table_i_size": (
+        "Table I's localization reservoir of 400 units on the paper's 500,000 samples (default: "
+        "1000 units on 1,000,000)",
         lambda c: dataclasses.replace(
-            _abl_hierarchy(c, "loc", n_units=1000), loc_samples=2 * PAPER_SIZES["loc_train"]
+            _abl_hierarchy(c, "loc", n_units=400), loc_samples=PAPER_SIZES["loc_train"]
         ),
     ),
     "nav_draw_selection_4": (
