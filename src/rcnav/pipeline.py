@@ -85,7 +85,8 @@ class ExperimentConfig:
     kidnap_runs: int = 12
     oracle: bool = True
     # who drives the closed-loop warm-up segments (`evaluation.closed_loop`): E2 672 / 828
-    # shortest paths over seeds 0-11 with the supervisor, 510 / 828 with the controller
+    # shortest paths over seeds 0-11 with the supervisor, 510 / 828 with the controller (both
+    # with Table I's 400-unit localization)
     warmup: str = "supervisor"
     hierarchy: HierarchyConfig = field(default_factory=HierarchyConfig)
     # navigation data and fresh starts; localization data and test drives (None: `supervisor`)
@@ -500,8 +501,7 @@ def select_navigation(
             seed=vseed,
             progress=progress,
             desc=f"validation: draw {k}",
-            supervisor=cfg.supervisor,
-            warmup=cfg.warmup,
+            **_drive_protocol(cfg),
         )
         s = s.summary()
         row = {key: s[key] for key in ("shortest_path", "completed", "collisions")}
@@ -517,6 +517,11 @@ def select_navigation(
         "candidates": rows,
     }
     return chosen
+
+
+def _drive_protocol(cfg: ExperimentConfig) -> dict[str, Any]:
+    """The `closed_loop` arguments that `cfg` sets for every drive: who warms up, and how."""
+    return {"warmup": cfg.warmup, "supervisor": cfg.supervisor}
 
 
 def _timed(fn: Callable[..., Any], **kw: Any) -> tuple[Any, float]:
@@ -588,8 +593,7 @@ def evaluate(
             n_runs,
             seed=seed + 1,
             desc="eval: navigation",
-            supervisor=cfg.supervisor,
-            warmup=cfg.warmup,
+            **_drive_protocol(cfg),
         )
     }
     if cfg.oracle:
@@ -599,8 +603,7 @@ def evaluate(
             nav_sets,
             n_runs,
             seed + 1,
-            supervisor=cfg.supervisor,
-            warmup=cfg.warmup,
+            **_drive_protocol(cfg),
         )
     if cfg.kidnap_runs:
         drives["kidnapping"] = partial(
@@ -610,8 +613,7 @@ def evaluate(
             seed=seed + 2,
             kidnap=True,
             desc="eval: kidnapping",
-            supervisor=cfg.supervisor,
-            warmup=cfg.warmup,
+            **_drive_protocol(cfg),
         )
     t = time.perf_counter()
     jobs = [
@@ -1101,8 +1103,7 @@ def _round_eval(model: RCHC, cfg: ExperimentConfig) -> dict[str, Any]:
         model,
         cfg.runs_for(model.world),
         seed=cfg.seed + 1,
-        supervisor=cfg.supervisor,
-        warmup=cfg.warmup,
+        **_drive_protocol(cfg),
     ).summary()
     return {k: res[k] for k in ("runs", "completed", "shortest_path", "collisions")}
 
