@@ -216,6 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=_world_show)
 
     from rcnav.datasets import PAPER_SIZES
+    from rcnav.evaluation import WARMUP_DRIVERS
 
     g = sub.add_parser("generate", help="record supervisor drives into a dataset (.npz + .json)")
     g.add_argument("--world", required=True, help="built-in name or TOML path")
@@ -256,7 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
         q.add_argument("--kidnap-runs", dest="kidnap_runs", type=int, default=None)
         q.add_argument(
             "--warmup",
-            choices=("supervisor", "controller"),
+            choices=WARMUP_DRIVERS,
             default=None,
             help="who drives the unscored warm-up segments of the closed-loop drives (default: "
             "the supervisor, the controller listening)",
