@@ -126,3 +126,67 @@ def test_every_scored_run_starts_in_a_goal_room(model):
         assert r.goal in goals and r.goal != r.start_room
         if r.completed:
             assert r.rooms[-1] == r.goal
+
+
+def _bfs_doors(world, goal: int) -> dict[int, int]:
+    """Doors from every room to `goal`, by breadth-first search over the world's door list."""
+    nbrs: dict[int, set[int]] = {}
+    for d in world.doors:
+        a, b = d.rooms
+        nbrs.setdefault(a, set()).add(b)
+        nbrs.setdefault(b, set()).add(a)
+    dist, frontier = {goal: 0}, [goal]
+    while frontier:
+        nxt = []
+        for r in frontier:
+            for n in nbrs.get(r, ()):
+                if n not in dist:
+                    dist[n] = dist[r] + 1
+                    nxt.append(n)
+        frontier = nxt
+    return dist
+
+
+def test_first_wrong_doorway_on_the_paper_examples(e2):
+    # Fig. 7: 1 -> 2 -> 5 -> 8 -> 7 is a shortest path; 9 -> 8 -> 7 -> 8 -> 5 -> 4 -> 1 goes
+    # wrong at once, by the doorway from 8 into 7
+    assert evaluation.first_wrong_doorway(e2, [1, 2, 5, 8, 7], 7) is None
+    assert evaluation.first_wrong_doorway(e2, [9, 8, 7, 8, 5, 4, 1], 1) == (8, 7)
+    assert evaluation.first_wrong_doorway(e2, [1, 2, 5, 6, 3, 2, 5, 8, 9], 9) == (5, 6)
+    assert evaluation.first_wrong_doorway(e2, [3], 9) is None
+
+
+def test_first_wrong_doorway_agrees_with_a_search_of_the_door_graph(e2):
+    rng = np.random.default_rng(5)
+    adj = {int(r): [] for r in e2.room_ids}
+    for d in e2.doors:
+        adj[d.rooms[0]].append(d.rooms[1])
+        adj[d.rooms[1]].append(d.rooms[0])
+    goals = e2.goal_rooms.tolist()
+    for _ in range(300):
+        start, goal = rng.choice(goals, size=2, replace=False).tolist()
+        rooms = [start]
+        while rooms[-1] != goal and len(rooms) < 12:
+            rooms.append(int(rng.choice(adj[rooms[-1]])))
+        dist = _bfs_doors(e2, goal)
+        door = evaluation.first_wrong_doorway(e2, rooms, goal)
+        steps = [k for k in range(1, len(rooms)) if dist[rooms[k]] >= dist[rooms[k - 1]]]
+        assert door == ((rooms[steps[0] - 1], rooms[steps[0]]) if steps else None)
+        if rooms[-1] == goal:
+            assert (door is None) == e2.is_shortest(rooms)
+
+
+def test_wrong_doorways_counts_runs_and_leaves_out_kidnapped_ones(e2):
+    def run(rooms, goal, kidnapped_to=0):
+        return evaluation.Run(0, rooms[0], goal, rooms, True, False, 0, 10, 10, kidnapped_to)
+
+    runs = [
+        run([1, 2, 5, 6, 3, 2, 5, 8, 9], 9),
+        run([3, 2, 5, 6, 5, 8, 7], 7),
+        run([9, 8, 7, 8, 5, 2, 1], 1),
+        run([1, 2, 5, 8, 9], 9),
+        run([9, 8, 7, 8, 9], 3, kidnapped_to=7),
+    ]
+    out = evaluation.wrong_doorways(e2, runs)
+    assert out == {"5->6": 2, "8->7": 1}
+    assert list(out) == ["5->6", "8->7"]

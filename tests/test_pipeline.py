@@ -62,6 +62,13 @@ def _check_report(report, world_name, seed=0):
     assert sum(r["completed"] and r["shortest"] for r in runs) == nav["shortest_path"]
     assert sum(r["collisions"] for r in runs) == nav["collisions"]
     assert sum(nav["failure_categories"].values()) == nav["runs"]
+    # every run that is not a shortest path left one at some doorway; a shortest one never did
+    off = [r for r in runs if not (r["completed"] and r["shortest"]) and len(r["rooms"]) > 1]
+    assert sum(nav["wrong_doorways"].values()) <= len(off)
+    assert sum(nav["wrong_doorways"].values()) >= sum(r["completed"] for r in off)
+    assert ("Where runs first left a shortest path" in markdown_report(report)) == bool(
+        nav["wrong_doorways"]
+    )
     assert _is_int(kid["runs"]) and _is_int(kid["recovered"])
     assert 0 <= kid["recovered"] <= kid["runs"] == QUICK.kidnap_runs
     assert isinstance(report["wall_time_s"], float) and report["wall_time_s"] > 0
@@ -732,3 +739,14 @@ def test_warmup_option_reaches_every_closed_loop_drive(e1, monkeypatch):
     pipeline.evaluate(model, cfg, None, seed=0, workers=1)
     assert len(seen) == 3 and all(w == "controller" for w, _ in seen)
     assert all(s == cfg.supervisor for _, s in seen)
+
+
+def test_every_ablation_gives_a_valid_config_that_differs_from_the_defaults():
+    from rcnav.pipeline import ABLATIONS
+
+    base = ExperimentConfig()
+    for name, (text, fn) in ABLATIONS.items():
+        c = fn(base)
+        assert isinstance(c, ExperimentConfig) and text, name
+        assert c != base, name
+    assert ABLATIONS["recovery_60k"][1](base).recovery_samples == 60_000 != base.recovery_samples

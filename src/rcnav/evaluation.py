@@ -24,6 +24,7 @@ run counts as recovered if the robot then reaches the goal within the limit.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,6 +36,7 @@ from rcnav.hierarchy import RCHC, Controller
 from rcnav.simulator import Simulator, sample_poses
 from rcnav.supervisor import Supervisor, SupervisorConfig
 from rcnav.threads import one_blas_thread
+from rcnav.world import World
 
 #: steps a robot keeps its goal after entering the goal room before it gets the next one
 GOAL_DWELL = 150
@@ -111,6 +113,33 @@ def _per_route(runs: list[Run]) -> dict[str, dict[str, int]]:
         d["completed"] += int(r.completed)
         d["shortest"] += int(r.completed and r.shortest)
     return dict(sorted(out.items()))
+
+
+def first_wrong_doorway(world: World, rooms: Sequence[int], goal: int) -> tuple[int, int] | None:
+    """The first doorway (from, into) of a visited room sequence that brings it no closer to
+    `goal` in doors, or None if every doorway does."""
+    idx = world.room_index(np.asarray(rooms, dtype=np.int64))
+    g = world.room_index(np.array([goal]))[0]
+    for k in range(1, len(idx)):
+        if world.hops[idx[k], g] >= world.hops[idx[k - 1], g]:
+            return int(rooms[k - 1]), int(rooms[k])
+    return None
+
+
+def wrong_doorways(world: World, runs: Sequence[Run]) -> dict[str, int]:
+    """How many runs first left a shortest path by each doorway, "from->into", commonest first.
+
+    Kidnapped runs are left out (their room sequence jumps where the robot was moved).
+    """
+    counts: dict[str, int] = {}
+    for r in runs:
+        if r.kidnapped_to:
+            continue
+        door = first_wrong_doorway(world, r.rooms, r.goal)
+        if door is not None:
+            key = f"{door[0]}->{door[1]}"
+            counts[key] = counts.get(key, 0) + 1
+    return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
 
 
 @one_blas_thread

@@ -20,6 +20,7 @@ from rcnav.evaluation import (
     ClosedLoopResult,
     closed_loop,
     localization_accuracy,
+    wrong_doorways,
 )
 from rcnav.fileio import atomic_write_bytes, atomic_write_json
 from rcnav.hierarchy import RCHC, Controller, HierarchyConfig
@@ -75,7 +76,9 @@ class ExperimentConfig:
     # the supervisor's recoveries from where the controller strays, added to the navigation data:
     # E2 442 / 828 shortest paths against 398, E1 744 / 756 against 730 (seeds 0-11)
     recovery_rounds: int = 1
-    recovery_samples: int = 60_000
+    # 16 robots of 11,250 steps: E2 1512 / 1656 shortest paths against 1425 with 60,000 samples
+    # (seeds 0-23, 19 seeds better, 3 worse)
+    recovery_samples: int = 180_000
     recovery_robots: int = 16
     recovery_steps: tuple[int, int, int, int] = (50, 300, 100, 400)
     recovery_localization: bool = False
@@ -540,8 +543,9 @@ def _oracle_drive(
     return closed_loop(model, n_runs, seed=seed, oracle=True, desc="eval: oracle rooms", **kw)
 
 
-def _nav_block(res: ClosedLoopResult) -> dict[str, Any]:
+def _nav_block(res: ClosedLoopResult, world: World) -> dict[str, Any]:
     s = res.summary()
+    s["wrong_doorways"] = wrong_doorways(world, res.runs)
     s["runs_detail"] = [dataclasses.asdict(r) for r in res.runs]
     return s
 
@@ -623,13 +627,14 @@ def evaluate(
     results = dict(zip(drives, run_jobs(jobs, workers), strict=True))
     timings["eval_drives_wall"] = time.perf_counter() - t
     nav, timings["eval_navigation"] = results["navigation"]
-    out["navigation"] = _nav_block(nav)
+    out["navigation"] = _nav_block(nav, model.world)
     raw["navigation"] = nav
     if "oracle" in results:
         orc, timings["eval_oracle"] = results["oracle"]
         out["navigation_oracle_rooms"] = {
             k: v for k, v in orc.summary().items() if k != "closed_loop_localization"
         }
+        out["navigation_oracle_rooms"]["wrong_doorways"] = wrong_doorways(model.world, orc.runs)
     if "kidnapping" in results:
         kid, timings["eval_kidnapping"] = results["kidnapping"]
         out["kidnapping"] = {
@@ -733,6 +738,12 @@ def markdown_report(report: dict[str, Any]) -> str:
                 f"| {k} | {v['runs']} | {v['completed']} | {v['shortest']} |"
                 for k, v in nav["per_route"].items()
             ],
+            "",
+        ]
+    if nav.get("wrong_doorways"):
+        lines += [
+            "Where runs first left a shortest path (doorway from -> into: runs): "
+            + ", ".join(f"{k}: {v}" for k, v in nav["wrong_doorways"].items()),
             "",
         ]
     if "navigation_selection" in report:
@@ -1013,9 +1024,13 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         lambda c: dataclasses.replace(c, start_samples=0),
     ),
     "no_recovery_round": (
-        "no recovery round (default one: 60,000 samples, 16 robots; after a supervisor warm-up "
+        "no recovery round (default one: 180,000 samples, 16 robots; after a supervisor warm-up "
         "the controller drives for 50-300 steps, masked out, then the supervisor for 100-400)",
         lambda c: dataclasses.replace(c, recovery_rounds=0),
+    ),
+    "recovery_60k": (
+        "a recovery round of 60,000 samples from 16 robots, the previous default (default 180,000)",
+        lambda c: dataclasses.replace(c, recovery_samples=60_000),
     ),
     "controller_warmup": (
         "evaluation only: the controller drives the closed-loop warm-up segments too (default: "
