@@ -405,7 +405,7 @@ def test_recovery_round_too_short_for_the_warm_up_is_rejected():
 
     # 60,000 samples over 32 robots: 1,875 steps each, all of them the supervisor's warm-up
     with pytest.raises(ConfigError, match="recovery_samples / recovery_robots.*never drive"):
-        ExperimentConfig(recovery_rounds=1, recovery_robots=32)
+        ExperimentConfig(recovery_rounds=1, recovery_samples=60_000, recovery_robots=32)
     n = 8 * (HANDOVER_WARMUP[1] + 1)
     ExperimentConfig(recovery_rounds=1, recovery_samples=n, recovery_robots=8)
     with pytest.raises(ConfigError, match="recovery_samples / recovery_robots"):
