@@ -48,6 +48,12 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
         raise
 
 
+def npz_path(path: str | Path) -> Path:
+    """`path` with the `.npz` suffix (added or put in place of another one)."""
+    path = Path(path)
+    return path if path.suffix == ".npz" else path.with_suffix(".npz")
+
+
 def save_bundle(
     path: str | Path, kind: str, version: int, arrays: dict[str, np.ndarray], meta: dict[str, Any]
 ) -> Path:
@@ -56,9 +62,7 @@ def save_bundle(
     The sidecar records `kind`, `format_version` and the SHA-256 of the npz, so a pair that does not
     belong together (an interrupted write, a copied file) is rejected on load.
     """
-    path = Path(path)
-    if path.suffix != ".npz":
-        path = path.with_suffix(".npz")
+    path = npz_path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp.npz")
     os.close(fd)
@@ -104,9 +108,7 @@ def load_bundle(
 
     `path` names the `.npz`; without that suffix it gets it, as in `save_bundle`.
     """
-    path = Path(path)
-    if path.suffix != ".npz":
-        path = path.with_suffix(".npz")
+    path = npz_path(path)
     sidecar = sidecar_path(path)
     if not path.is_file():
         raise FileFormatError(f"{path}: file not found")

@@ -543,11 +543,9 @@ def _oracle_drive(
     return closed_loop(model, n_runs, seed=seed, oracle=True, desc="eval: oracle rooms", **kw)
 
 
-def _nav_block(res: ClosedLoopResult, world: World) -> dict[str, Any]:
-    s = res.summary()
-    s["wrong_doorways"] = wrong_doorways(world, res.runs)
-    s["runs_detail"] = [dataclasses.asdict(r) for r in res.runs]
-    return s
+def _drive_summary(res: ClosedLoopResult, world: World) -> dict[str, Any]:
+    """A drive's counts for the report, with the doorways by which its runs went wrong."""
+    return {**res.summary(), "wrong_doorways": wrong_doorways(world, res.runs)}
 
 
 def evaluate(
@@ -627,14 +625,13 @@ def evaluate(
     results = dict(zip(drives, run_jobs(jobs, workers), strict=True))
     timings["eval_drives_wall"] = time.perf_counter() - t
     nav, timings["eval_navigation"] = results["navigation"]
-    out["navigation"] = _nav_block(nav, model.world)
+    out["navigation"] = _drive_summary(nav, model.world)
+    out["navigation"]["runs_detail"] = [dataclasses.asdict(r) for r in nav.runs]
     raw["navigation"] = nav
     if "oracle" in results:
         orc, timings["eval_oracle"] = results["oracle"]
-        out["navigation_oracle_rooms"] = {
-            k: v for k, v in orc.summary().items() if k != "closed_loop_localization"
-        }
-        out["navigation_oracle_rooms"]["wrong_doorways"] = wrong_doorways(model.world, orc.runs)
+        out["navigation_oracle_rooms"] = _drive_summary(orc, model.world)
+        del out["navigation_oracle_rooms"]["closed_loop_localization"]
     if "kidnapping" in results:
         kid, timings["eval_kidnapping"] = results["kidnapping"]
         out["kidnapping"] = {
