@@ -333,9 +333,41 @@ def test_nav_samples_follow_the_routes(e1, e2, two_room_text):
 
 
 @pytest.mark.parametrize("bad", [0, -5, 2.5, "many"])
-def test_nav_samples_reject_nonsense(bad):
-    with pytest.raises(ConfigError, match="nav_samples"):
-        ExperimentConfig(nav_samples=bad)
+@pytest.mark.parametrize("name", ["nav_samples", "recovery_samples"])
+def test_sample_counts_reject_nonsense(name, bad):
+    with pytest.raises(ConfigError, match=name):
+        ExperimentConfig(**{name: bad})
+
+
+def test_recovery_samples_follow_the_routes(e1, e2, two_room_text):
+    from rcnav.pipeline import RECOVERY_SAMPLES_PER_ROUTE
+    from rcnav.world import parse_world
+
+    cfg = ExperimentConfig()
+    two = parse_world(two_room_text)
+    for world, routes in ((e1, 6), (e2, 12), (two, 2)):
+        assert len(world.routes) == routes
+        assert cfg.recovery_samples_for(world) == routes * RECOVERY_SAMPLES_PER_ROUTE
+    assert cfg.recovery_samples_for(e1) == 180_000  # the size measured for E1 (README)
+    assert ExperimentConfig(recovery_samples=70_000).recovery_samples_for(e2) == 70_000
+    # the sized round is checked against the warm-up too, once the world is known
+    many = ExperimentConfig(recovery_robots=64)
+    assert many.recovery_samples_for(e2) == 360_000  # 5,625 steps a robot
+    with pytest.raises(ConfigError, match="recovery_samples / recovery_robots.*never drive"):
+        many.recovery_samples_for(two)  # 938 steps a robot
+    assert ExperimentConfig(recovery_rounds=0, recovery_robots=64).recovery_samples_for(two)
+
+
+def test_training_records_the_recovery_round_sized_by_the_routes(two_room_text, monkeypatch):
+    from rcnav import pipeline
+    from rcnav.world import parse_world
+
+    monkeypatch.setattr(pipeline, "RECOVERY_SAMPLES_PER_ROUTE", 2_100)
+    world = parse_world(two_room_text)
+    cfg = ExperimentConfig.quick(recovery_samples=None, recovery_robots=1, start_samples=0)
+    tr = pipeline.train(world, cfg)
+    assert [d.meta["driver"] for d in tr.nav_sets] == ["supervisor", "rc-hc+supervisor"]
+    assert tr.nav_sets[1].n_samples == 2 * 2_100
 
 
 def test_trained_model_records_the_scaled_ridge(e1):
@@ -561,10 +593,12 @@ def test_reproduce_size_options_reach_the_config():
     from rcnav.cli import _experiment_config, build_parser
 
     argv = ["reproduce", "--world", "e1", "--out", "x", "--loc-units", "400",
-            "--loc-samples", "900000", "--nav-samples", "400000", "--nav-candidates", "2"]
+            "--loc-samples", "900000", "--nav-samples", "400000", "--nav-candidates", "2",
+            "--recovery-samples", "90000"]
     cfg = _experiment_config(build_parser().parse_args(argv))
     default = ExperimentConfig()
     assert cfg.nav_candidates == 2
+    assert cfg.recovery_samples == 90_000 and default.recovery_samples is None
     assert cfg.hierarchy.loc.n_units == 400 and default.hierarchy.loc.n_units == 1000
     assert (cfg.loc_samples, cfg.nav_samples) == (900_000, 400_000)
     assert cfg.hierarchy.loc.leak_rate == default.hierarchy.loc.leak_rate

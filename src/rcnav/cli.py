@@ -75,6 +75,7 @@ def _experiment_config(args: argparse.Namespace):
     for name in (
         "dagger_rounds",
         "recovery_rounds",
+        "recovery_samples",
         "nav_robots",
         "nav_runs",
         "kidnap_runs",
@@ -282,6 +283,14 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=None,
         help="rounds of supervisor recoveries from the controller's own drives (default 1)",
+    )
+    r.add_argument(
+        "--recovery-samples",
+        dest="recovery_samples",
+        type=_positive_int,
+        default=None,
+        help="samples of each recovery round (default: 30,000 per route between goal rooms; "
+        "E1 180,000, E2 360,000)",
     )
     r.add_argument(
         "--nav-robots",

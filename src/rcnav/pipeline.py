@@ -51,6 +51,8 @@ PAPER_RESULTS = {
 
 #: steps the supervisor drives first in a recovery round (U[lo, hi]), for the slow reservoir
 HANDOVER_WARMUP = (1000, 2000)
+#: recovery-round samples per route between goal rooms, unless `recovery_samples` is set
+RECOVERY_SAMPLES_PER_ROUTE = 30_000
 
 
 @dataclass(frozen=True)
@@ -76,9 +78,8 @@ class ExperimentConfig:
     # the supervisor's recoveries from where the controller strays, added to the navigation data:
     # E2 442 / 828 shortest paths against 398, E1 744 / 756 against 730 (seeds 0-11)
     recovery_rounds: int = 1
-    # 16 robots of 11,250 steps: E2 1512 / 1656 shortest paths against 1425 with 60,000 samples
-    # (seeds 0-23, 19 seeds better, 3 worse)
-    recovery_samples: int = 180_000
+    # None: sized by the world's routes (`recovery_samples_for`): E1 180,000, E2 360,000
+    recovery_samples: int | None = None
     recovery_robots: int = 16
     recovery_steps: tuple[int, int, int, int] = (50, 300, 100, 400)
     recovery_localization: bool = False
@@ -99,19 +100,17 @@ class ExperimentConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.nav_samples is not None and not (
-            isinstance(self.nav_samples, int) and self.nav_samples >= 1
-        ):
-            raise ConfigError(
-                "ExperimentConfig.nav_samples: must be a positive integer or None, "
-                f"got {self.nav_samples!r}"
-            )
+        for name in ("nav_samples", "recovery_samples"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, int) and v >= 1):
+                raise ConfigError(
+                    f"ExperimentConfig.{name}: must be a positive integer or None, got {v!r}"
+                )
         positive = (
             "loc_samples",
             "test_samples",
             "robots",
             "dagger_samples",
-            "recovery_samples",
             "recovery_robots",
             "nav_candidates",
         )
@@ -148,12 +147,17 @@ class ExperimentConfig:
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 0):
                 raise ConfigError(f"ExperimentConfig.{name}: must be an integer >= 0, got {v!r}")
-        steps = -(-self.recovery_samples // self.recovery_robots)
+        if self.recovery_samples is not None:
+            self._check_recovery_steps(self.recovery_samples)
+
+    def _check_recovery_steps(self, samples: int) -> None:
+        """Each recovery robot must drive past the supervisor's warm-up."""
+        steps = -(-samples // self.recovery_robots)
         if self.recovery_rounds and steps <= HANDOVER_WARMUP[1]:
             raise ConfigError(
-                "ExperimentConfig.recovery_samples / recovery_robots: each recovery robot drives "
-                f"{steps} steps, not more than the supervisor's warm-up of up to "
-                f"{HANDOVER_WARMUP[1]}, so the controller would never drive"
+                f"ExperimentConfig.recovery_samples / recovery_robots: {samples} samples give "
+                f"each recovery robot {steps} steps, not more than the supervisor's warm-up of "
+                f"up to {HANDOVER_WARMUP[1]}, so the controller would never drive"
             )
 
     @classmethod
@@ -194,6 +198,19 @@ class ExperimentConfig:
             return self.nav_samples
         length = sum(world.path_length(world.route(a, b)) for a, b in world.routes)
         return max(PAPER_SIZES["nav_train"], int(round(100 * length / 20_000)) * 20_000)
+
+    def recovery_samples_for(self, world: World) -> int:
+        """Samples of each recovery round: as set, else 30,000 per route between goal rooms.
+
+        E1's six routes give 180,000 (every one of seeds 0-11 takes 63 / 63 shortest paths),
+        E2's twelve 360,000 (seeds 0-23: see the README), the controller then straying on
+        twice as many routes.
+        """
+        if self.recovery_samples is not None:
+            return self.recovery_samples
+        n = RECOVERY_SAMPLES_PER_ROUTE * len(world.routes)
+        self._check_recovery_steps(n)
+        return n
 
     def hierarchy_for(self, world: World) -> HierarchyConfig:
         """`hierarchy` with the navigation ridge scaled to the navigation samples (if enabled)."""
@@ -383,7 +400,7 @@ def train(
             world,
             model,
             cfg,
-            cfg.recovery_samples,
+            cfg.recovery_samples_for(world),
             s_rec,
             f"data: recovery round {r + 1}",
             loc_sets,
@@ -1021,13 +1038,20 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         lambda c: dataclasses.replace(c, start_samples=0),
     ),
     "no_recovery_round": (
-        "no recovery round (default one: 180,000 samples, 16 robots; after a supervisor warm-up "
-        "the controller drives for 50-300 steps, masked out, then the supervisor for 100-400)",
+        "no recovery round (default one: 30,000 samples a route, E1 180,000, E2 360,000, from 16 "
+        "robots; after a supervisor warm-up the controller drives for 50-300 steps, masked "
+        "out, then the supervisor for 100-400)",
         lambda c: dataclasses.replace(c, recovery_rounds=0),
     ),
     "recovery_60k": (
-        "a recovery round of 60,000 samples from 16 robots, the previous default (default 180,000)",
+        "a recovery round of 60,000 samples from 16 robots in every world, an earlier default "
+        "(default: 30,000 a route, E1 180,000, E2 360,000)",
         lambda c: dataclasses.replace(c, recovery_samples=60_000),
+    ),
+    "recovery_180k": (
+        "a recovery round of 180,000 samples in every world, the previous default (default: "
+        "30,000 a route, E1 180,000, E2 360,000)",
+        lambda c: dataclasses.replace(c, recovery_samples=180_000),
     ),
     "controller_warmup": (
         "evaluation only: the controller drives the closed-loop warm-up segments too (default: "
