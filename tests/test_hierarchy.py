@@ -339,6 +339,36 @@ def test_fit_navigation_matches_independent_ridge(e1_model, e1_data):
     np.testing.assert_allclose(m.nav_readout.bias, sol[-1], rtol=1e-6, atol=1e-8)
 
 
+def test_navigation_refit_on_more_data_adds_only_the_new_data(e1, monkeypatch):
+    """A refit on the last fit's datasets plus more (a recovery round) continues the last sums;
+    the readout is bit-identical to a fit from scratch. Other data or modules: from scratch."""
+    sets = [record(e1, 3_000, n_robots=2, seed=s) for s in (21, 22, 23)]
+    model = RCHC.create(e1, _small(5))
+    model.fit_localization(sets[:1])
+    calls = []
+    nav_states = RCHC.nav_states
+    monkeypatch.setattr(
+        RCHC, "nav_states", lambda self, u: calls.append(len(u)) or nav_states(self, u)
+    )
+    model.fit_navigation(sets[:2])
+    model.fit_navigation(sets)
+    assert len(calls) == 3  # 2, then only the third
+    fresh = RCHC(e1, model.config, model.loc, model.nav, model.loc_readout, mem=model.mem)
+    fresh.fit_navigation(sets)
+    assert len(calls) == 6
+    np.testing.assert_array_equal(model.nav_readout.W_out, fresh.nav_readout.W_out)
+    np.testing.assert_array_equal(model.nav_readout.bias, fresh.nav_readout.bias)
+    model.fit_navigation(sets[1:])  # not an extension of the last fit
+    model.fit_navigation(sets[1:], oracle=True)  # other room inputs
+    assert len(calls) == 6 + 2 + 2
+    model.fit_localization(sets[:2])  # other predicted rooms
+    model.fit_navigation(sets[1:] + sets[:1])
+    assert len(calls) == 10 + 3
+    redrawn = model.redraw_navigation(1)  # other reservoirs: no sums carried over
+    redrawn.fit_navigation(sets[1:] + sets[:1] + sets[1:2])
+    assert len(calls) == 13 + 4
+
+
 def test_fit_localization_targets_and_previous_room_mask(e1_model, e1_data):
     """The localization readout is an independent ridge fit, undefined previous rooms masked."""
     m, data = e1_model, e1_data

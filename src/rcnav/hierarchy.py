@@ -15,7 +15,9 @@ the closed loop sees what the readouts were fitted on.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -203,6 +205,9 @@ class RCHC:
     nav_readout: Readout | None = None
     info: dict[str, Any] = field(default_factory=dict)
     mem: Reservoir | None = None
+    # the last navigation fit's sums and what they were computed from, so that a refit on the
+    # same datasets plus new ones (a recovery round) adds only the new ones
+    _nav_sums: tuple | None = field(default=None, init=False, repr=False)
 
     @classmethod
     def create(cls, world: World, config: HierarchyConfig | None = None) -> RCHC:
@@ -326,9 +331,9 @@ class RCHC:
         """
         cfg = self.config.nav
         d = cfg.d_t
-        acc = RidgeAccumulator(self.nav_features, 2)
+        acc, n_done = self._cached_nav_sums(datasets, oracle)
         max_speed = self._max_speed(datasets[0])
-        for data in datasets:
+        for data in datasets[n_done:]:
             loc = (
                 self.true_loc(data.room, data.prev_room) if oracle else self.held_loc(data.sensors)
             )
@@ -338,9 +343,38 @@ class RCHC:
             Y = data.command[:, sl] / max_speed
             mask = ~data.perturbed[:, sl]
             acc.add(states, Y, mask=mask, washout=min(cfg.washout, max(states.shape[1] - 1, 0)))
+        self._nav_sums = (
+            [weakref.ref(x) for x in datasets],
+            oracle,
+            self.loc_readout,
+            self.nav,
+            self.mem,
+            copy.deepcopy(acc),
+        )
         self.nav_readout = acc.solve(cfg.ridge)
         self.info["max_speed"] = max_speed
         return {"samples": int(acc.weight_sum[0])}
+
+    def _cached_nav_sums(
+        self, datasets: Sequence[Dataset], oracle: bool
+    ) -> tuple[RidgeAccumulator, int]:
+        """The last fit's sums if `datasets` begins with its datasets, with the same modules.
+
+        The sums are added dataset by dataset in order, so continuing them gives bit-identical
+        readouts to a fit from scratch.
+        """
+        if self._nav_sums is not None:
+            refs, was_oracle, loc_readout, nav, mem, acc = self._nav_sums
+            if (
+                was_oracle == oracle
+                and loc_readout is self.loc_readout
+                and nav is self.nav
+                and mem is self.mem
+                and len(refs) <= len(datasets)
+                and all(r() is x for r, x in zip(refs, datasets, strict=False))
+            ):
+                return copy.deepcopy(acc), len(refs)
+        return RidgeAccumulator(self.nav_features, 2), 0
 
     def true_loc(self, room: np.ndarray, prev_room: np.ndarray) -> np.ndarray:
         """Ground-truth room code (..., 2R) in the localization output format (oracle input)."""
