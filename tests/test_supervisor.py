@@ -367,27 +367,54 @@ def test_goal_dwell_moves_on_to_another_point_on_reaching_one(e1):
     assert changes >= 4
 
 
-def test_goal_dwell_switches_a_fixed_time_into_the_goal_room(e1):
-    """With goal_dwell_steps N each goal is replaced on the robot's (N + 1)-th step inside it."""
-    n = 40
-    sim = Simulator(e1, n_robots=4, seed=7)
-    sup = Supervisor(sim.params, SupervisorConfig(goal_dwell_steps=n), seed=8)
+def _goal_room_stays(world, cfg, steps=4000, n_robots=4):
+    """Steps each robot spent in its goal room up to each goal switch (rooms[t]: before act)."""
+    sim = Simulator(world, n_robots=n_robots, seed=7)
+    sup = Supervisor(sim.params, cfg, seed=8)
     readings = sim.reset()
     sup.reset(sim.state)
     rooms, goals = [], []
-    for _ in range(4000):
+    for _ in range(steps):
         _, executed, _ = sup.act(sim.state, readings, perturb=False)
         rooms.append(sim.state.room.copy())
         goals.append(sup.state.goal.copy())
         readings = sim.step(executed)
     rooms, goals = np.array(rooms), np.array(goals)
-    switches = 0
-    for b in range(4):
+    stays = []
+    for b in range(n_robots):
         for t in np.flatnonzero(goals[1:, b] != goals[:-1, b]) + 1:
             old = goals[t - 1, b]
             inside = 0
-            while t - inside >= 0 and rooms[t - inside, b] == old:  # rooms[t]: before act
+            while t - inside >= 0 and rooms[t - inside, b] == old:
                 inside += 1
-            assert inside == n + 1, (b, t, inside)
-            switches += 1
-    assert switches >= 4
+            stays.append(inside)
+    return stays
+
+
+def test_goal_dwell_switches_a_fixed_time_into_the_goal_room(e1):
+    """With goal_dwell_steps N each goal is replaced on the robot's (N + 1)-th step inside it."""
+    stays = _goal_room_stays(e1, SupervisorConfig(goal_dwell_steps=40))
+    assert len(stays) >= 4 and set(stays) == {41}
+
+
+def test_goal_dwell_range_draws_each_stay(e1):
+    """With goal_dwell_max_steps M each stay lasts U[N, M] steps (+1), drawn anew each visit."""
+    cfg = SupervisorConfig(goal_dwell_steps=40, goal_dwell_max_steps=400)
+    stays = _goal_room_stays(e1, cfg, steps=8000)
+    assert len(stays) >= 6
+    assert all(41 <= x <= 401 for x in stays)
+    assert len(set(stays)) >= len(stays) - 1  # 361 possible lengths: nearly all distinct
+    assert np.ptp(stays) > 100
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"goal_dwell_max_steps": 100},  # below goal_dwell_steps' 150
+        {"goal_dwell_steps": 0, "goal_dwell_max_steps": 300},  # 0: the interior-point rule
+        {"goal_dwell_max_steps": -5},
+    ],
+)
+def test_goal_dwell_range_rejects_nonsense(kwargs):
+    with pytest.raises(ConfigError, match="goal_dwell_max_steps"):
+        SupervisorConfig(**kwargs)

@@ -6,7 +6,8 @@ Steering: inside the current room the robot follows the descent direction of a g
 field towards a point just beyond the next doorway (fields are computed once per world on a grid,
 costlier near walls), blended with a linear Braitenberg avoidance on the 8 IR readings. In the goal
 room it drives towards random interior points (the next one whenever it reaches one) for
-`goal_dwell_steps` steps (0: until it reaches the first), then a new goal room is drawn (among the
+`goal_dwell_steps` steps (0: until it reaches the first; with `goal_dwell_max_steps` a number drawn
+from [goal_dwell_steps, goal_dwell_max_steps] each visit), then a new goal room is drawn (among the
 world's goal rooms, or among all rooms with `goal_set="all"`, which covers every room and door for
 localization).
 """
@@ -66,6 +67,9 @@ class SupervisorConfig:
     # the closed-loop evaluation's GOAL_DWELL, so that the data hold its turn back at a doorway
     # just entered; 0: the next goal when the robot reaches its random interior point
     goal_dwell_steps: int = 150
+    # > goal_dwell_steps: each goal-room visit lasts U[goal_dwell_steps, goal_dwell_max_steps]
+    # steps instead (0: always goal_dwell_steps)
+    goal_dwell_max_steps: int = 0
     max_segment_steps: int = 6000
     noise_start_prob: float = 0.003
     noise_min_len: int = 15
@@ -95,6 +99,13 @@ class SupervisorConfig:
             raise ConfigError(
                 "SupervisorConfig.goal_dwell_steps: must be >= 0 (0: interior point), got "
                 f"{self.goal_dwell_steps!r}"
+            )
+        if self.goal_dwell_max_steps and not (
+            0 < self.goal_dwell_steps <= self.goal_dwell_max_steps
+        ):
+            raise ConfigError(
+                "SupervisorConfig.goal_dwell_max_steps: must be 0 (off) or at least "
+                f"goal_dwell_steps > 0 ({self.goal_dwell_steps}), got {self.goal_dwell_max_steps!r}"
             )
         if not 0 <= self.smoothing < 1:
             raise ConfigError(
@@ -260,6 +271,7 @@ class SupervisorState:
     last_command: np.ndarray
     segment: np.ndarray
     in_goal_steps: np.ndarray
+    dwell: np.ndarray
 
 
 class Supervisor:
@@ -295,12 +307,22 @@ class Supervisor:
             last_command=np.zeros((B, 2)),
             segment=np.zeros(B, dtype=np.int64),
             in_goal_steps=np.zeros(B, dtype=np.int64),
+            dwell=np.full(B, self.config.goal_dwell_steps, dtype=np.int64),
         )
         if goals is None:
             self._new_goal(np.ones(B, dtype=bool), sim_state.room)
         else:
             self.state.goal[:] = goals
             self.state.interior[:] = self.rng.integers(0, self.config.interior_points, B)
+            self._draw_dwell(np.arange(B))
+
+    def _draw_dwell(self, index: np.ndarray) -> None:
+        """Dwell lengths of robots `index` in their next goal room (drawn if a range is set)."""
+        cfg = self.config
+        if cfg.goal_dwell_max_steps:
+            self.state.dwell[index] = self.rng.integers(
+                cfg.goal_dwell_steps, cfg.goal_dwell_max_steps + 1, len(index)
+            )
 
     def _new_goal(self, which: np.ndarray, current: np.ndarray) -> None:
         st, goals = self.state, goal_choices(self.params.world, self.config.goal_set)
@@ -310,6 +332,7 @@ class Supervisor:
             st.interior[b] = self.rng.integers(0, self.config.interior_points)
             st.segment_steps[b] = 0
             st.segment[b] += 1
+            self._draw_dwell(np.array([b]))
 
     def set_goal(self, index: np.ndarray, goals: np.ndarray) -> None:
         """Give robots `index` new goal rooms (a new route segment each)."""
@@ -317,6 +340,7 @@ class Supervisor:
         st.goal[index] = goals
         st.segment[index] += 1
         st.segment_steps[index] = 0
+        self._draw_dwell(np.arange(len(st.goal))[index])
 
     def steer(self, sim_state: SimState, readings: np.ndarray) -> np.ndarray:
         """The supervisor's wheel commands (B, 2) for the current states and readings."""
@@ -387,7 +411,7 @@ class Supervisor:
         st.in_goal_steps = np.where(in_goal, st.in_goal_steps + 1, 0)
         at_point = in_goal & (np.hypot(*(sim_state.pose[:, :2] - target).T) < cfg.arrive_radius)
         if cfg.goal_dwell_steps > 0:
-            arrived = st.in_goal_steps > cfg.goal_dwell_steps
+            arrived = st.in_goal_steps > st.dwell
             # reached before the dwell ends: on to another point, rather than circling this one
             near = at_point & ~arrived
             if near.any():
