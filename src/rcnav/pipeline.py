@@ -203,8 +203,7 @@ class ExperimentConfig:
         """Samples of each recovery round: as set, else 30,000 per route between goal rooms.
 
         E1's six routes give 180,000 (every one of seeds 0-11 takes 63 / 63 shortest paths),
-        E2's twelve 360,000 (seeds 0-23: see the README), the controller then straying on
-        twice as many routes.
+        E2's twelve 360,000 (seeds 0-23: 1575 / 1656 shortest paths against 1512 with 180,000).
         """
         if self.recovery_samples is not None:
             return self.recovery_samples
