@@ -367,6 +367,9 @@ def test_navigation_refit_on_more_data_adds_only_the_new_data(e1, monkeypatch):
     redrawn = model.redraw_navigation(1)  # other reservoirs: no sums carried over
     redrawn.fit_navigation(sets[1:] + sets[:1] + sets[1:2])
     assert len(calls) == 13 + 4
+    model.config = dataclasses.replace(model.config)  # other settings (d_t, washout)
+    model.fit_navigation(sets[1:] + sets[:1] + sets[1:2])
+    assert len(calls) == 17 + 4
 
 
 def test_fit_localization_targets_and_previous_room_mask(e1_model, e1_data):

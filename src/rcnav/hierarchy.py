@@ -346,9 +346,7 @@ class RCHC:
         self._nav_sums = (
             [weakref.ref(x) for x in datasets],
             oracle,
-            self.loc_readout,
-            self.nav,
-            self.mem,
+            (self.config, self.loc, self.loc_readout, self.nav, self.mem),
             copy.deepcopy(acc),
         )
         self.nav_readout = acc.solve(cfg.ridge)
@@ -364,12 +362,11 @@ class RCHC:
         readouts to a fit from scratch.
         """
         if self._nav_sums is not None:
-            refs, was_oracle, loc_readout, nav, mem, acc = self._nav_sums
+            refs, was_oracle, parts, acc = self._nav_sums
+            now = (self.config, self.loc, self.loc_readout, self.nav, self.mem)
             if (
                 was_oracle == oracle
-                and loc_readout is self.loc_readout
-                and nav is self.nav
-                and mem is self.mem
+                and all(a is b for a, b in zip(parts, now, strict=True))
                 and len(refs) <= len(datasets)
                 and all(r() is x for r, x in zip(refs, datasets, strict=False))
             ):
