@@ -343,12 +343,8 @@ class RCHC:
             Y = data.command[:, sl] / max_speed
             mask = ~data.perturbed[:, sl]
             acc.add(states, Y, mask=mask, washout=min(cfg.washout, max(states.shape[1] - 1, 0)))
-        self._nav_sums = (
-            [weakref.ref(x) for x in datasets],
-            oracle,
-            (self.config, self.loc, self.loc_readout, self.nav, self.mem),
-            copy.deepcopy(acc),
-        )
+        # solve() leaves the sums as they are; a later refit continues a copy of them
+        self._nav_sums = ([weakref.ref(x) for x in datasets], oracle, self._nav_fit_parts(), acc)
         self.nav_readout = acc.solve(cfg.ridge)
         self.info["max_speed"] = max_speed
         return {"samples": int(acc.weight_sum[0])}
@@ -363,15 +359,18 @@ class RCHC:
         """
         if self._nav_sums is not None:
             refs, was_oracle, parts, acc = self._nav_sums
-            now = (self.config, self.loc, self.loc_readout, self.nav, self.mem)
             if (
                 was_oracle == oracle
-                and all(a is b for a, b in zip(parts, now, strict=True))
+                and all(a is b for a, b in zip(parts, self._nav_fit_parts(), strict=True))
                 and len(refs) <= len(datasets)
                 and all(r() is x for r, x in zip(refs, datasets, strict=False))
             ):
                 return copy.deepcopy(acc), len(refs)
         return RidgeAccumulator(self.nav_features, 2), 0
+
+    def _nav_fit_parts(self) -> tuple:
+        """What the navigation sums depend on besides the data: settings, modules, readout."""
+        return (self.config, self.loc, self.loc_readout, self.nav, self.mem)
 
     def true_loc(self, room: np.ndarray, prev_room: np.ndarray) -> np.ndarray:
         """Ground-truth room code (..., 2R) in the localization output format (oracle input)."""
