@@ -121,6 +121,36 @@ def test_per_output_mask_gives_each_output_its_samples():
     assert not acc2.per_output
 
 
+def test_chunk_sums_on_threads_are_the_same_sums(monkeypatch):
+    """The chunks' products are computed on threads and added in chunk order: bit-identical
+    sums with any thread count, for shared, per-output and weighted masks."""
+    import rcnav.readout as readout
+    import rcnav.threads as threads
+
+    X, Y = data(B=4, T=300, n=40, m=3, seed=5)
+    rng = np.random.default_rng(6)
+    mask = np.ones((4, 300, 3), bool)
+    mask[..., 2] = rng.random((4, 300)) > 0.3
+    weights = rng.uniform(0, 2, (4, 300))
+    monkeypatch.setattr(readout, "_CHUNK_ROWS", 128)
+    sums = {}
+    for n in (1, 2, 3):
+        monkeypatch.setattr(threads, "thread_count", lambda n=n: n)
+        accs = [RidgeAccumulator(40, 3) for _ in range(3)]
+        accs[0].add(X, Y, washout=7)
+        accs[1].add(X[:1], Y[:1])
+        accs[1].add(X[1:], Y[1:], mask=mask[1:], washout=7)
+        accs[2].add(X, Y, mask=weights)
+        sums[n] = [(a._A.copy(), a._B.copy(), a.weight_sum, a.per_output) for a in accs]
+    for n in (2, 3):
+        for (A1, B1, w1, p1), (A, B, w, p) in zip(sums[1], sums[n], strict=True):
+            np.testing.assert_array_equal(A, A1)
+            np.testing.assert_array_equal(B, B1)
+            np.testing.assert_array_equal(w, w1)
+            assert p == p1
+    assert [s[3] for s in sums[1]] == [False, True, False]
+
+
 @pytest.mark.parametrize("ridge", [1e-3, 1.0, 50.0])
 def test_ridge_matches_closed_form_bias_unpenalised(ridge):
     X, Y = data()

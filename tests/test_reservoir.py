@@ -241,6 +241,40 @@ def test_batch_equals_per_sequence_and_step(form):
     np.testing.assert_allclose(Xs[2], res.run(U[2], x0=x0[1]), rtol=0, atol=1e-13)
 
 
+@pytest.mark.parametrize("form", ["paper", "standard"])
+def test_large_batch_runs_as_halves_on_any_thread_count(monkeypatch, form):
+    """A large batch runs as two halves (on threads where there are cores): the states are those
+    of the halves run on their own, bit for bit, with 1, 2 or 3 threads."""
+    import rcnav.reservoir as reservoir
+    import rcnav.threads as threads
+
+    res = Reservoir(n_inputs=3, n_units=300, leak_rate=0.3, leak_form=form, seed=2)
+    rng = np.random.default_rng(4)
+    U = rng.uniform(-1, 1, (27, 40, 3))
+    x0 = rng.uniform(-1, 1, (27, 300))
+    halves = (slice(0, 13), slice(13, 27))
+    ref = [res.run(U[h], x0=x0[h]) for h in halves]  # below the work threshold: one call each
+    monkeypatch.setattr(reservoir, "_THREAD_WORK", 0)
+    for n in (1, 2, 3):
+        monkeypatch.setattr(threads, "thread_count", lambda n=n: n)
+        X, xf = res.run(U, x0=x0, return_final=True)
+        np.testing.assert_array_equal(X, np.concatenate(ref))
+        np.testing.assert_array_equal(xf, X[:, -1])
+        np.testing.assert_allclose(X, direct_run_batch(res, U, x0), rtol=0, atol=1e-12)
+    # fewer than 16 sequences, or too little work, are not split
+    calls = []
+    monkeypatch.setattr(reservoir, "thread_map", lambda fn, items: calls.append(items) or [])
+    res.run(U[:15], x0=x0[:15])
+    res.run(U[:16], x0=x0[:16])
+    monkeypatch.setattr(reservoir, "_THREAD_WORK", 16 * 40 * 300**2 + 1)
+    res.run(U[:16], x0=x0[:16])
+    assert [len(c) for c in calls] == [1, 2, 1]
+
+
+def direct_run_batch(res, U, x0):
+    return np.stack([direct_run(res, u, x) for u, x in zip(U, x0, strict=True)])
+
+
 def test_run_in_chunks_continues_exactly():
     res = small()
     U = np.random.default_rng(3).uniform(-1, 1, (50, 3))

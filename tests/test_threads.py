@@ -37,3 +37,35 @@ def test_run_jobs_raises_the_jobs_error():
     with pytest.raises(ValueError, match="field 'x'"):
         run_jobs([_pid_and(1), bad], workers=2)
     assert run_jobs([_pid_and(1)], workers=2) == [(os.getpid(), 1)]
+
+
+def test_thread_map_keeps_order_and_holds_blas_to_one_thread():
+    from threadpoolctl import threadpool_info
+
+    from rcnav.threads import thread_map
+
+    def blas_threads(x):
+        info = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+        return x * x, max(info, default=1)
+
+    out = thread_map(blas_threads, list(range(7)), threads=3)
+    assert [v for v, _ in out] == [x * x for x in range(7)]
+    assert {n for _, n in out} == {1}
+    assert thread_map(lambda x: x + 1, [], threads=2) == []
+
+
+def test_thread_map_with_one_thread_runs_here():
+    import threading
+
+    from rcnav.threads import thread_map
+
+    me = threading.get_ident()
+    assert thread_map(lambda x: (threading.get_ident(), x), [1, 2], threads=1) == [(me, 1), (me, 2)]
+
+
+def test_thread_count_is_one_inside_a_run_jobs_worker():
+    from rcnav.threads import available_cores, thread_count
+
+    assert thread_count() == available_cores()
+    inner, _ = run_jobs([thread_count, thread_count], workers=2)
+    assert inner == 1

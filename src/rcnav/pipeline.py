@@ -25,7 +25,7 @@ from rcnav.evaluation import (
 from rcnav.fileio import atomic_write_bytes, atomic_write_json
 from rcnav.hierarchy import RCHC, Controller, HierarchyConfig
 from rcnav.supervisor import SupervisorConfig
-from rcnav.threads import job_lines, run_jobs
+from rcnav.threads import job_lines, run_jobs, thread_map
 from rcnav.world import World
 
 #: Table II and Section III of the paper, for the report.
@@ -593,13 +593,13 @@ def evaluate(
     timings: dict[str, float] = {}
     if test_set is not None:
         t = time.perf_counter()
-        acc = localization_accuracy(model, test_set)
+        sets = [test_set] if perturbed_test_set is None else [test_set, perturbed_test_set]
+        acc, *acc_p = thread_map(partial(localization_accuracy, model), sets)
         raw["loc_trace"] = acc.pop("trace")
         out["localization"] = acc
-        if perturbed_test_set is not None:
-            acc_p = localization_accuracy(model, perturbed_test_set)
-            acc_p.pop("trace")
-            out["localization_perturbed"] = acc_p
+        if acc_p:
+            acc_p[0].pop("trace")
+            out["localization_perturbed"] = acc_p[0]
         timings["eval_localization"] = time.perf_counter() - t
     # the drives are independent (own seeds, own copy of the model in a worker): any number of
     # workers gives the same results

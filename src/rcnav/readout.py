@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike
 
 from rcnav.errors import ConfigError, FileFormatError
 from rcnav.resample import downsample, upsample
+from rcnav.threads import thread_map
 
 __all__ = [
     "Readout",
@@ -208,46 +209,22 @@ class RidgeAccumulator:
             w = w.reshape(len(X), -1)
             if w.shape[1] > 1 and np.all(w == w[:, :1]):
                 w = w[:, :1]
-        for start in range(0, len(X), _CHUNK_ROWS):
-            sl = slice(start, start + _CHUNK_ROWS)
-            wc = None if w is None else w[sl]
-            if wc is None or wc.shape[1] == 1:
-                cols = np.arange(m)
-                self._add_chunk(X[sl], Y[sl], None if wc is None else wc[:, 0], cols)
-            else:
-                if not self.per_output:
-                    self._A = np.repeat(self._A[None], m, axis=0)
-                patterns, inverse = np.unique(wc.T, axis=0, return_inverse=True)
-                for g, pattern in enumerate(patterns):
-                    self._add_chunk(X[sl], Y[sl], pattern, np.flatnonzero(inverse.ravel() == g))
+        # the chunks' sums on threads, added in chunk order: the same sums with any thread count
+        chunks = [slice(i, i + _CHUNK_ROWS) for i in range(0, len(X), _CHUNK_ROWS)]
+        parts = thread_map(
+            lambda sl: _chunk_sums(X[sl], Y[sl], None if w is None else w[sl], self.dtype), chunks
+        )
+        for chunk in parts:
+            if len(chunk) > 1 and not self.per_output:
+                self._A = np.repeat(self._A[None], m, axis=0)
+            for cols, MtM, MtY, weight in chunk:
+                if self.per_output:
+                    self._A[cols] += MtM
+                else:
+                    self._A += MtM
+                self._B[:, cols] += MtY
+                self._weight[cols] += weight
         self.n_rows += len(X)
-
-    def _add_chunk(
-        self, X: np.ndarray, Y: np.ndarray, w: np.ndarray | None, cols: np.ndarray
-    ) -> None:
-        """Accumulate rows X (N, n), targets Y[:, cols] with weights w (N,) or None."""
-        if w is not None:
-            keep = w > 0
-            if not keep.all():
-                X, Y, w = X[keep], Y[keep], w[keep]
-            if w.dtype == np.bool_:
-                w = None
-        n = self.n_features
-        M = np.empty((len(X), n + 1), self.dtype)
-        M[:, :n] = X
-        M[:, n] = 1.0
-        Yc = Y[:, cols].astype(self.dtype)
-        if w is not None:
-            s = np.sqrt(w)
-            M *= s[:, None]
-            Yc *= s[:, None]
-        MtM = M.T @ M
-        if self.per_output:
-            self._A[cols] += MtM
-        else:
-            self._A += MtM
-        self._B[:, cols] += M.T @ Yc
-        self._weight[cols] += len(X) if w is None else w.sum()
 
     def solve(self, ridge: float = 0.0, rcond: float | None = None) -> Readout:
         """Readout minimising sum w |y - W_out x - bias|^2 + ridge |W_out|^2 (bias unpenalised).
@@ -272,6 +249,41 @@ class RidgeAccumulator:
         if not np.all(np.isfinite(sol)):
             raise ConfigError("readout solution is not finite (non-finite states or targets?)")
         return Readout(sol[:-1].T, sol[-1], ridge=ridge)
+
+
+def _chunk_sums(
+    X: np.ndarray, Y: np.ndarray, w: np.ndarray | None, dtype: np.dtype
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
+    """One chunk's (cols, M^T W M, M^T W Y[:, cols], weight sum) per distinct mask column.
+
+    X (N, n), Y (N, m), w (N, 1) or (N, m) sample weights or None; M = [X, 1].
+    """
+    m = Y.shape[1]
+    if w is None or w.shape[1] == 1:
+        groups = [(np.arange(m), None if w is None else w[:, 0])]
+    else:
+        patterns, inverse = np.unique(w.T, axis=0, return_inverse=True)
+        groups = [(np.flatnonzero(inverse.ravel() == g), p) for g, p in enumerate(patterns)]
+    out = []
+    for cols, wc in groups:
+        Xc, Yc = X, Y
+        if wc is not None:
+            keep = wc > 0
+            if not keep.all():
+                Xc, Yc, wc = Xc[keep], Yc[keep], wc[keep]
+            if wc.dtype == np.bool_:
+                wc = None
+        n = X.shape[1]
+        M = np.empty((len(Xc), n + 1), dtype)
+        M[:, :n] = Xc
+        M[:, n] = 1.0
+        Yk = Yc[:, cols].astype(dtype)
+        if wc is not None:
+            s = np.sqrt(wc)
+            M *= s[:, None]
+            Yk *= s[:, None]
+        out.append((cols, M.T @ M, M.T @ Yk, len(Xc) if wc is None else wc.sum()))
+    return out
 
 
 def _solve_normal(A: np.ndarray, B: np.ndarray, ridge: float, rcond: float) -> np.ndarray:

@@ -45,13 +45,17 @@ from numpy.typing import ArrayLike
 from rcnav.errors import ConfigError, FileFormatError
 from rcnav.fileio import load_bundle, save_bundle
 from rcnav.readout import Readout
-from rcnav.threads import one_blas_thread
+from rcnav.threads import one_blas_thread, thread_map
 
 LEAK_FORMS = ("paper", "standard")
 DTYPES = {"float64": np.float64, "float32": np.float32}
 
 ESN_KIND = "rcnav.esn"
 ESN_FORMAT_VERSION = 1
+
+# `run` splits a batch into halves of >= 8 sequences from this much work (B T N^2) on
+_THREAD_WORK = 50_000_000
+_MIN_HALF = 8
 
 
 @numba.njit(cache=True, nogil=True)
@@ -306,7 +310,22 @@ class Reservoir:
         # Time-major (T, B, N) view, B = 1 for one sequence: Xt[t] becomes the state after step t.
         Xt = X[:, None, :] if U.ndim == 2 else X.transpose(1, 0, 2)
         x = x.reshape(Xt.shape[1:])
-        buf = np.empty(Xt.shape[1:], dt)
+        T, B = Xt.shape[:2]
+        # A large batch runs as two halves, on two threads where there are two cores: the same
+        # halves wherever they run, so the states do not depend on the number of cores.
+        if B >= 2 * _MIN_HALF and B * T * N * N >= _THREAD_WORK:
+            groups = [slice(0, B // 2), slice(B // 2, B)]
+        else:
+            groups = [slice(0, B)]
+        thread_map(lambda g: self._steps(Xt[:, g], x[g]), groups)
+        if not return_final:
+            return X
+        last = Xt[-1] if T else x
+        return X, np.array(last.reshape(state_shape), dtype=dt)
+
+    def _steps(self, Xt: np.ndarray, x: np.ndarray) -> None:
+        """The time loop: input drives Xt (T, B, N) become the states, in place; x (B, N) x(0)."""
+        buf = np.empty(Xt.shape[1:], self.dtype)
         Wt = self._Wt
         a = self._a
         leaky = self.config.leak_form == "standard" and self.config.leak_rate != 1.0
@@ -320,9 +339,6 @@ class Reservoir:
                 xt += buf
                 np.tanh(xt, out=xt)
             x = xt
-        if not return_final:
-            return X
-        return X, np.array(x.reshape(state_shape), dtype=dt)
 
     def step(self, x: ArrayLike, u: ArrayLike) -> np.ndarray:
         """One update: x (B, n_units), u (B, n_inputs) -> new x (B, n_units); also unbatched."""

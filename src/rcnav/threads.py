@@ -13,6 +13,11 @@ around `Controller.act` can use `single_blas_thread()` for the same guarantee.
 Jobs that do not depend on each other (a seed's recordings, its evaluation drives) can run at once
 on forked worker processes (`run_jobs`); each job draws from its own seeds and holds BLAS to one
 thread, so the results are the same with any number of workers.
+
+Within one process, large array work is split over threads (`thread_map`): a large batch of
+reservoir sequences into two halves, a readout's sums into their chunks of 8,192 rows. The parts
+are fixed by the data alone, each is computed on one BLAS thread wherever it runs, and they are
+combined in a fixed order, so the results do not depend on the number of threads either.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ import functools
 import multiprocessing
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from contextlib import AbstractContextManager, nullcontext
 from typing import ParamSpec, TypeVar
 
@@ -29,6 +34,7 @@ from threadpoolctl import threadpool_limits
 
 P = ParamSpec("P")
 R = TypeVar("R")
+T = TypeVar("T")
 
 
 def single_blas_thread(active: bool = True) -> AbstractContextManager:
@@ -65,13 +71,34 @@ def _run_job(i: int) -> object:
     return _JOBS[i]()
 
 
+def _in_worker() -> bool:
+    """True inside a worker process of `run_jobs` (the cores are taken by the other jobs)."""
+    return bool(_JOBS) and os.getpid() != _JOBS_PID
+
+
 def _processes(n_jobs: int, workers: int | None) -> int:
     """Processes `run_jobs` uses for n_jobs jobs (1: here, one after the other)."""
     n = min(available_cores() if workers is None else int(workers), n_jobs)
-    in_worker = bool(_JOBS) and os.getpid() != _JOBS_PID
-    if n <= 1 or in_worker or "fork" not in multiprocessing.get_all_start_methods():
+    if n <= 1 or _in_worker() or "fork" not in multiprocessing.get_all_start_methods():
         return 1
     return n
+
+
+def thread_count() -> int:
+    """Threads `thread_map` uses by default: one per available core, 1 in a `run_jobs` worker."""
+    return 1 if _in_worker() else available_cores()
+
+
+def thread_map(fn: Callable[[T], R], items: Sequence[T], threads: int | None = None) -> list[R]:
+    """[fn(x) for x in items], on up to `threads` threads (default `thread_count()`); in order.
+
+    With more than one thread, BLAS is held to one thread per call while they run.
+    """
+    n = min(thread_count() if threads is None else int(threads), len(items))
+    if n <= 1:
+        return [fn(x) for x in items]
+    with single_blas_thread(), ThreadPoolExecutor(n) as ex:
+        return list(ex.map(fn, items))
 
 
 def job_lines(n_jobs: int, workers: int | None = None) -> list[int | None]:
