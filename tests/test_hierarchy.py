@@ -372,6 +372,33 @@ def test_navigation_refit_on_more_data_adds_only_the_new_data(e1, monkeypatch):
     assert len(calls) == 17 + 4
 
 
+def test_oracle_sums_kept_from_elsewhere_survive_a_localization_refit(e1, monkeypatch):
+    """Sums with the true rooms, computed on a copy (as on a worker) and kept, are continued by
+    a later oracle fit on more data, also after localization was refitted (the true rooms do not
+    depend on it): bit-identical to a fit from scratch. A copy has its own readouts."""
+    sets = [record(e1, 3_000, n_robots=2, seed=s) for s in (21, 22, 23)]
+    model = RCHC.create(e1, _small(5))
+    model.fit_localization(sets[:1])
+    acc = model.copy().navigation_sums(sets[:2], oracle=True)
+    model.keep_navigation_sums(sets[:2], True, acc)
+    model.fit_localization(sets[:2])
+    calls = []
+    nav_states = RCHC.nav_states
+    monkeypatch.setattr(
+        RCHC, "nav_states", lambda self, u: calls.append(len(u)) or nav_states(self, u)
+    )
+    oracle = model.copy()
+    oracle.fit_navigation(sets, oracle=True)
+    assert len(calls) == 1 and model.nav_readout is None
+    fresh = RCHC(e1, model.config, model.loc, model.nav, model.loc_readout, mem=model.mem)
+    fresh.fit_navigation(sets, oracle=True)
+    assert len(calls) == 4
+    np.testing.assert_array_equal(oracle.nav_readout.W_out, fresh.nav_readout.W_out)
+    np.testing.assert_array_equal(oracle.nav_readout.bias, fresh.nav_readout.bias)
+    model.fit_navigation(sets)  # the predicted rooms' sums are separate: from scratch
+    assert len(calls) == 7
+
+
 def test_fit_localization_targets_and_previous_room_mask(e1_model, e1_data):
     """The localization readout is an independent ridge fit, undefined previous rooms masked."""
     m, data = e1_model, e1_data

@@ -4,7 +4,7 @@ import os
 
 import pytest
 
-from rcnav.threads import run_jobs
+from rcnav.threads import background_job, run_jobs
 
 
 def _pid_and(x):
@@ -69,3 +69,26 @@ def test_thread_count_is_one_inside_a_run_jobs_worker():
     assert thread_count() == available_cores()
     inner, _ = run_jobs([thread_count, thread_count], workers=2)
     assert inner == 1
+
+
+def test_background_job_runs_on_another_process():
+    get = background_job(_pid_and(7), workers=2)
+    assert get is not None
+    with pytest.raises(RuntimeError, match="already running"):
+        run_jobs([_pid_and(1), _pid_and(2)], workers=2)
+    pid, v = get()
+    assert v == 49 and pid != os.getpid()
+    assert [v for _, v in run_jobs([_pid_and(1), _pid_and(2)], workers=2)] == [1, 4]
+    assert background_job(_pid_and(1), workers=1) is None
+    inner, _ = run_jobs([lambda: background_job(_pid_and(1)), _pid_and(0)], workers=2)
+    assert inner is None  # inside a worker: the caller does the work itself
+
+
+def test_background_job_raises_the_jobs_error_and_frees_the_process():
+    def bad():
+        raise ValueError("job failed: field 'y'")
+
+    get = background_job(bad, workers=2)
+    with pytest.raises(ValueError, match="field 'y'"):
+        get()
+    assert run_jobs([_pid_and(3)], workers=2) == [(os.getpid(), 9)]

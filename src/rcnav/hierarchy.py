@@ -205,9 +205,10 @@ class RCHC:
     nav_readout: Readout | None = None
     info: dict[str, Any] = field(default_factory=dict)
     mem: Reservoir | None = None
-    # the last navigation fit's sums and what they were computed from, so that a refit on the
-    # same datasets plus new ones (a recovery round) adds only the new ones
-    _nav_sums: tuple | None = field(default=None, init=False, repr=False)
+    # the last navigation sums (with predicted rooms, False, and true rooms, True) and what they
+    # were computed from, so that a refit on the same datasets plus new ones (a recovery round)
+    # adds only the new ones
+    _nav_sums: dict[bool, tuple] = field(default_factory=dict, init=False, repr=False)
 
     @classmethod
     def create(cls, world: World, config: HierarchyConfig | None = None) -> RCHC:
@@ -327,7 +328,23 @@ class RCHC:
         """Train the navigation readout on the localization module's own predictions.
 
         Targets are the supervisor's commands / max speed at the navigation samples; perturbed
-        steps are masked out of the targets (their inputs still drive the reservoir).
+        steps are masked out of the targets (their inputs still drive the reservoir). With
+        `oracle`, the true rooms replace the predicted ones.
+        """
+        acc = self.navigation_sums(datasets, oracle)
+        self.nav_readout = acc.solve(self.config.nav.ridge)
+        self.info["max_speed"] = self._max_speed(datasets[0])
+        return {"samples": int(acc.weight_sum[0])}
+
+    @one_blas_thread
+    def navigation_sums(
+        self, datasets: Sequence[Dataset], oracle: bool = False
+    ) -> RidgeAccumulator:
+        """The navigation readout's least-squares sums over `datasets`, kept for later fits.
+
+        Continues the kept sums if `datasets` begins with their datasets (same modules and
+        settings): the sums are added dataset by dataset in order, so a continued fit gives the
+        same readout, bit for bit, as a fit from scratch.
         """
         cfg = self.config.nav
         d = cfg.d_t
@@ -343,34 +360,41 @@ class RCHC:
             Y = data.command[:, sl] / max_speed
             mask = ~data.perturbed[:, sl]
             acc.add(states, Y, mask=mask, washout=min(cfg.washout, max(states.shape[1] - 1, 0)))
-        # solve() leaves the sums as they are; a later refit continues a copy of them
-        self._nav_sums = ([weakref.ref(x) for x in datasets], oracle, self._nav_fit_parts(), acc)
-        self.nav_readout = acc.solve(cfg.ridge)
-        self.info["max_speed"] = max_speed
-        return {"samples": int(acc.weight_sum[0])}
+        self.keep_navigation_sums(datasets, oracle, acc)
+        return acc
+
+    def keep_navigation_sums(
+        self, datasets: Sequence[Dataset], oracle: bool, acc: RidgeAccumulator
+    ) -> None:
+        """Keep `acc`, the `navigation_sums` of `datasets` (computed elsewhere, e.g. a worker)."""
+        # solve() leaves the sums as they are; a later fit continues a copy of them
+        refs = [weakref.ref(x) for x in datasets]
+        self._nav_sums[oracle] = (refs, self._nav_fit_parts(oracle), acc)
 
     def _cached_nav_sums(
         self, datasets: Sequence[Dataset], oracle: bool
     ) -> tuple[RidgeAccumulator, int]:
-        """The last fit's sums if `datasets` begins with its datasets, with the same modules.
-
-        The sums are added dataset by dataset in order, so continuing them gives bit-identical
-        readouts to a fit from scratch.
-        """
-        if self._nav_sums is not None:
-            refs, was_oracle, parts, acc = self._nav_sums
+        """A copy of the kept sums and their dataset count, if `datasets` begins with theirs."""
+        if oracle in self._nav_sums:
+            refs, parts, acc = self._nav_sums[oracle]
             if (
-                was_oracle == oracle
-                and all(a is b for a, b in zip(parts, self._nav_fit_parts(), strict=True))
+                all(a is b for a, b in zip(parts, self._nav_fit_parts(oracle), strict=True))
                 and len(refs) <= len(datasets)
                 and all(r() is x for r, x in zip(refs, datasets, strict=False))
             ):
                 return copy.deepcopy(acc), len(refs)
         return RidgeAccumulator(self.nav_features, 2), 0
 
-    def _nav_fit_parts(self) -> tuple:
-        """What the navigation sums depend on besides the data: settings, modules, readout."""
-        return (self.config, self.loc, self.loc_readout, self.nav, self.mem)
+    def _nav_fit_parts(self, oracle: bool) -> tuple:
+        """What the navigation sums depend on besides the data: settings, modules (readout)."""
+        loc = () if oracle else (self.loc, self.loc_readout)
+        return (self.config, self.nav, self.mem, *loc)
+
+    def copy(self) -> RCHC:
+        """A copy whose readouts and info change apart from this model's; same reservoirs, sums."""
+        other = dataclasses.replace(self, info=dict(self.info))
+        other._nav_sums = dict(self._nav_sums)
+        return other
 
     def true_loc(self, room: np.ndarray, prev_room: np.ndarray) -> np.ndarray:
         """Ground-truth room code (..., 2R) in the localization output format (oracle input)."""

@@ -25,7 +25,7 @@ from rcnav.evaluation import (
 from rcnav.fileio import atomic_write_bytes, atomic_write_json
 from rcnav.hierarchy import RCHC, Controller, HierarchyConfig
 from rcnav.supervisor import SupervisorConfig
-from rcnav.threads import job_lines, run_jobs, thread_map
+from rcnav.threads import background_job, job_lines, run_jobs, thread_map
 from rcnav.world import World
 
 #: Table II and Section III of the paper, for the report.
@@ -370,68 +370,85 @@ def train(
         timings["select_navigation"] = time.perf_counter() - t
 
     loc_sets, rounds = [loc_set], []
-    t = time.perf_counter()
-    for r in range(cfg.self_loc_rounds):
-        # The controller's own drives, labelled by geometry, teach localization the paths it
-        # will see in closed loop; navigation is refitted on the new predictions.
-        _controller_round(
-            world,
-            model,
-            cfg,
-            cfg.dagger_samples,
-            s_dag + 1000 + r,
-            f"data: own drives {r + 1}",
-            loc_sets,
-            nav_sets,
-            to_loc=True,
-            to_nav=False,
-            progress=progress,
+    # The oracle ablation's sums over the navigation data so far (they need no localization),
+    # on a worker while this process records the rounds below; its refit then adds the rest.
+    oracle_sums = None
+    if cfg.oracle and cfg.recovery_rounds + cfg.dagger_rounds > 0:
+        oracle_sums = background_job(
+            partial(model.navigation_sums, list(nav_sets), oracle=True), workers
         )
-    timings["self_localization"] = time.perf_counter() - t
-    t = time.perf_counter()
-    for r in range(cfg.recovery_rounds):
-        # The controller drives for a while (masked out of the targets), then the supervisor
-        # takes over: it demonstrates recoveries from where the controller itself strays.
-        s_rec, s_hand = (
-            int(x.generate_state(1)[0]) for x in np.random.SeedSequence([s_dag, 3000 + r]).spawn(2)
-        )
-        _controller_round(
-            world,
-            model,
-            cfg,
-            cfg.recovery_samples_for(world),
-            s_rec,
-            f"data: recovery round {r + 1}",
-            loc_sets,
-            nav_sets,
-            to_loc=cfg.recovery_localization,
-            to_nav=True,
-            progress=progress,
-            handover=tuple(cfg.recovery_steps),
-            handover_seed=s_hand,
-            n_robots=cfg.recovery_robots,
-        )
-    timings["recovery"] = time.perf_counter() - t
-    t = time.perf_counter()
-    for r in range(cfg.dagger_rounds):
-        if evaluate_round is not None:
-            rounds.append({"round": r, **evaluate_round(model)})
-        _controller_round(
-            world,
-            model,
-            cfg,
-            cfg.dagger_samples,
-            s_dag + r,
-            f"data: DAgger round {r + 1}",
-            loc_sets,
-            nav_sets,
-            to_loc=cfg.dagger_localization,
-            to_nav=True,
-            progress=progress,
-        )
-    if cfg.dagger_rounds and evaluate_round is not None:
-        rounds.append({"round": cfg.dagger_rounds, **evaluate_round(model)})
-    timings["dagger"] = time.perf_counter() - t
+    base_nav_sets = list(nav_sets)
+    try:
+        t = time.perf_counter()
+        for r in range(cfg.self_loc_rounds):
+            # The controller's own drives, labelled by geometry, teach localization the paths it
+            # will see in closed loop; navigation is refitted on the new predictions.
+            _controller_round(
+                world,
+                model,
+                cfg,
+                cfg.dagger_samples,
+                s_dag + 1000 + r,
+                f"data: own drives {r + 1}",
+                loc_sets,
+                nav_sets,
+                to_loc=True,
+                to_nav=False,
+                progress=progress,
+            )
+        timings["self_localization"] = time.perf_counter() - t
+        t = time.perf_counter()
+        for r in range(cfg.recovery_rounds):
+            # The controller drives for a while (masked out of the targets), then the supervisor
+            # takes over: it demonstrates recoveries from where the controller itself strays.
+            s_rec, s_hand = (
+                int(x.generate_state(1)[0])
+                for x in np.random.SeedSequence([s_dag, 3000 + r]).spawn(2)
+            )
+            _controller_round(
+                world,
+                model,
+                cfg,
+                cfg.recovery_samples_for(world),
+                s_rec,
+                f"data: recovery round {r + 1}",
+                loc_sets,
+                nav_sets,
+                to_loc=cfg.recovery_localization,
+                to_nav=True,
+                progress=progress,
+                handover=tuple(cfg.recovery_steps),
+                handover_seed=s_hand,
+                n_robots=cfg.recovery_robots,
+            )
+        timings["recovery"] = time.perf_counter() - t
+        t = time.perf_counter()
+        for r in range(cfg.dagger_rounds):
+            if evaluate_round is not None:
+                rounds.append({"round": r, **evaluate_round(model)})
+            _controller_round(
+                world,
+                model,
+                cfg,
+                cfg.dagger_samples,
+                s_dag + r,
+                f"data: DAgger round {r + 1}",
+                loc_sets,
+                nav_sets,
+                to_loc=cfg.dagger_localization,
+                to_nav=True,
+                progress=progress,
+            )
+        if cfg.dagger_rounds and evaluate_round is not None:
+            rounds.append({"round": cfg.dagger_rounds, **evaluate_round(model)})
+        timings["dagger"] = time.perf_counter() - t
+    finally:
+        # waits for the worker, also when a round failed
+        t = time.perf_counter()
+        oracle_acc = None if oracle_sums is None else oracle_sums()
+        timings["oracle_sums_wait"] = time.perf_counter() - t
+    if oracle_acc is not None:
+        model.keep_navigation_sums(base_nav_sets, True, oracle_acc)
     model.info["datasets"] = {
         name: [
             {
@@ -554,7 +571,7 @@ def _oracle_drive(
 ) -> ClosedLoopResult:
     """The oracle ablation's drive: the true rooms as input, the readout refitted on them first."""
     if nav_sets:
-        model = dataclasses.replace(model, info=dict(model.info))
+        model = model.copy()
         model.fit_navigation(nav_sets, oracle=True)
     return closed_loop(model, n_runs, seed=seed, oracle=True, desc="eval: oracle rooms", **kw)
 

@@ -101,6 +101,38 @@ def thread_map(fn: Callable[[T], R], items: Sequence[T], threads: int | None = N
         return list(ex.map(fn, items))
 
 
+def background_job(fn: Callable[[], R], workers: int | None = None) -> Callable[[], R] | None:
+    """Start fn() on a forked worker process; returns a function that waits for its result.
+
+    None where `run_jobs` would run jobs here (one worker, inside a worker, no fork): the
+    caller then does the work itself when it needs it. Until the result is collected,
+    `run_jobs` cannot run in this process.
+    """
+    global _JOBS, _JOBS_PID
+    if _processes(2, workers) < 2:
+        return None
+    if _JOBS:
+        raise RuntimeError("background_job: jobs are already running in this process")
+    _JOBS, _JOBS_PID = (fn,), os.getpid()
+    ex = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
+    try:
+        future = ex.submit(_run_job, 0)
+    except BaseException:
+        _JOBS = ()
+        ex.shutdown()
+        raise
+
+    def result() -> R:
+        global _JOBS
+        try:
+            return future.result()
+        finally:
+            _JOBS = ()
+            ex.shutdown()
+
+    return result
+
+
 def job_lines(n_jobs: int, workers: int | None = None) -> list[int | None]:
     """Progress-bar line of each job: its index where `run_jobs` runs them at once, else None."""
     return list(range(n_jobs)) if _processes(n_jobs, workers) > 1 else [None] * n_jobs
