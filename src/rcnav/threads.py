@@ -12,7 +12,8 @@ around `Controller.act` can use `single_blas_thread()` for the same guarantee.
 
 Jobs that do not depend on each other (a seed's recordings, its evaluation drives) can run at once
 on forked worker processes (`run_jobs`); each job draws from its own seeds and holds BLAS to one
-thread, so the results are the same with any number of workers.
+thread, so the results are the same with any number of workers. One job can also run on a worker
+while this process goes on (`background_job`: the oracle ablation's sums during training).
 
 Within one process, large array work is split over threads (`thread_map`): a large batch of
 reservoir sequences into two halves, a readout's sums into their chunks of 8,192 rows. The parts
