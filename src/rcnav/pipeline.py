@@ -372,12 +372,12 @@ def train(
     loc_sets, rounds = [loc_set], []
     # The oracle ablation's sums over the navigation data so far (they need no localization),
     # on a worker while this process records the rounds below; its refit then adds the rest.
+    base_nav_sets = list(nav_sets)
     oracle_sums = None
     if cfg.oracle and cfg.recovery_rounds + cfg.dagger_rounds > 0:
         oracle_sums = background_job(
-            partial(model.navigation_sums, list(nav_sets), oracle=True), workers
+            partial(model.navigation_sums, base_nav_sets, oracle=True), workers
         )
-    base_nav_sets = list(nav_sets)
     try:
         t = time.perf_counter()
         for r in range(cfg.self_loc_rounds):
