@@ -112,6 +112,27 @@ def test_the_supervisor_drives_the_warm_ups_while_the_controller_listens(model, 
     assert res.loc_current_total > 0
 
 
+def test_closed_loop_localization_by_room_adds_up_and_names_the_rooms(model, spinning, monkeypatch):
+    """With a localization that always names room k, k is right every time and every other room
+    never; the per-room updates add up to the totals."""
+    k = int(model.world.goal_rooms[0])
+    monkeypatch.setattr(
+        Controller, "predicted_rooms", lambda self: np.full((self.n_robots, 2), k, np.int64)
+    )
+    res = evaluation.closed_loop(model, 6, seed=4, n_robots=3)
+    by_room = res.summary()["closed_loop_localization"]["current_by_room"]
+    assert res.loc_current_total > 0 and k in res.loc_current_by_room
+    assert sum(v["updates"] for v in by_room.values()) == res.loc_current_total
+    assert set(res.loc_current_by_room) == set(model.world.room_ids.tolist())
+    for room, v in by_room.items():
+        assert v["accuracy"] == (1.0 if int(room) == k else 0.0)
+    assert res.loc_current_by_room[k][0] == res.loc_current_correct
+    # the spinning robots' scored runs never leave their start room: all of their updates fall
+    # in the rooms the runs started in (or the goal rooms the warm-ups drove into)
+    starts = {r.start_room for r in res.runs}
+    assert starts and set(map(int, by_room)) <= set(model.world.goal_rooms.tolist()) | starts
+
+
 def test_warmup_driver_is_checked(model):
     with pytest.raises(ConfigError, match="warmup"):
         evaluation.closed_loop(model, 2, warmup="robot")

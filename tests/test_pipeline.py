@@ -276,6 +276,18 @@ def test_markdown_report_puts_paper_beside_ours():
     assert _table(markdown_report(rep))[perturbed] == ("75.00 % / 50.00 %", "-")
 
 
+def test_markdown_report_lists_closed_loop_localization_by_room():
+    rep = _fake_report("e2")
+    name = "Closed-loop localization by true current room"
+    assert name not in _table(markdown_report(rep))
+    rep["navigation"]["closed_loop_localization"]["current_by_room"] = {
+        "2": {"accuracy": 0.5, "updates": 30},
+        "9": {"accuracy": 1.0, "updates": 10},
+    }
+    cell = "2: 50.00 % (75% of the time), 9: 100.00 % (25% of the time)"
+    assert _table(markdown_report(rep))[name] == (cell, "-")
+
+
 def test_markdown_report_lists_the_routes():
     rep = _fake_report("e1")
     assert "| route" not in markdown_report(rep)

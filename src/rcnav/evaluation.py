@@ -81,6 +81,8 @@ class ClosedLoopResult:
     poses: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
     predicted: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 2), dtype=np.int64))
     restarts: int = 0
+    # localization updates of the scored runs by true current room {room id: (right, updates)}
+    loc_current_by_room: dict[int, tuple[int, int]] = field(default_factory=dict)
 
     def summary(self) -> dict:
         """Counts for the report."""
@@ -99,6 +101,11 @@ class ClosedLoopResult:
             "closed_loop_localization": {
                 "current_accuracy": self.loc_current_correct / max(self.loc_current_total, 1),
                 "previous_accuracy": self.loc_previous_correct / max(self.loc_previous_total, 1),
+                "current_by_room": {
+                    str(room): {"accuracy": right / n, "updates": n}
+                    for room, (right, n) in self.loc_current_by_room.items()
+                    if n
+                },
             },
             "per_route": _per_route(runs),
         }
@@ -267,6 +274,9 @@ def closed_loop(
     runs: list[Run] = []
     poses, preds = [], []
     cur_ok = prev_ok = cur_n = prev_n = 0
+    # per true current room (world.room_ids order): right predictions, updates
+    room_ok = np.zeros(world.n_rooms, dtype=np.int64)
+    room_n = np.zeros(world.n_rooms, dtype=np.int64)
     # room for every scored run to time out and be followed by failed and good warm-ups; a
     # model that fails more often than that scores fewer runs (`summary()["runs"]`)
     max_steps = int(limit.max() * (4 * (n_runs // B + 1) + 4) + 10_000)
@@ -287,8 +297,13 @@ def closed_loop(
             pr = ctrl.predicted_rooms()
             preds.append(pr)
             live = scored & (done < quota)
-            cur_ok += int(((pr[:, 0] == sim.state.room) & live).sum())
+            right = pr[:, 0] == sim.state.room
+            cur_ok += int((right & live).sum())
             cur_n += int(live.sum())
+            idx = world.room_index(sim.state.room)
+            sel = live & (idx >= 0)
+            np.add.at(room_ok, idx[sel], right[sel])
+            np.add.at(room_n, idx[sel], 1)
             pdef = live & (sim.state.prev_room > 0)
             prev_ok += int(((pr[:, 1] == sim.state.prev_room) & pdef).sum())
             prev_n += int(pdef.sum())
@@ -372,6 +387,10 @@ def closed_loop(
         poses=np.stack(poses, axis=1) if poses else np.zeros((B, 0, 3)),
         predicted=np.stack(preds, axis=1) if preds else np.zeros((B, 0, 2), dtype=np.int64),
         restarts=restarts,
+        loc_current_by_room={
+            int(r): (int(k), int(n))
+            for r, k, n in zip(world.room_ids, room_ok, room_n, strict=True)
+        },
     )
 
 

@@ -738,6 +738,14 @@ def markdown_report(report: dict[str, Any]) -> str:
             "-",
         )
     )
+    by_room = cl.get("current_by_room")
+    if by_room:
+        total = sum(v["updates"] for v in by_room.values())
+        cells = [
+            f"{room}: {pct(v['accuracy'])} ({v['updates'] / total:.0%} of the time)"
+            for room, v in by_room.items()
+        ]
+        rows.append(("Closed-loop localization by true current room", ", ".join(cells), "-"))
     if "navigation_oracle_rooms" in report:
         o = report["navigation_oracle_rooms"]
         rows.append(
