@@ -273,8 +273,8 @@ def closed_loop(
     kidnapped_to = np.zeros(B, dtype=np.int64)
     runs: list[Run] = []
     poses, preds = [], []
-    cur_ok = prev_ok = cur_n = prev_n = 0
-    # per true current room (world.room_ids order): right predictions, updates
+    prev_ok = prev_n = 0
+    # current room, per true current room (world.room_ids order): right predictions, updates
     room_ok = np.zeros(world.n_rooms, dtype=np.int64)
     room_n = np.zeros(world.n_rooms, dtype=np.int64)
     # room for every scored run to time out and be followed by failed and good warm-ups; a
@@ -297,13 +297,11 @@ def closed_loop(
             pr = ctrl.predicted_rooms()
             preds.append(pr)
             live = scored & (done < quota)
-            right = pr[:, 0] == sim.state.room
-            cur_ok += int((right & live).sum())
-            cur_n += int(live.sum())
-            idx = world.room_index(sim.state.room)
-            sel = live & (idx >= 0)
-            np.add.at(room_ok, idx[sel], right[sel])
-            np.add.at(room_n, idx[sel], 1)
+            # the rooms cover the free space: no index is -1 (bincount would raise)
+            idx = world.room_index(sim.state.room[live])
+            right = pr[live, 0] == sim.state.room[live]
+            room_ok += np.bincount(idx, weights=right, minlength=world.n_rooms).astype(np.int64)
+            room_n += np.bincount(idx, minlength=world.n_rooms)
             pdef = live & (sim.state.prev_room > 0)
             prev_ok += int(((pr[:, 1] == sim.state.prev_room) & pdef).sum())
             prev_n += int(pdef.sum())
@@ -380,9 +378,9 @@ def closed_loop(
     runs.sort(key=lambda run: (run.robot, run.start_step))
     return ClosedLoopResult(
         runs=runs,
-        loc_current_correct=cur_ok,
+        loc_current_correct=int(room_ok.sum()),
         loc_previous_correct=prev_ok,
-        loc_current_total=cur_n,
+        loc_current_total=int(room_n.sum()),
         loc_previous_total=prev_n,
         poses=np.stack(poses, axis=1) if poses else np.zeros((B, 0, 3)),
         predicted=np.stack(preds, axis=1) if preds else np.zeros((B, 0, 2), dtype=np.int64),
