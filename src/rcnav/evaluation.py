@@ -74,15 +74,23 @@ class ClosedLoopResult:
     """Scored runs, closed-loop localization counts and the full trajectories (B, T, 3)."""
 
     runs: list[Run]
-    loc_current_correct: int = 0
     loc_previous_correct: int = 0
-    loc_current_total: int = 0
     loc_previous_total: int = 0
     poses: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
     predicted: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 2), dtype=np.int64))
     restarts: int = 0
     # localization updates of the scored runs by true current room {room id: (right, updates)}
     loc_current_by_room: dict[int, tuple[int, int]] = field(default_factory=dict)
+
+    @property
+    def loc_current_correct(self) -> int:
+        """Updates of the scored runs whose predicted current room was right."""
+        return sum(right for right, _ in self.loc_current_by_room.values())
+
+    @property
+    def loc_current_total(self) -> int:
+        """Localization updates of the scored runs."""
+        return sum(n for _, n in self.loc_current_by_room.values())
 
     def summary(self) -> dict:
         """Counts for the report."""
@@ -378,9 +386,7 @@ def closed_loop(
     runs.sort(key=lambda run: (run.robot, run.start_step))
     return ClosedLoopResult(
         runs=runs,
-        loc_current_correct=int(room_ok.sum()),
         loc_previous_correct=prev_ok,
-        loc_current_total=int(room_n.sum()),
         loc_previous_total=prev_n,
         poses=np.stack(poses, axis=1) if poses else np.zeros((B, 0, 3)),
         predicted=np.stack(preds, axis=1) if preds else np.zeros((B, 0, 2), dtype=np.int64),
