@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 
@@ -10,11 +11,35 @@ import pytest
 
 from rcnav.cli import main
 from rcnav.errors import ConfigError
-from rcnav.hierarchy import RCHC
+from rcnav.hierarchy import RCHC, HierarchyConfig
 from rcnav.pipeline import PAPER_RESULTS, ExperimentConfig, markdown_report
 
 PNG = b"\x89PNG\r\n\x1a\n"
 QUICK = ExperimentConfig.quick()
+
+
+def _small_hierarchy() -> HierarchyConfig:
+    h = HierarchyConfig()
+    return dataclasses.replace(
+        h,
+        loc=dataclasses.replace(h.loc, n_units=200),
+        nav=dataclasses.replace(h.nav, n_units=100),
+        memory=dataclasses.replace(h.memory, n_units=100),
+    )
+
+
+# for the tests of the pipeline's mechanics (seeds, workers, selection), not of what it learns:
+# small data and small reservoirs
+TINY = ExperimentConfig.quick(
+    loc_samples=16_000,
+    nav_samples=8_000,
+    test_samples=4_000,
+    start_samples=2_000,
+    nav_runs=4,
+    kidnap_runs=0,
+    recovery_rounds=0,
+    hierarchy=_small_hierarchy(),
+)
 
 
 def _reproduce(out, world="e1", *extra):
@@ -216,8 +241,7 @@ def test_seed_table_lists_every_seed_and_starts_with_the_reported_one(tmp_path, 
     from rcnav.world import parse_world
 
     world = parse_world(two_room_text, "two.toml")
-    cfg = ExperimentConfig.quick(kidnap_runs=0, nav_runs=4)
-    rep = reproduce(world, tmp_path / "out", cfg, n_seeds=2, figures=False)
+    rep = reproduce(world, tmp_path / "out", TINY, n_seeds=2, figures=False)
     vals = rep["seeds"]["values"]
     assert rep["seeds"]["seeds"] == [0, 1]
     assert all(len(v) == 2 for v in vals.values())
@@ -462,8 +486,6 @@ def test_recovery_round_too_short_for_the_warm_up_is_rejected():
 
 
 def test_fresh_start_drives_join_the_navigation_data(e1):
-    import dataclasses
-
     from rcnav.pipeline import train
 
     cfg = dataclasses.replace(TINY, start_samples=3_000)
@@ -506,7 +528,7 @@ def test_localization_supervisor_records_the_localization_and_test_drives(e1):
     assert default.supervisor == SupervisorConfig()
     assert SupervisorConfig().goal_dwell_steps == GOAL_DWELL
 
-    cfg = ExperimentConfig.quick(loc_supervisor=SupervisorConfig(goal_dwell_steps=60))
+    cfg = dataclasses.replace(TINY, loc_supervisor=SupervisorConfig(goal_dwell_steps=60))
     tr = train(e1, cfg)
     assert tr.loc_sets[0].meta["supervisor"]["goal_dwell_steps"] == 60
     assert tr.test_set.meta["supervisor"]["goal_dwell_steps"] == 60
@@ -517,7 +539,7 @@ def test_localization_supervisor_records_the_localization_and_test_drives(e1):
     for data in tr.nav_sets:  # the long recording and the fresh starts
         assert data.meta["supervisor"]["goal_dwell_steps"] == GOAL_DWELL
     # loc_supervisor None: every drive from `supervisor`
-    tr = train(e1, ExperimentConfig.quick(loc_supervisor=None))
+    tr = train(e1, dataclasses.replace(TINY, loc_supervisor=None))
     assert tr.loc_sets[0].meta["supervisor"]["goal_dwell_steps"] == GOAL_DWELL
 
 
@@ -541,20 +563,8 @@ def test_supervisor_ablations_change_the_supervisors_they_name():
     assert c.loc_supervisor == SupervisorConfig(avoid_gain=300.0, goal_dwell_steps=0)
 
 
-TINY = ExperimentConfig.quick(
-    loc_samples=16_000,
-    nav_samples=8_000,
-    test_samples=4_000,
-    nav_runs=4,
-    kidnap_runs=0,
-    recovery_rounds=0,
-)
-
-
 def test_ablations_run_every_seed_and_compare_seed_by_seed(e1):
     """Per-seed rows match a direct train + evaluate of that seed; totals and changes add up."""
-    import dataclasses
-
     from rcnav.pipeline import ABLATIONS, evaluate, run_ablations, train
 
     baseline = [{"shortest_path": 1}, {"shortest_path": 0}]
@@ -677,8 +687,6 @@ def test_closed_loop_does_not_depend_on_the_callers_thread_count(e1):
 
 def test_evaluation_does_not_depend_on_the_worker_count(e1):
     """Recordings on 1 or 2 processes, drives on 1, 2 or 3: the same data, report and poses."""
-    import dataclasses
-
     from rcnav.pipeline import evaluate, train
 
     cfg = dataclasses.replace(TINY, oracle=True, kidnap_runs=2)
@@ -711,8 +719,6 @@ def test_oracle_sums_from_the_training_worker_give_the_same_evaluation(e1):
     """With a recovery round, training on 2 processes computes the oracle ablation's sums of the
     first navigation data on a worker while it records the round; the oracle drive's refit then
     adds only the round, and every figure equals that of training on 1 process (no such sums)."""
-    import dataclasses
-
     from rcnav.pipeline import evaluate, train
 
     cfg = dataclasses.replace(
@@ -734,8 +740,6 @@ def test_oracle_sums_from_the_training_worker_give_the_same_evaluation(e1):
 
 def test_navigation_selection_keeps_the_best_validation_draw(e1):
     """Each candidate's validation score is recomputed independently; the best one is kept."""
-    import dataclasses
-
     from rcnav.evaluation import closed_loop
     from rcnav.pipeline import train, validation_seed
 
@@ -786,8 +790,6 @@ def test_selection_options_reject_nonsense(kw):
 
 def test_warmup_option_reaches_every_closed_loop_drive(e1, monkeypatch):
     """`ExperimentConfig.warmup` (and `--warmup`) is what the evaluation's drives are given."""
-    import dataclasses
-
     from rcnav import pipeline
     from rcnav.cli import _experiment_config, build_parser
     from rcnav.evaluation import ClosedLoopResult
