@@ -676,7 +676,8 @@ def test_closed_loop_does_not_depend_on_the_callers_thread_count(e1):
     from rcnav.evaluation import closed_loop
     from rcnav.pipeline import train
 
-    model = train(e1, TINY).model
+    # the full-sized reservoirs: products large enough for a threaded BLAS to split
+    model = train(e1, dataclasses.replace(TINY, hierarchy=HierarchyConfig())).model
     poses = []
     for n in (1, 2):
         with threadpool_limits(limits=n, user_api="blas"):
