@@ -418,3 +418,63 @@ def test_goal_dwell_range_draws_each_stay(e1):
 def test_goal_dwell_range_rejects_nonsense(kwargs):
     with pytest.raises(ConfigError, match="goal_dwell_max_steps"):
         SupervisorConfig(**kwargs)
+
+
+# --------------------------------------------------------------------------- steering equations
+
+
+def expected_steer(sup: Supervisor, sim: Simulator, readings: np.ndarray) -> np.ndarray:
+    """`Supervisor.steer`'s documented equations, with scipy's bilinear interpolation."""
+    from scipy.ndimage import map_coordinates
+
+    cfg, world, f, st, state = sup.config, sim.world, sup.fields, sup.state, sim.state
+    ci, gi = world.room_index(state.room), world.room_index(st.goal)
+    ni = world.room_index(world.next_room[ci, gi])
+    field = np.where(ci == gi, f.interior_field[gi, st.interior], f.door_field[ci, ni])
+    xy, th = state.pose[:, :2], state.pose[:, 2]
+    coords = np.stack([xy[:, 1] / f.grid - 0.5, xy[:, 0] / f.grid - 0.5])
+    d = np.array(
+        [
+            [map_coordinates(f.dirs[fi, :, :, k], coords[:, [b]], order=1)[0] for k in (0, 1)]
+            for b, fi in enumerate(field)
+        ]
+    )
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    err = np.angle(np.exp(1j * (np.arctan2(d[:, 1], d[:, 0]) - th)))
+    err[err < -cfg.turn_back_angle] += 2 * np.pi
+    angles = np.asarray(sim.params.sensors.angles_deg)
+    front = readings[:, np.abs(angles) < 60].max(axis=1)
+    v = cfg.speed * (cfg.min_speed + (1 - cfg.min_speed) * np.maximum(np.cos(err), 0))
+    v = v * (1 - cfg.front_slowdown * front)
+    a = np.deg2rad(angles)
+    w_avoid = -np.sign(a) * np.sqrt(np.maximum(np.cos(a), 0)) * (np.abs(a) < np.pi / 2 + 0.1)
+    turn = (
+        np.clip(cfg.turn_gain * err, -cfg.max_turn, cfg.max_turn)
+        * (1 - cfg.front_route_damp * front)
+        + cfg.front_bias * np.clip((front - 0.3) / 0.7, 0, 1)
+        + cfg.avoid_gain * readings @ w_avoid
+    )
+    cmd = np.column_stack([v - turn, v + turn])
+    cmd = cfg.smoothing * st.last_command + (1 - cfg.smoothing) * cmd
+    return np.clip(cmd, -MAX_SPEED, MAX_SPEED)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{}, {"min_speed": 0.2, "front_route_damp": 0.5, "front_bias": 80.0, "max_turn": 120.0}],
+)
+def test_steer_follows_its_equations(e2, kwargs):
+    """Along noisy drives (bursts, walls near), every robot's command is the documented one."""
+    sim = Simulator(e2, n_robots=12, seed=11)
+    sup = Supervisor(sim.params, SupervisorConfig(**kwargs), seed=12)
+    readings = sim.reset()
+    sup.reset(sim.state)
+    near_wall = 0
+    for t in range(600):
+        if t % 20 == 0:
+            got = sup.steer(sim.state, readings)
+            np.testing.assert_allclose(got, expected_steer(sup, sim, readings), atol=1e-7)
+            near_wall += int((readings.max(axis=1) > 0.3).sum())
+        _, executed, _ = sup.act(sim.state, readings, perturb=True)
+        readings = sim.step(executed)
+    assert near_wall > 0  # the avoidance and front terms were exercised

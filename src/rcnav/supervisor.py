@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy.ndimage import gaussian_filter
 from scipy.sparse import coo_matrix
@@ -137,21 +138,91 @@ class SteeringFields:
 
     def direction(self, field: np.ndarray, xy: np.ndarray) -> np.ndarray:
         """Bilinearly interpolated unit direction of field (B,) at points (B, 2) -> (B, 2)."""
-        _, ny, nx, _ = self.dirs.shape
-        gx = np.clip(xy[:, 0] / self.grid - 0.5, 0, nx - 1.000001)
-        gy = np.clip(xy[:, 1] / self.grid - 0.5, 0, ny - 1.000001)
-        i0, j0 = gy.astype(np.int64), gx.astype(np.int64)
-        i1, j1 = np.minimum(i0 + 1, ny - 1), np.minimum(j0 + 1, nx - 1)
-        fy, fx = (gy - i0)[:, None], (gx - j0)[:, None]
-        d = self.dirs
-        v = (
-            d[field, i0, j0] * (1 - fx) * (1 - fy)
-            + d[field, i0, j1] * fx * (1 - fy)
-            + d[field, i1, j0] * (1 - fx) * fy
-            + d[field, i1, j1] * fx * fy
-        )
-        n = np.hypot(v[:, 0], v[:, 1])[:, None]
-        return v / np.maximum(n, 1e-9)
+        xy = np.asarray(xy, dtype=np.float64)
+        out = np.empty((len(xy), 2))
+        _directions(self.dirs, self.grid, np.asarray(field, dtype=np.int64), xy, out)
+        return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _direction(dirs: np.ndarray, grid: float, f: int, x: float, y: float) -> tuple[float, float]:
+    """Unit direction of field f at (x, y): bilinear in the grid cells, then normalized."""
+    ny, nx = dirs.shape[1], dirs.shape[2]
+    gx = min(max(x / grid - 0.5, 0.0), nx - 1.000001)
+    gy = min(max(y / grid - 0.5, 0.0), ny - 1.000001)
+    i0, j0 = int(gy), int(gx)
+    i1, j1 = min(i0 + 1, ny - 1), min(j0 + 1, nx - 1)
+    fy, fx = gy - i0, gx - j0
+    vx = _bilinear(dirs[f, :, :, 0], i0, j0, i1, j1, fx, fy)
+    vy = _bilinear(dirs[f, :, :, 1], i0, j0, i1, j1, fx, fy)
+    n = max(math.hypot(vx, vy), 1e-9)
+    return vx / n, vy / n
+
+
+@numba.njit(cache=True, nogil=True)
+def _bilinear(a: np.ndarray, i0: int, j0: int, i1: int, j1: int, fx: float, fy: float) -> float:
+    return (
+        a[i0, j0] * (1 - fx) * (1 - fy)
+        + a[i0, j1] * fx * (1 - fy)
+        + a[i1, j0] * (1 - fx) * fy
+        + a[i1, j1] * fx * fy
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _directions(
+    dirs: np.ndarray, grid: float, field: np.ndarray, xy: np.ndarray, out: np.ndarray
+) -> None:
+    for b in range(len(field)):
+        out[b, 0], out[b, 1] = _direction(dirs, grid, field[b], xy[b, 0], xy[b, 1])
+
+
+@numba.njit(cache=True, nogil=True)
+def _steer_kernel(
+    dirs: np.ndarray,
+    grid: float,
+    field: np.ndarray,
+    pose: np.ndarray,
+    readings: np.ndarray,
+    front_mask: np.ndarray,
+    avoid: np.ndarray,
+    last: np.ndarray,
+    gains: tuple,
+    lim: float,
+    out: np.ndarray,
+) -> None:
+    """The supervisor's commands (B, 2) into out; the equations are `Supervisor.steer`'s."""
+    (
+        speed,
+        turn_gain,
+        turn_back,
+        min_speed,
+        route_damp,
+        front_bias,
+        max_turn,
+        avoid_gain,
+        slowdown,
+        smoothing,
+    ) = gains
+    for b in range(len(field)):
+        dx, dy = _direction(dirs, grid, field[b], pose[b, 0], pose[b, 1])
+        err = math.atan2(dy, dx) - pose[b, 2]
+        err = (err + math.pi) % (2 * math.pi) - math.pi
+        if err < -turn_back:
+            err = err + 2 * math.pi
+        front = -np.inf
+        for s in range(readings.shape[1]):
+            if front_mask[s]:
+                front = max(front, readings[b, s])
+        align = min_speed + (1.0 - min_speed) * max(math.cos(err), 0.0)
+        v = speed * align * (1.0 - slowdown * front)
+        route = min(max(turn_gain * err, -max_turn), max_turn)
+        route *= 1.0 - route_damp * front
+        bias = front_bias * min(max((front - 0.3) / 0.7, 0.0), 1.0)
+        turn = route + bias + avoid_gain * avoid[b]
+        for k, c in enumerate((v - turn, v + turn)):
+            c = smoothing * last[b, k] + (1.0 - smoothing) * c
+            out[b, k] = min(max(c, -lim), lim)
 
 
 def _door_normal(params: SimParams, door_center: np.ndarray, into_room: int) -> np.ndarray:
@@ -343,33 +414,52 @@ class Supervisor:
         self._draw_dwell(np.arange(len(st.goal))[index])
 
     def steer(self, sim_state: SimState, readings: np.ndarray) -> np.ndarray:
-        """The supervisor's wheel commands (B, 2) for the current states and readings."""
+        """The supervisor's wheel commands (B, 2) for the current states and readings.
+
+        Per robot, with d the unit direction of its field at its position, theta its heading,
+        f the largest front reading (|angle| < 60 deg) and the `SupervisorConfig` gains:
+        e = wrap(atan2(d_y, d_x) - theta) in [-pi, pi), + 2 pi if e < -turn_back_angle (facing
+        away from the route it always turns left: near +-pi the shorter turn flips sign, and an
+        imitator averaging both answers would stop turning);
+        v = speed (min_speed + (1 - min_speed) max(cos e, 0)) (1 - front_slowdown f);
+        turn = clip(turn_gain e, +-max_turn) (1 - front_route_damp f)
+        + front_bias clip((f - 0.3) / 0.7, 0, 1) + avoid_gain (w_avoid . readings)
+        (near an obstacle ahead the sensors decide; the left bias breaks head-on symmetry);
+        command = smoothing c_prev + (1 - smoothing) (v - turn, v + turn), clipped to the wheel
+        limits.
+        """
         cfg, world, f, st = self.config, self.params.world, self.fields, self.state
         ci = world.room_index(sim_state.room)
         gi = world.room_index(st.goal)
-        at_goal = ci == gi
         ni = world.room_index(world.next_room[ci, gi])
-        field = np.where(at_goal, f.interior_field[gi, st.interior], f.door_field[ci, ni])
-        xy, th = sim_state.pose[:, :2], sim_state.pose[:, 2]
-        d = f.direction(field, xy)
-        err = np.arctan2(d[:, 1], d[:, 0]) - th
-        err = (err + np.pi) % (2 * np.pi) - np.pi
-        # Facing away from the route, always turn the same way (left): near +-pi the shorter turn
-        # flips sign, and an imitator averaging both answers would stop turning altogether.
-        err = np.where(err < -cfg.turn_back_angle, err + 2 * np.pi, err)
-        front = readings[:, self._front].max(axis=1)
-        align = cfg.min_speed + (1.0 - cfg.min_speed) * np.clip(np.cos(err), 0.0, None)
-        v = cfg.speed * align * (1.0 - cfg.front_slowdown * front)
-        # Near an obstacle ahead the sensors decide: route steering fades out, the Braitenberg
-        # term turns away, and a fixed left bias breaks the head-on symmetry (no deadlock).
-        route = np.clip(cfg.turn_gain * err, -cfg.max_turn, cfg.max_turn)
-        route *= 1.0 - cfg.front_route_damp * front
-        bias = cfg.front_bias * np.clip((front - 0.3) / 0.7, 0.0, 1.0)
-        turn = route + bias + cfg.avoid_gain * (readings @ self._w_avoid)
-        cmd = np.column_stack([v - turn, v + turn])
-        cmd = cfg.smoothing * st.last_command + (1.0 - cfg.smoothing) * cmd
-        lim = self.params.robot.max_speed
-        return np.clip(cmd, -lim, lim)
+        field = np.where(ci == gi, f.interior_field[gi, st.interior], f.door_field[ci, ni])
+        gains = (
+            cfg.speed,
+            cfg.turn_gain,
+            cfg.turn_back_angle,
+            cfg.min_speed,
+            cfg.front_route_damp,
+            cfg.front_bias,
+            cfg.max_turn,
+            cfg.avoid_gain,
+            cfg.front_slowdown,
+            cfg.smoothing,
+        )
+        out = np.empty((sim_state.n_robots, 2))
+        _steer_kernel(
+            f.dirs,
+            f.grid,
+            field,
+            sim_state.pose,
+            np.asarray(readings, dtype=np.float64),
+            self._front,
+            readings @ self._w_avoid,
+            st.last_command,
+            tuple(float(g) for g in gains),
+            float(self.params.robot.max_speed),
+            out,
+        )
+        return out
 
     def act(
         self, sim_state: SimState, readings: np.ndarray, perturb: bool = True
