@@ -178,10 +178,36 @@ def _directions(
 
 
 @numba.njit(cache=True, nogil=True)
+def _index(lut: np.ndarray, room_id: int) -> int:
+    """`World.room_index` of one id, from `World.index_lut`."""
+    return lut[room_id] if 0 <= room_id < len(lut) else -1
+
+
+@numba.njit(cache=True, nogil=True)
+def _field_of(
+    lut: np.ndarray,
+    next_room: np.ndarray,
+    door_field: np.ndarray,
+    interior_field: np.ndarray,
+    room: int,
+    goal: int,
+    interior: int,
+) -> int:
+    """The field a robot follows: its interior point's in the goal room, else the next door's."""
+    ci, gi = _index(lut, room), _index(lut, goal)
+    if ci == gi:
+        return interior_field[gi, interior]
+    return door_field[ci, _index(lut, next_room[ci, gi])]
+
+
+@numba.njit(cache=True, nogil=True)
 def _steer_kernel(
     dirs: np.ndarray,
     grid: float,
-    field: np.ndarray,
+    tables: tuple,
+    room: np.ndarray,
+    goal: np.ndarray,
+    interior: np.ndarray,
     pose: np.ndarray,
     readings: np.ndarray,
     front_mask: np.ndarray,
@@ -204,8 +230,10 @@ def _steer_kernel(
         slowdown,
         smoothing,
     ) = gains
-    for b in range(len(field)):
-        dx, dy = _direction(dirs, grid, field[b], pose[b, 0], pose[b, 1])
+    lut, next_room, door_field, interior_field = tables
+    for b in range(len(room)):
+        f = _field_of(lut, next_room, door_field, interior_field, room[b], goal[b], interior[b])
+        dx, dy = _direction(dirs, grid, f, pose[b, 0], pose[b, 1])
         err = math.atan2(dy, dx) - pose[b, 2]
         err = (err + math.pi) % (2 * math.pi) - math.pi
         if err < -turn_back:
@@ -429,10 +457,6 @@ class Supervisor:
         limits.
         """
         cfg, world, f, st = self.config, self.params.world, self.fields, self.state
-        ci = world.room_index(sim_state.room)
-        gi = world.room_index(st.goal)
-        ni = world.room_index(world.next_room[ci, gi])
-        field = np.where(ci == gi, f.interior_field[gi, st.interior], f.door_field[ci, ni])
         gains = (
             cfg.speed,
             cfg.turn_gain,
@@ -449,7 +473,10 @@ class Supervisor:
         _steer_kernel(
             f.dirs,
             f.grid,
-            field,
+            (world.index_lut, world.next_room, f.door_field, f.interior_field),
+            sim_state.room,
+            st.goal,
+            st.interior,
             sim_state.pose,
             np.asarray(readings, dtype=np.float64),
             self._front,
@@ -485,29 +512,95 @@ class Supervisor:
                 )
                 speed = self.rng.uniform(-1.0, 1.0, n) * cfg.noise_speed
                 st.burst_offset[start] = np.column_stack([speed - turn, speed + turn])
-            perturbed = st.burst_left > 0
-            lim = self.params.robot.max_speed
-            executed = np.where(perturbed[:, None], np.clip(cmd + st.burst_offset, -lim, lim), cmd)
-            st.burst_left[perturbed] -= 1
+            executed = np.empty_like(cmd)
+            _apply_bursts(
+                cmd,
+                st.burst_left,
+                st.burst_offset,
+                float(self.params.robot.max_speed),
+                executed,
+                perturbed,
+            )
         return cmd, executed, perturbed
 
     def _advance_goals(self, sim_state: SimState) -> None:
         """Draw a new goal for robots that finished their goal room visit (or timed out)."""
-        cfg, st, f, world = self.config, self.state, self.fields, self.params.world
-        st.segment_steps += 1
-        gi = world.room_index(st.goal)
-        target = f.interior_xy[gi, st.interior]
-        in_goal = sim_state.room == st.goal
-        st.in_goal_steps = np.where(in_goal, st.in_goal_steps + 1, 0)
-        at_point = in_goal & (np.hypot(*(sim_state.pose[:, :2] - target).T) < cfg.arrive_radius)
-        if cfg.goal_dwell_steps > 0:
-            arrived = st.in_goal_steps > st.dwell
+        cfg, st = self.config, self.state
+        B = sim_state.n_robots
+        near, done = np.zeros(B, dtype=bool), np.zeros(B, dtype=bool)
+        _goal_progress(
+            sim_state.room,
+            sim_state.pose,
+            st.goal,
+            st.interior,
+            self.fields.interior_xy,
+            self.params.world.index_lut,
+            st.segment_steps,
+            st.in_goal_steps,
+            st.dwell,
+            (float(cfg.arrive_radius), cfg.goal_dwell_steps > 0, int(cfg.max_segment_steps)),
+            near,
+            done,
+        )
+        if near.any():
             # reached before the dwell ends: on to another point, rather than circling this one
-            near = at_point & ~arrived
-            if near.any():
-                st.interior[near] = self.rng.integers(0, cfg.interior_points, int(near.sum()))
-        else:
-            arrived = at_point
-        done = arrived | (st.segment_steps > cfg.max_segment_steps)
+            st.interior[near] = self.rng.integers(0, cfg.interior_points, int(near.sum()))
         if done.any():
             self._new_goal(done, sim_state.room)
+
+
+@numba.njit(cache=True, nogil=True)
+def _apply_bursts(
+    cmd: np.ndarray,
+    burst_left: np.ndarray,
+    burst_offset: np.ndarray,
+    lim: float,
+    executed: np.ndarray,
+    perturbed: np.ndarray,
+) -> None:
+    """While a robot's burst lasts (one step used up here) it executes clip(cmd + offset)."""
+    for b in range(len(cmd)):
+        perturbed[b] = burst_left[b] > 0
+        for k in range(2):
+            c = cmd[b, k]
+            executed[b, k] = min(max(c + burst_offset[b, k], -lim), lim) if perturbed[b] else c
+        if perturbed[b]:
+            burst_left[b] -= 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _goal_progress(
+    room: np.ndarray,
+    pose: np.ndarray,
+    goal: np.ndarray,
+    interior: np.ndarray,
+    interior_xy: np.ndarray,
+    lut: np.ndarray,
+    segment_steps: np.ndarray,
+    in_goal_steps: np.ndarray,
+    dwell: np.ndarray,
+    limits: tuple,
+    near: np.ndarray,
+    done: np.ndarray,
+) -> None:
+    """One step of the goal-room bookkeeping (B,), in place; near / done: the robots to redraw.
+
+    A robot in its goal room counts its steps there; with a dwell it is done once they exceed
+    its dwell and near while it is within `arrive_radius` of its interior point before that;
+    without one it is done on reaching the point. Any robot is done past `max_segment_steps`.
+    """
+    arrive_radius, use_dwell, max_segment_steps = limits
+    for b in range(len(room)):
+        segment_steps[b] += 1
+        in_goal = room[b] == goal[b]
+        in_goal_steps[b] = in_goal_steps[b] + 1 if in_goal else 0
+        target = interior_xy[_index(lut, goal[b]), interior[b]]
+        at_point = in_goal and math.hypot(pose[b, 0] - target[0], pose[b, 1] - target[1]) < (
+            arrive_radius
+        )
+        if use_dwell:
+            arrived = in_goal_steps[b] > dwell[b]
+            near[b] = at_point and not arrived
+        else:
+            arrived = at_point
+        done[b] = arrived or segment_steps[b] > max_segment_steps

@@ -76,14 +76,15 @@ class World:
         return len(self.rooms)
 
     @cached_property
-    def _index_lut(self) -> np.ndarray:
+    def index_lut(self) -> np.ndarray:
+        """Room id -> index table (max id + 1,), -1 where an id is no room (`room_index`)."""
         lut = np.full(int(self.room_ids.max()) + 1, -1, dtype=np.int64)
         lut[self.room_ids] = np.arange(self.n_rooms)
         return lut
 
     def room_index(self, room_id: int | np.ndarray) -> np.ndarray:
         """Index (0..R-1) of room ids; -1 for ids that are no room (0 included)."""
-        lut = self._index_lut
+        lut = self.index_lut
         ids = np.asarray(room_id, dtype=np.int64)
         valid = (ids >= 0) & (ids < lut.size)
         return np.where(valid, lut[np.where(valid, ids, 0)], -1)
