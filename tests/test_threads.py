@@ -72,10 +72,15 @@ def test_thread_count_is_one_inside_a_run_jobs_worker():
 
 
 def test_background_job_runs_on_another_process():
+    from rcnav.threads import thread_count
+
     get = background_job(_pid_and(7), workers=2)
     assert get is not None
-    with pytest.raises(RuntimeError, match="already running"):
-        run_jobs([_pid_and(1), _pid_and(2)], workers=2)
+    # jobs and a second background job run meanwhile, each on processes of their own
+    out = run_jobs([_pid_and(1), _pid_and(2)], workers=2)
+    assert [v for _, v in out] == [1, 4] and os.getpid() not in {p for p, _ in out}
+    get2 = background_job(thread_count, workers=2)
+    assert get2() == 1  # a background job's process counts as a worker
     pid, v = get()
     assert v == 49 and pid != os.getpid()
     assert [v for _, v in run_jobs([_pid_and(1), _pid_and(2)], workers=2)] == [1, 4]

@@ -62,19 +62,36 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
-# the jobs of the running `run_jobs` call: forked workers inherit them, so that only an index
-# (not a model or a dataset) crosses to a worker
+# the jobs of the running `run_jobs` call and the pending `background_job`s: forked workers
+# inherit them, so that only a key (not a model or a dataset) crosses to a worker
 _JOBS: Sequence[Callable[[], object]] = ()
-_JOBS_PID = 0
+_BACKGROUND: dict[int, Callable[[], object]] = {}
+# set in every worker process by its initializer
+_IS_WORKER = False
+
+
+def _mark_worker() -> None:
+    global _IS_WORKER
+    _IS_WORKER = True
 
 
 def _run_job(i: int) -> object:
     return _JOBS[i]()
 
 
+def _run_background(key: int) -> object:
+    return _BACKGROUND[key]()
+
+
 def _in_worker() -> bool:
-    """True inside a worker process of `run_jobs` (the cores are taken by the other jobs)."""
-    return bool(_JOBS) and os.getpid() != _JOBS_PID
+    """True inside a worker process of `run_jobs` or `background_job` (the cores are taken)."""
+    return _IS_WORKER
+
+
+def _pool(n: int) -> ProcessPoolExecutor:
+    """n forked worker processes that know they are workers."""
+    ctx = multiprocessing.get_context("fork")
+    return ProcessPoolExecutor(n, mp_context=ctx, initializer=_mark_worker)
 
 
 def _processes(n_jobs: int, workers: int | None) -> int:
@@ -106,29 +123,25 @@ def background_job(fn: Callable[[], R], workers: int | None = None) -> Callable[
     """Start fn() on a forked worker process; returns a function that waits for its result.
 
     None where `run_jobs` would run jobs here (one worker, inside a worker, no fork): the
-    caller then does the work itself when it needs it. Until the result is collected,
-    `run_jobs` cannot run in this process.
+    caller then does the work itself when it needs it.
     """
-    global _JOBS, _JOBS_PID
     if _processes(2, workers) < 2:
         return None
-    if _JOBS:
-        raise RuntimeError("background_job: jobs are already running in this process")
-    _JOBS, _JOBS_PID = (fn,), os.getpid()
-    ex = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
+    key = max(_BACKGROUND, default=-1) + 1
+    _BACKGROUND[key] = fn
+    ex = _pool(1)
     try:
-        future = ex.submit(_run_job, 0)
+        future = ex.submit(_run_background, key)
     except BaseException:
-        _JOBS = ()
+        del _BACKGROUND[key]
         ex.shutdown()
         raise
 
     def result() -> R:
-        global _JOBS
         try:
             return future.result()
         finally:
-            _JOBS = ()
+            _BACKGROUND.pop(key, None)
             ex.shutdown()
 
     return result
@@ -145,16 +158,15 @@ def run_jobs(jobs: Sequence[Callable[[], R]], workers: int | None = None) -> lis
     With one worker or job, or where processes cannot be forked, the jobs run here one after
     the other, as they do when called from within a job. The results come back by pickle.
     """
-    global _JOBS, _JOBS_PID
+    global _JOBS
     n = _processes(len(jobs), workers)
     if n == 1:
         return [job() for job in jobs]
     if _JOBS:
         raise RuntimeError("run_jobs: already running in this process")
-    _JOBS, _JOBS_PID = jobs, os.getpid()
+    _JOBS = jobs
     try:
-        ctx = multiprocessing.get_context("fork")
-        with ProcessPoolExecutor(n, mp_context=ctx) as ex:
+        with _pool(n) as ex:
             return list(ex.map(_run_job, range(len(jobs))))
     finally:
         _JOBS = ()
