@@ -334,7 +334,10 @@ def train(
         # at a random pose in a goal room, facing any way
         s_start = int(np.random.SeedSequence([s_dag, 2000]).spawn(2)[0].generate_state(1)[0])
         plan.append((cfg.start_samples, cfg.robots, s_start, False, "data: fresh starts", sup))
-    loc_set, nav_set, test_set, test_set_perturbed, *starts = run_jobs(
+    # the reservoirs' weights (their spectral radii take a while) are drawn on the worker that
+    # is done first with its recordings
+    hier = dataclasses.replace(cfg.hierarchy_for(world), seed=cfg.seed)
+    *recorded, model = run_jobs(
         [
             partial(
                 record,
@@ -349,15 +352,16 @@ def train(
                 bar_position=line,
             )
             for (n, n_robots, seed, perturb, desc, supervisor), line in zip(
-                plan, job_lines(len(plan), workers), strict=True
+                plan, job_lines(len(plan) + 1, workers)[: len(plan)], strict=True
             )
-        ],
+        ]
+        + [partial(RCHC.create, world, hier)],
         workers,
     )
+    loc_set, nav_set, test_set, test_set_perturbed, *starts = recorded
     nav_sets = [nav_set, *starts]
     timings["datasets"] = time.perf_counter() - t
 
-    model = RCHC.create(world, dataclasses.replace(cfg.hierarchy_for(world), seed=cfg.seed))
     t = time.perf_counter()
     model.fit_localization([loc_set])
     timings["train_localization"] = time.perf_counter() - t
