@@ -392,6 +392,29 @@ class Supervisor:
         s = params.sensors
         self._w_avoid = _avoid_weights(np.asarray(s.angles_deg))
         self._front = np.abs(np.asarray(s.angles_deg)) < 60
+        c, world = self.config, params.world
+        # the steering kernel's fixed arguments
+        self._tables = (
+            world.index_lut,
+            world.next_room,
+            self.fields.door_field,
+            self.fields.interior_field,
+        )
+        self._gains = tuple(
+            float(g)
+            for g in (
+                c.speed,
+                c.turn_gain,
+                c.turn_back_angle,
+                c.min_speed,
+                c.front_route_damp,
+                c.front_bias,
+                c.max_turn,
+                c.avoid_gain,
+                c.front_slowdown,
+                c.smoothing,
+            )
+        )
         self.state: SupervisorState | None = None
 
     def reset(self, sim_state: SimState, goals: np.ndarray | None = None) -> None:
@@ -456,24 +479,12 @@ class Supervisor:
         command = smoothing c_prev + (1 - smoothing) (v - turn, v + turn), clipped to the wheel
         limits.
         """
-        cfg, world, f, st = self.config, self.params.world, self.fields, self.state
-        gains = (
-            cfg.speed,
-            cfg.turn_gain,
-            cfg.turn_back_angle,
-            cfg.min_speed,
-            cfg.front_route_damp,
-            cfg.front_bias,
-            cfg.max_turn,
-            cfg.avoid_gain,
-            cfg.front_slowdown,
-            cfg.smoothing,
-        )
+        f, st = self.fields, self.state
         out = np.empty((sim_state.n_robots, 2))
         _steer_kernel(
             f.dirs,
             f.grid,
-            (world.index_lut, world.next_room, f.door_field, f.interior_field),
+            self._tables,
             sim_state.room,
             st.goal,
             st.interior,
@@ -482,7 +493,7 @@ class Supervisor:
             self._front,
             readings @ self._w_avoid,
             st.last_command,
-            tuple(float(g) for g in gains),
+            self._gains,
             float(self.params.robot.max_speed),
             out,
         )
