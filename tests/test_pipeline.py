@@ -767,6 +767,38 @@ def test_navigation_selection_keeps_the_best_validation_draw(e1):
     np.testing.assert_array_equal(tr.model.mem.W, chosen.mem.W)
 
 
+def test_selection_after_rounds_keeps_the_best_fully_trained_draw(e1):
+    """Each candidate is the model `train` gives with its nav_draw (recovery round included),
+    scored by validation runs recomputed here; the best one is kept with its data."""
+    from rcnav.evaluation import closed_loop
+    from rcnav.pipeline import train
+
+    cfg = dataclasses.replace(
+        TINY,
+        nav_candidates=2,
+        select_after_rounds=True,
+        validation_runs=4,
+        oracle=False,
+        recovery_rounds=1,
+    )
+    tr = train(e1, cfg)
+    sel = tr.model.info["navigation_selection"]
+    assert sel["after_rounds"] and [c["draw"] for c in sel["candidates"]] == [0, 1]
+    scores = []
+    for c in sel["candidates"]:
+        h = dataclasses.replace(cfg.hierarchy, nav_draw=c["draw"])
+        alone = train(e1, dataclasses.replace(cfg, nav_candidates=1, hierarchy=h))
+        s = closed_loop(alone.model, 4, seed=sel["validation_seed"]).summary()
+        assert (s["shortest_path"], s["completed"], s["collisions"]) == (
+            c["shortest_path"], c["completed"], c["collisions"]
+        )
+        scores.append((s["shortest_path"], s["completed"], -s["collisions"]))
+        if c["draw"] == sel["chosen"]:
+            np.testing.assert_array_equal(tr.model.nav_readout.W_out, alone.model.nav_readout.W_out)
+            assert len(tr.nav_sets) == len(alone.nav_sets)
+    assert sel["chosen"] == scores.index(max(scores)) == tr.model.config.nav_draw
+
+
 def test_redraw_navigation_keeps_localization_and_is_deterministic(e1):
     from rcnav.hierarchy import RCHC, HierarchyConfig
 

@@ -82,6 +82,7 @@ def _experiment_config(args: argparse.Namespace):
         "loc_samples",
         "nav_samples",
         "nav_candidates",
+        "select_after_rounds",
         "warmup",
     ):
         v = getattr(args, name, None)
@@ -328,6 +329,15 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="random draws of the navigation reservoirs to train; the best on validation "
         "runs is kept (default 1: the seed's own draw)",
+    )
+    r.add_argument(
+        "--select-after-rounds",
+        dest="select_after_rounds",
+        action="store_true",
+        default=None,
+        help="with --nav-candidates: choose after the recovery round, each draw trained with "
+        "a round of its own (E2 seeds 0-11, two draws: 97.7 %% shortest paths against 95.4 %%; "
+        "each extra draw costs its fit, round and validation runs)",
     )
     r.add_argument(
         "--ablations",

@@ -84,6 +84,9 @@ class ExperimentConfig:
     recovery_steps: tuple[int, int, int, int] = (50, 300, 100, 400)
     recovery_localization: bool = False
     nav_candidates: int = 1
+    # choose among the candidates after the rounds below, each with rounds of its own (E2 seeds
+    # 0-11, two draws: 809 / 828 shortest paths against 790 for draw 0); False: before them
+    select_after_rounds: bool = False
     validation_runs: int = 0
     nav_runs: int = 0
     kidnap_runs: int = 12
@@ -300,7 +303,8 @@ def train(
 
     The navigation data are one long recording plus `start_samples` of short drives from fresh
     starts (each robot at a random pose in a goal room, no perturbation bursts). Optional
-    extras: a choice among `nav_candidates` navigation draws on validation runs, rounds of
+    extras: a choice among `nav_candidates` navigation draws on validation runs (before the
+    rounds, or with `select_after_rounds` after them, each draw with rounds of its own), rounds of
     localization on the controller's own drives, `recovery_rounds` of the supervisor's
     recoveries from the controller's drives, and DAgger rounds.
     """
@@ -368,84 +372,62 @@ def train(
     t = time.perf_counter()
     model.fit_navigation(nav_sets)
     timings["train_navigation"] = time.perf_counter() - t
-    if cfg.nav_candidates > 1:
+    after = cfg.nav_candidates > 1 and cfg.select_after_rounds
+    if cfg.nav_candidates > 1 and not after:
         t = time.perf_counter()
         model = select_navigation(model, nav_sets, cfg, progress=progress)
         timings["select_navigation"] = time.perf_counter() - t
 
-    loc_sets, rounds = [loc_set], []
     # The oracle ablation's sums over the navigation data so far (they need no localization),
     # on a worker while this process records the rounds below; its refit then adds the rest.
+    # (With a choice after the rounds the draw, and so the sums, are not known yet.)
     base_nav_sets = list(nav_sets)
     oracle_sums = None
-    if cfg.oracle and cfg.recovery_rounds + cfg.dagger_rounds > 0:
+    if cfg.oracle and cfg.recovery_rounds + cfg.dagger_rounds > 0 and not after:
         oracle_sums = background_job(
             partial(model.navigation_sums, base_nav_sets, oracle=True), workers
         )
     try:
-        t = time.perf_counter()
-        for r in range(cfg.self_loc_rounds):
-            # The controller's own drives, labelled by geometry, teach localization the paths it
-            # will see in closed loop; navigation is refitted on the new predictions.
-            _controller_round(
-                world,
-                model,
-                cfg,
-                cfg.dagger_samples,
-                s_dag + 1000 + r,
-                f"data: own drives {r + 1}",
-                loc_sets,
-                nav_sets,
-                to_loc=True,
-                to_nav=False,
-                progress=progress,
+        if not after:
+            loc_sets, nav_sets, rounds = _train_rounds(
+                world, model, cfg, s_dag, [loc_set], nav_sets, timings, evaluate_round, progress
             )
-        timings["self_localization"] = time.perf_counter() - t
-        t = time.perf_counter()
-        for r in range(cfg.recovery_rounds):
-            # The controller drives for a while (masked out of the targets), then the supervisor
-            # takes over: it demonstrates recoveries from where the controller itself strays.
-            s_rec, s_hand = (
-                int(x.generate_state(1)[0])
-                for x in np.random.SeedSequence([s_dag, 3000 + r]).spawn(2)
-            )
-            _controller_round(
-                world,
-                model,
-                cfg,
-                cfg.recovery_samples_for(world),
-                s_rec,
-                f"data: recovery round {r + 1}",
-                loc_sets,
-                nav_sets,
-                to_loc=cfg.recovery_localization,
-                to_nav=True,
-                progress=progress,
-                handover=tuple(cfg.recovery_steps),
-                handover_seed=s_hand,
-                n_robots=cfg.recovery_robots,
-            )
-        timings["recovery"] = time.perf_counter() - t
-        t = time.perf_counter()
-        for r in range(cfg.dagger_rounds):
-            if evaluate_round is not None:
-                rounds.append({"round": r, **evaluate_round(model)})
-            _controller_round(
-                world,
-                model,
-                cfg,
-                cfg.dagger_samples,
-                s_dag + r,
-                f"data: DAgger round {r + 1}",
-                loc_sets,
-                nav_sets,
-                to_loc=cfg.dagger_localization,
-                to_nav=True,
-                progress=progress,
-            )
-        if cfg.dagger_rounds and evaluate_round is not None:
-            rounds.append({"round": cfg.dagger_rounds, **evaluate_round(model)})
-        timings["dagger"] = time.perf_counter() - t
+        else:
+            best = None
+            rows = []
+            n_val, vseed = cfg.validation_runs_for(world), validation_seed(cfg.seed)
+            for k in range(cfg.nav_candidates):
+                # candidate k is the model `train` gives with nav_draw = k, bit for bit
+                cand = model
+                if k:
+                    cand = model.redraw_navigation(k)
+                    cand.fit_navigation(base_nav_sets)
+                trained = _train_rounds(
+                    world,
+                    cand,
+                    cfg,
+                    s_dag,
+                    [loc_set],
+                    list(base_nav_sets),
+                    timings,
+                    evaluate_round,
+                    progress,
+                )
+                t = time.perf_counter()
+                rows.append(_validation_row(cand, cfg, k, n_val, vseed, progress))
+                timings["select_navigation"] = (
+                    timings.get("select_navigation", 0.0) + time.perf_counter() - t
+                )
+                if best is None or _score(rows[-1]) > _score(best[0]):
+                    best = (rows[-1], cand, trained)
+            _, model, (loc_sets, nav_sets, rounds) = best
+            model.info["navigation_selection"] = {
+                "validation_seed": vseed,
+                "runs": n_val,
+                "chosen": model.config.nav_draw,
+                "after_rounds": True,
+                "candidates": rows,
+            }
     finally:
         # waits for the worker, also when a round failed
         t = time.perf_counter()
@@ -466,6 +448,93 @@ def train(
         for name, sets in (("localization", loc_sets), ("navigation", nav_sets))
     }
     return TrainResult(model, loc_sets, nav_sets, test_set, timings, rounds, test_set_perturbed)
+
+
+def _train_rounds(
+    world: World,
+    model: RCHC,
+    cfg: ExperimentConfig,
+    s_dag: int,
+    loc_sets: list[Dataset],
+    nav_sets: list[Dataset],
+    timings: dict[str, float],
+    evaluate_round: Callable[[RCHC], dict[str, Any]] | None,
+    progress: bool,
+) -> tuple[list[Dataset], list[Dataset], list[dict[str, Any]]]:
+    """`train`'s rounds on `model`, in place: own-drive localization, recovery, DAgger.
+
+    Returns the localization and navigation datasets with the rounds' data and the DAgger
+    rounds' evaluations; the stage times add to `timings`.
+    """
+    rounds: list[dict[str, Any]] = []
+    t = time.perf_counter()
+    for r in range(cfg.self_loc_rounds):
+        # The controller's own drives, labelled by geometry, teach localization the paths it
+        # will see in closed loop; navigation is refitted on the new predictions.
+        _controller_round(
+            world,
+            model,
+            cfg,
+            cfg.dagger_samples,
+            s_dag + 1000 + r,
+            f"data: own drives {r + 1}",
+            loc_sets,
+            nav_sets,
+            to_loc=True,
+            to_nav=False,
+            progress=progress,
+        )
+    _add_time(timings, "self_localization", t)
+    t = time.perf_counter()
+    for r in range(cfg.recovery_rounds):
+        # The controller drives for a while (masked out of the targets), then the supervisor
+        # takes over: it demonstrates recoveries from where the controller itself strays.
+        s_rec, s_hand = (
+            int(x.generate_state(1)[0]) for x in np.random.SeedSequence([s_dag, 3000 + r]).spawn(2)
+        )
+        _controller_round(
+            world,
+            model,
+            cfg,
+            cfg.recovery_samples_for(world),
+            s_rec,
+            f"data: recovery round {r + 1}",
+            loc_sets,
+            nav_sets,
+            to_loc=cfg.recovery_localization,
+            to_nav=True,
+            progress=progress,
+            handover=tuple(cfg.recovery_steps),
+            handover_seed=s_hand,
+            n_robots=cfg.recovery_robots,
+        )
+    _add_time(timings, "recovery", t)
+    t = time.perf_counter()
+    for r in range(cfg.dagger_rounds):
+        if evaluate_round is not None:
+            rounds.append({"round": r, **evaluate_round(model)})
+        _controller_round(
+            world,
+            model,
+            cfg,
+            cfg.dagger_samples,
+            s_dag + r,
+            f"data: DAgger round {r + 1}",
+            loc_sets,
+            nav_sets,
+            to_loc=cfg.dagger_localization,
+            to_nav=True,
+            progress=progress,
+        )
+    if cfg.dagger_rounds and evaluate_round is not None:
+        rounds.append({"round": cfg.dagger_rounds, **evaluate_round(model)})
+    _add_time(timings, "dagger", t)
+    return loc_sets, nav_sets, rounds
+
+
+def _add_time(timings: dict[str, float], stage: str, t: float) -> None:
+    """Add the seconds since perf_counter() value t to timings[stage]."""
+    timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t
 
 
 def _controller_round(
@@ -528,27 +597,16 @@ def select_navigation(
     kept in the chosen model's `info["navigation_selection"]`.
     """
     n_val, vseed = cfg.validation_runs_for(model.world), validation_seed(cfg.seed)
-    best: tuple[tuple[int, int, int], RCHC] | None = None
+    best: tuple[dict[str, int], RCHC] | None = None
     rows = []
     for k in range(cfg.nav_candidates):
         cand = model
         if k:
             cand = model.redraw_navigation(k)
             cand.fit_navigation(nav_sets)
-        s = closed_loop(
-            cand,
-            n_val,
-            seed=vseed,
-            progress=progress,
-            desc=f"validation: draw {k}",
-            **_drive_protocol(cfg),
-        )
-        s = s.summary()
-        row = {key: s[key] for key in ("shortest_path", "completed", "collisions")}
-        rows.append({"draw": k, **row})
-        score = (row["shortest_path"], row["completed"], -row["collisions"])
-        if best is None or score > best[0]:
-            best = (score, cand)
+        rows.append(_validation_row(cand, cfg, k, n_val, vseed, progress))
+        if best is None or _score(rows[-1]) > _score(best[0]):
+            best = (rows[-1], cand)
     chosen = best[1]
     chosen.info["navigation_selection"] = {
         "validation_seed": vseed,
@@ -557,6 +615,26 @@ def select_navigation(
         "candidates": rows,
     }
     return chosen
+
+
+def _validation_row(
+    cand: RCHC, cfg: ExperimentConfig, draw: int, n_val: int, vseed: int, progress: bool
+) -> dict[str, int]:
+    """A candidate draw's validation drive: {draw, shortest_path, completed, collisions}."""
+    s = closed_loop(
+        cand,
+        n_val,
+        seed=vseed,
+        progress=progress,
+        desc=f"validation: draw {draw}",
+        **_drive_protocol(cfg),
+    ).summary()
+    return {"draw": draw, **{key: s[key] for key in ("shortest_path", "completed", "collisions")}}
+
+
+def _score(row: dict[str, int]) -> tuple[int, int, int]:
+    """Most shortest paths, then most completions, then fewest collisions."""
+    return row["shortest_path"], row["completed"], -row["collisions"]
 
 
 def _drive_protocol(cfg: ExperimentConfig) -> dict[str, Any]:
