@@ -415,9 +415,7 @@ def train(
                 )
                 t = time.perf_counter()
                 rows.append(_validation_row(cand, cfg, k, n_val, vseed, progress))
-                timings["select_navigation"] = (
-                    timings.get("select_navigation", 0.0) + time.perf_counter() - t
-                )
+                _add_time(timings, "select_navigation", t)
                 if best is None or _score(rows[-1]) > _score(best[0]):
                     best = (rows[-1], cand, trained)
             _, model, (loc_sets, nav_sets, rounds) = best
