@@ -393,16 +393,15 @@ def train(
                 world, model, cfg, s_dag, [loc_set], nav_sets, timings, evaluate_round, progress
             )
         else:
-            best = None
-            rows = []
-            n_val, vseed = cfg.validation_runs_for(world), validation_seed(cfg.seed)
-            for k in range(cfg.nav_candidates):
-                # candidate k is the model `train` gives with nav_draw = k, bit for bit
-                cand = model
-                if k:
-                    cand = model.redraw_navigation(k)
-                    cand.fit_navigation(base_nav_sets)
-                trained = _train_rounds(
+            # candidate k is the model `train` gives with nav_draw = k, bit for bit
+            stages = ("self_localization", "recovery", "dagger")
+            t, t_rounds = time.perf_counter(), sum(timings.get(x, 0.0) for x in stages)
+            model, (loc_sets, nav_sets, rounds) = _choose_draw(
+                model,
+                base_nav_sets,
+                cfg,
+                progress,
+                then=lambda cand: _train_rounds(
                     world,
                     cand,
                     cfg,
@@ -412,20 +411,11 @@ def train(
                     timings,
                     evaluate_round,
                     progress,
-                )
-                t = time.perf_counter()
-                rows.append(_validation_row(cand, cfg, k, n_val, vseed, progress))
-                _add_time(timings, "select_navigation", t)
-                if best is None or _score(rows[-1]) > _score(best[0]):
-                    best = (rows[-1], cand, trained)
-            _, model, (loc_sets, nav_sets, rounds) = best
-            model.info["navigation_selection"] = {
-                "validation_seed": vseed,
-                "runs": n_val,
-                "chosen": model.config.nav_draw,
-                "after_rounds": True,
-                "candidates": rows,
-            }
+                ),
+            )
+            # the candidates' fits and validation drives, without their rounds
+            t_rounds = sum(timings.get(x, 0.0) for x in stages) - t_rounds
+            timings["select_navigation"] = time.perf_counter() - t - t_rounds
     finally:
         # waits for the worker, also when a round failed
         t = time.perf_counter()
@@ -594,25 +584,42 @@ def select_navigation(
     shortest paths win, then the most completions, then the fewest collisions. The scores are
     kept in the chosen model's `info["navigation_selection"]`.
     """
+    return _choose_draw(model, nav_sets, cfg, progress)[0]
+
+
+def _choose_draw(
+    model: RCHC,
+    nav_sets: Sequence[Dataset],
+    cfg: ExperimentConfig,
+    progress: bool,
+    then: Callable[[RCHC], Any] | None = None,
+) -> tuple[RCHC, Any]:
+    """`select_navigation`, with `then(candidate)` (its further training) before each validation.
+
+    Returns the chosen model and what `then` returned for it (None without `then`).
+    """
     n_val, vseed = cfg.validation_runs_for(model.world), validation_seed(cfg.seed)
-    best: tuple[dict[str, int], RCHC] | None = None
+    best: tuple[dict[str, int], RCHC, Any] | None = None
     rows = []
     for k in range(cfg.nav_candidates):
         cand = model
         if k:
             cand = model.redraw_navigation(k)
             cand.fit_navigation(nav_sets)
+        extra = None if then is None else then(cand)
         rows.append(_validation_row(cand, cfg, k, n_val, vseed, progress))
         if best is None or _score(rows[-1]) > _score(best[0]):
-            best = (rows[-1], cand)
-    chosen = best[1]
+            best = (rows[-1], cand, extra)
+    _, chosen, extra = best
     chosen.info["navigation_selection"] = {
         "validation_seed": vseed,
         "runs": n_val,
         "chosen": chosen.config.nav_draw,
         "candidates": rows,
     }
-    return chosen
+    if then is not None:
+        chosen.info["navigation_selection"]["after_rounds"] = True
+    return chosen, extra
 
 
 def _validation_row(

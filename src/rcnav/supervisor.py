@@ -393,7 +393,13 @@ class Supervisor:
         self._w_avoid = _avoid_weights(np.asarray(s.angles_deg))
         self._front = np.abs(np.asarray(s.angles_deg)) < 60
         c, world = self.config, params.world
-        # the steering kernel's fixed arguments
+        # the kernels' fixed arguments
+        self._lim = float(params.robot.max_speed)
+        self._goal_limits = (
+            float(c.arrive_radius),
+            c.goal_dwell_steps > 0,
+            int(c.max_segment_steps),
+        )
         self._tables = (
             world.index_lut,
             world.next_room,
@@ -494,7 +500,7 @@ class Supervisor:
             readings @ self._w_avoid,
             st.last_command,
             self._gains,
-            float(self.params.robot.max_speed),
+            self._lim,
             out,
         )
         return out
@@ -528,7 +534,7 @@ class Supervisor:
                 cmd,
                 st.burst_left,
                 st.burst_offset,
-                float(self.params.robot.max_speed),
+                self._lim,
                 executed,
                 perturbed,
             )
@@ -549,7 +555,7 @@ class Supervisor:
             st.segment_steps,
             st.in_goal_steps,
             st.dwell,
-            (float(cfg.arrive_radius), cfg.goal_dwell_steps > 0, int(cfg.max_segment_steps)),
+            self._goal_limits,
             near,
             done,
         )
