@@ -14,7 +14,7 @@ import json
 import numpy as np
 import pytest
 
-from rcnav.datasets import record
+from rcnav.datasets import Dataset, record
 from rcnav.errors import ConfigError, FileFormatError
 from rcnav.evaluation import localization_accuracy
 from rcnav.hierarchy import RCHC, Controller, HierarchyConfig, one_hot_pm
@@ -139,8 +139,12 @@ def test_table_one_defaults(fresh_e1):
 
 def _small(seed: int, **kw) -> HierarchyConfig:
     base = HierarchyConfig()
-    return HierarchyConfig(loc=dataclasses.replace(base.loc, n_units=60),
-                           nav=dataclasses.replace(base.nav, n_units=60), seed=seed, **kw)
+    return HierarchyConfig(
+        loc=dataclasses.replace(base.loc, n_units=60),
+        nav=dataclasses.replace(base.nav, n_units=60),
+        seed=seed,
+        **kw,
+    )
 
 
 def test_nav_input_scalings(e1):
@@ -425,6 +429,74 @@ def test_fit_localization_targets_and_previous_room_mask(e1_model, e1_data):
 
 
 # ---------------------------------------------------------------- persistence
+
+
+def _sequences(data, idx):
+    """The sequences idx of a dataset."""
+    return Dataset(**{k: a[idx] for k, a in data.arrays().items()}, meta=dict(data.meta))
+
+
+def _small_members(e1, e1_data, k=2):
+    """A small seed-3 model and its next draws, each fitted on its own share of e1_data."""
+    h = HierarchyConfig(seed=3)
+    h = dataclasses.replace(
+        h,
+        loc=dataclasses.replace(h.loc, n_units=150),
+        nav=dataclasses.replace(h.nav, n_units=60),
+        memory=dataclasses.replace(h.memory, n_units=90),
+    )
+    m0 = RCHC.create(e1, h)
+    m0.fit_localization([e1_data])
+    members = [m0] + [m0.redraw_navigation(d) for d in range(1, k)]
+    parts = [_sequences(e1_data, np.arange(i, e1_data.n_sequences, k)) for i in range(k)]
+    for m, part in zip(members, parts, strict=True):
+        m.fit_navigation([part])
+    return members, parts
+
+
+def test_navigation_members_side_by_side_are_their_mean(e1, e1_data, tmp_path):
+    """The joined model's commands are the mean of its members' (each with its own states and
+    readout), its reservoirs those that nav_members draws, and a refit fits each member apart."""
+    members, parts = _small_members(e1, e1_data)
+    both = RCHC.side_by_side(members)
+    assert both.config.nav_members == 2 and both.nav.n_units == 120 and both.mem.n_units == 180
+    drawn = RCHC.create(e1, both.config)
+    for name in ("W", "W_in", "bias"):
+        np.testing.assert_array_equal(getattr(drawn.nav, name), getattr(both.nav, name))
+        np.testing.assert_array_equal(getattr(drawn.mem, name), getattr(both.mem, name))
+    u = np.random.default_rng(0).standard_normal((3, 40, both.nav.n_inputs))
+    y = both.nav_readout.predict(both.nav_states(u))
+    mean = sum(m.nav_readout.predict(m.nav_states(u)) for m in members) / 2
+    np.testing.assert_allclose(y, mean, rtol=0, atol=1e-12)
+    # refitted on the first member's data, each member's readout is that member's fit on it
+    m1 = members[1].copy()
+    m1.fit_navigation([parts[0]])
+    refit = both.copy()
+    refit.fit_navigation([parts[0]])
+    y = refit.nav_readout.predict(refit.nav_states(u))
+    mean = (
+        members[0].nav_readout.predict(members[0].nav_states(u))
+        + m1.nav_readout.predict(m1.nav_states(u))
+    ) / 2
+    np.testing.assert_allclose(y, mean, rtol=0, atol=1e-9)
+    # saved and loaded: the same actions
+    back = RCHC.load(both.save(tmp_path / "both.npz"), e1)
+    S, goal = e1_data.sensors[:2, :200], e1_data.goal[:2, :200]
+    np.testing.assert_array_equal(
+        _run_controller(both, S, goal)[0], _run_controller(back, S, goal)[0]
+    )
+
+
+def test_side_by_side_rejects_unfit_members(e1, e1_data):
+    members, _ = _small_members(e1, e1_data, k=3)
+    with pytest.raises(ConfigError, match="member 1 is not draw 1"):
+        RCHC.side_by_side([members[0], members[2]])
+    other = members[1].copy()
+    other.fit_localization([_sequences(e1_data, np.arange(4))])
+    with pytest.raises(ConfigError, match="another localization module"):
+        RCHC.side_by_side([members[0], other])
+    with pytest.raises(ConfigError, match="nav_members"):
+        HierarchyConfig(nav_members=0)
 
 
 def test_save_load_round_trip(e1, e1_model, e1_data, tmp_path):

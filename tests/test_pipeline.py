@@ -153,8 +153,21 @@ def test_evaluate_prints_json(e1_run, capsys):
 def test_drive_writes_png(e1_run, tmp_path, capsys):
     out, _, _ = e1_run
     png = tmp_path / "drive.png"
-    rc = main(["drive", "--model", str(out / "model.npz"), "--world", "e1", "--start", "1",
-               "--goal", "3", "--out", str(png)])
+    rc = main(
+        [
+            "drive",
+            "--model",
+            str(out / "model.npz"),
+            "--world",
+            "e1",
+            "--start",
+            "1",
+            "--goal",
+            "3",
+            "--out",
+            str(png),
+        ]
+    )
     assert rc in (0, 1)
     assert png.read_bytes()[:8] == PNG
     text = capsys.readouterr().out
@@ -163,8 +176,21 @@ def test_drive_writes_png(e1_run, tmp_path, capsys):
 
 def test_drive_unknown_room(e1_run, tmp_path, capsys):
     out, _, _ = e1_run
-    rc = main(["drive", "--model", str(out), "--world", "e1", "--start", "1", "--goal", "9",
-               "--out", str(tmp_path / "d.png")])
+    rc = main(
+        [
+            "drive",
+            "--model",
+            str(out),
+            "--world",
+            "e1",
+            "--start",
+            "1",
+            "--goal",
+            "9",
+            "--out",
+            str(tmp_path / "d.png"),
+        ]
+    )
     assert rc == 2
     assert "9" in capsys.readouterr().err
     assert not (tmp_path / "d.png").exists()
@@ -175,8 +201,21 @@ def test_missing_model_dir(tmp_path, capsys):
     rc = main(["evaluate", "--model", str(missing), "--world", "e1", "--quick", "--quiet"])
     assert rc == 2
     assert "no_such_model" in capsys.readouterr().err
-    rc = main(["drive", "--model", str(missing), "--world", "e1", "--start", "1", "--goal", "2",
-               "--out", str(tmp_path / "d.png")])
+    rc = main(
+        [
+            "drive",
+            "--model",
+            str(missing),
+            "--world",
+            "e1",
+            "--start",
+            "1",
+            "--goal",
+            "2",
+            "--out",
+            str(tmp_path / "d.png"),
+        ]
+    )
     assert rc == 2
     assert "no_such_model" in capsys.readouterr().err
 
@@ -273,12 +312,18 @@ def _table(md: str) -> dict[str, tuple[str, str]]:
 
 def _fake_report(world: str) -> dict:
     return {
-        "world": world, "seed": 4, "wall_time_s": 12.5,
+        "world": world,
+        "seed": 4,
+        "wall_time_s": 12.5,
         "localization": {"current_accuracy": 0.8125, "previous_accuracy": 0.5},
-        "navigation": {"runs": 10, "completed": 7, "shortest_path": 5, "collisions": 3,
-                       "failure_categories": {"ok": 5, "detour": 2, "timeout": 3},
-                       "closed_loop_localization": {"current_accuracy": 0.25,
-                                                    "previous_accuracy": 0.75}},
+        "navigation": {
+            "runs": 10,
+            "completed": 7,
+            "shortest_path": 5,
+            "collisions": 3,
+            "failure_categories": {"ok": 5, "detour": 2, "timeout": 3},
+            "closed_loop_localization": {"current_accuracy": 0.25, "previous_accuracy": 0.75},
+        },
         "kidnapping": {"runs": 4, "recovered": 1, "collisions": 0},
     }
 
@@ -598,12 +643,29 @@ def test_unknown_ablation_is_refused_before_any_output(tmp_path, capsys):
 
 def test_markdown_report_ablation_table():
     rep = _fake_report("e1")
-    rep["ablations_baseline"] = {"localization_current": 0.5, "localization_previous": 0.25,
-                                 "shortest_path": 9, "completed": 10, "runs": 20, "collisions": 1}
-    rep["ablations"] = [{"name": "x", "description": "a variant", "localization_current": 0.75,
-                         "localization_previous": 0.5, "shortest_path": 6, "completed": 8,
-                         "runs": 20, "collisions": 0, "shortest_path_change": -3,
-                         "seeds_better": 0, "seeds_worse": 2}]
+    rep["ablations_baseline"] = {
+        "localization_current": 0.5,
+        "localization_previous": 0.25,
+        "shortest_path": 9,
+        "completed": 10,
+        "runs": 20,
+        "collisions": 1,
+    }
+    rep["ablations"] = [
+        {
+            "name": "x",
+            "description": "a variant",
+            "localization_current": 0.75,
+            "localization_previous": 0.5,
+            "shortest_path": 6,
+            "completed": 8,
+            "runs": 20,
+            "collisions": 0,
+            "shortest_path_change": -3,
+            "seeds_better": 0,
+            "seeds_worse": 2,
+        }
+    ]
     md = markdown_report(rep)
     lines = {line.split("|")[1].strip(): line for line in md.splitlines() if line.startswith("| ")}
     assert "9 / 10 / 20" in lines["defaults"] and "50.00 % / 25.00 %" in lines["defaults"]
@@ -614,9 +676,23 @@ def test_markdown_report_ablation_table():
 def test_reproduce_size_options_reach_the_config():
     from rcnav.cli import _experiment_config, build_parser
 
-    argv = ["reproduce", "--world", "e1", "--out", "x", "--loc-units", "400",
-            "--loc-samples", "900000", "--nav-samples", "400000", "--nav-candidates", "2",
-            "--recovery-samples", "90000"]
+    argv = [
+        "reproduce",
+        "--world",
+        "e1",
+        "--out",
+        "x",
+        "--loc-units",
+        "400",
+        "--loc-samples",
+        "900000",
+        "--nav-samples",
+        "400000",
+        "--nav-candidates",
+        "2",
+        "--recovery-samples",
+        "90000",
+    ]
     cfg = _experiment_config(build_parser().parse_args(argv))
     default = ExperimentConfig()
     assert cfg.nav_candidates == 2
@@ -758,7 +834,9 @@ def test_navigation_selection_keeps_the_best_validation_draw(e1):
         cand.fit_navigation(tr.nav_sets)  # the long recording and the fresh starts
         s = closed_loop(cand, 4, seed=sel["validation_seed"]).summary()
         assert (s["shortest_path"], s["completed"], s["collisions"]) == (
-            c["shortest_path"], c["completed"], c["collisions"]
+            c["shortest_path"],
+            c["completed"],
+            c["collisions"],
         )
         scores.append((s["shortest_path"], s["completed"], -s["collisions"]))
     assert sel["chosen"] == scores.index(max(scores))
@@ -790,13 +868,51 @@ def test_selection_after_rounds_keeps_the_best_fully_trained_draw(e1):
         alone = train(e1, dataclasses.replace(cfg, nav_candidates=1, hierarchy=h))
         s = closed_loop(alone.model, 4, seed=sel["validation_seed"]).summary()
         assert (s["shortest_path"], s["completed"], s["collisions"]) == (
-            c["shortest_path"], c["completed"], c["collisions"]
+            c["shortest_path"],
+            c["completed"],
+            c["collisions"],
         )
         scores.append((s["shortest_path"], s["completed"], -s["collisions"]))
         if c["draw"] == sel["chosen"]:
             np.testing.assert_array_equal(tr.model.nav_readout.W_out, alone.model.nav_readout.W_out)
             assert len(tr.nav_sets) == len(alone.nav_sets)
     assert sel["chosen"] == scores.index(max(scores)) == tr.model.config.nav_draw
+
+
+def test_navigation_members_are_the_models_trained_alone_side_by_side(e1):
+    """With nav_members, train gives the mean of the models it gives with each nav_draw alone
+    (each with its recovery round), bit for bit, and keeps every member's navigation data."""
+    from rcnav.hierarchy import RCHC
+    from rcnav.pipeline import train
+
+    h = dataclasses.replace(TINY.hierarchy, nav_members=2)
+    cfg = dataclasses.replace(TINY, oracle=False, recovery_rounds=1, hierarchy=h)
+    tr = train(e1, cfg)
+    assert tr.model.config.nav_members == 2 and "navigation_members" in tr.timings
+    alone = [
+        train(
+            e1,
+            dataclasses.replace(cfg, hierarchy=dataclasses.replace(h, nav_members=1, nav_draw=k)),
+        )
+        for k in (0, 1)
+    ]
+    joined = RCHC.side_by_side([a.model for a in alone])
+    np.testing.assert_array_equal(tr.model.nav_readout.W_out, joined.nav_readout.W_out)
+    np.testing.assert_array_equal(tr.model.nav_readout.bias, joined.nav_readout.bias)
+    np.testing.assert_array_equal(tr.model.mem.W, joined.mem.W)
+    rec = [a.nav_sets[-1] for a in alone]
+    assert [d.meta["seed"] for d in tr.nav_sets[-2:]] == [d.meta["seed"] for d in rec]
+    np.testing.assert_array_equal(tr.nav_sets[-1].command, rec[1].command)
+    assert len(tr.nav_sets) == len(alone[0].nav_sets) + 1
+
+
+@pytest.mark.parametrize(
+    "kw", [{"nav_candidates": 2}, {"dagger_rounds": 1}, {"recovery_localization": True}]
+)
+def test_navigation_members_reject_what_would_split_localization(kw):
+    h = dataclasses.replace(TINY.hierarchy, nav_members=2)
+    with pytest.raises(ConfigError, match="nav_members"):
+        dataclasses.replace(TINY, hierarchy=h, **kw)
 
 
 def test_redraw_navigation_keeps_localization_and_is_deterministic(e1):

@@ -90,13 +90,15 @@ def _experiment_config(args: argparse.Namespace):
             kw[name] = v
     kw["seed"] = args.seed
     cfg = ExperimentConfig.quick(**kw) if args.quick else ExperimentConfig(**kw)
+    h = cfg.hierarchy
     units = getattr(args, "loc_units", None)
     if units is not None:
-        h = cfg.hierarchy
-        cfg = dataclasses.replace(
-            cfg, hierarchy=dataclasses.replace(h, loc=dataclasses.replace(h.loc, n_units=units))
-        )
-    return cfg
+        h = dataclasses.replace(h, loc=dataclasses.replace(h.loc, n_units=units))
+    members = getattr(args, "nav_members", None)
+    if members is not None:
+        h = dataclasses.replace(h, nav_members=members)
+    # validated again with the hierarchy in place
+    return dataclasses.replace(cfg, hierarchy=h)
 
 
 def _ablation_names(text: str) -> list[str]:
@@ -338,6 +340,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --nav-candidates: choose after the recovery round, each draw trained with "
         "a round of its own (E2 seeds 0-11, two draws: 97.7 %% shortest paths against 95.4 %%; "
         "each extra draw costs its fit, round and validation runs)",
+    )
+    r.add_argument(
+        "--nav-members",
+        dest="nav_members",
+        type=_positive_int,
+        default=None,
+        help="navigation draws, each trained with a recovery round of its own, whose commands "
+        "are averaged (default 1)",
     )
     r.add_argument(
         "--ablations",

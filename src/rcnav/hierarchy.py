@@ -132,7 +132,11 @@ class HierarchyConfig:
     the room just left, and the trace still holds the one before it for about 1 / a updates, so
     the module knows which way it came through the room before. 0: the paper's input.
     `nav_draw` picks another random draw of the navigation and memory reservoirs for the same
-    seed (0: the seed's own; the localization draw is kept).
+    seed (0: the seed's own; the localization draw is kept). `nav_members` K > 1 makes the
+    navigation module the mean of K draws (`nav_draw`, ..., `nav_draw` + K - 1; not in the
+    paper): their navigation reservoirs run side by side as one reservoir of K blocks (W
+    block-diagonal, W_in and b stacked), their memory reservoirs likewise, each draw's readout
+    W_k reads only its own blocks' states x_k, and y = (1 / K) sum_k (W_k x_k + b_k).
     """
 
     loc: ModuleConfig = field(default_factory=_loc_default)
@@ -145,6 +149,7 @@ class HierarchyConfig:
     room_trace_leak: float = 0.05
     seed: int = 0
     nav_draw: int = 0
+    nav_members: int = 1
 
     def __post_init__(self) -> None:
         for name in ("sensor_scaling", "room_scaling", "goal_scaling"):
@@ -159,6 +164,10 @@ class HierarchyConfig:
         if not (isinstance(self.nav_draw, int) and self.nav_draw >= 0):
             raise ConfigError(
                 f"HierarchyConfig.nav_draw: must be an integer >= 0, got {self.nav_draw!r}"
+            )
+        if not (isinstance(self.nav_members, int) and self.nav_members >= 1):
+            raise ConfigError(
+                f"HierarchyConfig.nav_members: must be an integer >= 1, got {self.nav_members!r}"
             )
         if self.memory is not None and self.memory.d_t != self.nav.d_t:
             raise ConfigError(
@@ -211,6 +220,39 @@ class RCHC:
     _nav_sums: dict[bool, tuple] = field(default_factory=dict, init=False, repr=False)
 
     @classmethod
+    def side_by_side(cls, members: Sequence[RCHC]) -> RCHC:
+        """The navigation members' mean (`HierarchyConfig.nav_members`) as one model.
+
+        `members`: trained single-draw models of the same seed, with the same localization
+        module, of draws `nav_draw`, `nav_draw` + 1, ... (each trained on data of its own).
+        """
+        first = members[0]
+        config = dataclasses.replace(first.config, nav_members=len(members))
+        for k, m in enumerate(members):
+            if m.config != dataclasses.replace(
+                config, nav_draw=first.config.nav_draw + k, nav_members=1
+            ):
+                raise ConfigError(
+                    f"side_by_side: member {k} is not draw {first.config.nav_draw + k} with the "
+                    "first member's settings"
+                )
+            if not (
+                np.array_equal(m.loc.W, first.loc.W)
+                and np.array_equal(
+                    m._readout(m.loc_readout, "localization").W_out,
+                    first._readout(first.loc_readout, "localization").W_out,
+                )
+            ):
+                raise ConfigError(f"side_by_side: member {k} has another localization module")
+        nav = _stacked([m.nav for m in members])
+        mem = None if first.mem is None else _stacked([m.mem for m in members])
+        model = dataclasses.replace(first, config=config, nav=nav, mem=mem, info=dict(first.info))
+        model.nav_readout = model._mean_readout(
+            [m._readout(m.nav_readout, "navigation") for m in members]
+        )
+        return model
+
+    @classmethod
     def create(cls, world: World, config: HierarchyConfig | None = None) -> RCHC:
         """Fresh random reservoirs sized for `world` (no readouts yet)."""
         config = config or HierarchyConfig()
@@ -220,7 +262,8 @@ class RCHC:
         return cls(world, config, loc, nav, mem=mem)
 
     def redraw_navigation(self, draw: int) -> RCHC:
-        """This model with draw `draw` of the navigation (+ memory) reservoirs, untrained."""
+        """This model with draw `draw` (the first of its members) of the navigation (+ memory)
+        reservoirs, untrained."""
         config = dataclasses.replace(self.config, nav_draw=draw)
         nav, mem = _navigation_reservoirs(self.world, config)
         return dataclasses.replace(
@@ -331,16 +374,36 @@ class RCHC:
         steps are masked out of the targets (their inputs still drive the reservoir). With
         `oracle`, the true rooms replace the predicted ones.
         """
-        acc = self.navigation_sums(datasets, oracle)
-        self.nav_readout = acc.solve(self.config.nav.ridge)
+        accs = self.navigation_sums(datasets, oracle)
+        self.nav_readout = self._mean_readout([a.solve(self.config.nav.ridge) for a in accs])
         self.info["max_speed"] = self._max_speed(datasets[0])
-        return {"samples": int(acc.weight_sum[0])}
+        return {"samples": int(accs[0].weight_sum[0])}
+
+    def _member_columns(self) -> list[np.ndarray]:
+        """The columns of [x_nav; x_mem] that each navigation member's readout reads."""
+        K = self.config.nav_members
+        n, n_mem = self.nav.n_units // K, 0 if self.mem is None else self.mem.n_units // K
+        return [
+            np.r_[k * n : (k + 1) * n, self.nav.n_units + np.arange(k * n_mem, (k + 1) * n_mem)]
+            for k in range(K)
+        ]
+
+    def _mean_readout(self, readouts: Sequence[Readout]) -> Readout:
+        """One readout of all the states for the members' readouts: y = (1 / K) sum_k y_k."""
+        if len(readouts) == 1:
+            return readouts[0]
+        K = len(readouts)
+        W = np.zeros((readouts[0].n_outputs, self.nav_features))
+        for cols, ro in zip(self._member_columns(), readouts, strict=True):
+            W[:, cols] = ro.W_out / K
+        return Readout(W, sum(ro.bias for ro in readouts) / K, readouts[0].ridge)
 
     @one_blas_thread
     def navigation_sums(
         self, datasets: Sequence[Dataset], oracle: bool = False
-    ) -> RidgeAccumulator:
-        """The navigation readout's least-squares sums over `datasets`, kept for later fits.
+    ) -> list[RidgeAccumulator]:
+        """The navigation readout's least-squares sums over `datasets` (one per navigation
+        member, of its own states), kept for later fits.
 
         Continues the kept sums if `datasets` begins with their datasets (same modules and
         settings): the sums are added dataset by dataset in order, so a continued fit gives the
@@ -348,7 +411,8 @@ class RCHC:
         """
         cfg = self.config.nav
         d = cfg.d_t
-        acc, n_done = self._cached_nav_sums(datasets, oracle)
+        accs, n_done = self._cached_nav_sums(datasets, oracle)
+        cols = self._member_columns() if len(accs) > 1 else [slice(None)]
         max_speed = self._max_speed(datasets[0])
         for data in datasets[n_done:]:
             loc = (
@@ -359,21 +423,23 @@ class RCHC:
             states = self.nav_states(u)
             Y = data.command[:, sl] / max_speed
             mask = ~data.perturbed[:, sl]
-            acc.add(states, Y, mask=mask, washout=min(cfg.washout, max(states.shape[1] - 1, 0)))
-        self.keep_navigation_sums(datasets, oracle, acc)
-        return acc
+            washout = min(cfg.washout, max(states.shape[1] - 1, 0))
+            for acc, c in zip(accs, cols, strict=True):
+                acc.add(states[..., c], Y, mask=mask, washout=washout)
+        self.keep_navigation_sums(datasets, oracle, accs)
+        return accs
 
     def keep_navigation_sums(
-        self, datasets: Sequence[Dataset], oracle: bool, acc: RidgeAccumulator
+        self, datasets: Sequence[Dataset], oracle: bool, accs: list[RidgeAccumulator]
     ) -> None:
-        """Keep `acc`, the `navigation_sums` of `datasets` (computed elsewhere, e.g. a worker)."""
+        """Keep `accs`, the `navigation_sums` of `datasets` (computed elsewhere, e.g. a worker)."""
         # solve() leaves the sums as they are; a later fit continues a copy of them
         refs = [weakref.ref(x) for x in datasets]
-        self._nav_sums[oracle] = (refs, self._nav_fit_parts(oracle), acc)
+        self._nav_sums[oracle] = (refs, self._nav_fit_parts(oracle), accs)
 
     def _cached_nav_sums(
         self, datasets: Sequence[Dataset], oracle: bool
-    ) -> tuple[RidgeAccumulator, int]:
+    ) -> tuple[list[RidgeAccumulator], int]:
         """A copy of the kept sums and their dataset count, if `datasets` begins with theirs."""
         if oracle in self._nav_sums:
             refs, parts, acc = self._nav_sums[oracle]
@@ -383,7 +449,15 @@ class RCHC:
                 and all(r() is x for r, x in zip(refs, datasets, strict=False))
             ):
                 return copy.deepcopy(acc), len(refs)
-        return RidgeAccumulator(self.nav_features, 2), 0
+        n = self.nav_features // self.config.nav_members
+        return [RidgeAccumulator(n, 2) for _ in range(self.config.nav_members)], 0
+
+    def __getstate__(self) -> dict[str, Any]:
+        """For a model coming back from a worker process: without the kept navigation sums.
+
+        They hold weak references to their datasets; a refit from scratch gives the same bits.
+        """
+        return {**self.__dict__, "_nav_sums": {}}
 
     def _nav_fit_parts(self, oracle: bool) -> tuple:
         """What the navigation sums depend on besides the data: settings, modules (readout)."""
@@ -466,6 +540,11 @@ class RCHC:
         n_nav = world_sensor_count() + 2 * R + trace_size(world, config) + G
         if loc_ro.n_outputs != 2 * R or nav.n_inputs != n_nav:
             raise FileFormatError(f"{path}: module sizes do not fit world {world.name!r}")
+        if nav.n_units != config.nav_members * config.nav.n_units:
+            raise FileFormatError(
+                f"{path}: module 'navigation' has {nav.n_units} units, field 'config' gives "
+                f"{config.nav_members} member(s) of {config.nav.n_units}"
+            )
         mem = None
         if (config.memory is None) != ("memory" not in modules):
             raise FileFormatError(
@@ -486,10 +565,39 @@ class RCHC:
 def _navigation_reservoirs(
     world: World, config: HierarchyConfig
 ) -> tuple[Reservoir, Reservoir | None]:
-    """The navigation and memory reservoirs of `config` (its seed and `nav_draw`) for `world`."""
+    """The navigation and memory reservoirs of `config` (its seed, `nav_draw`, `nav_members`)."""
+    draws = [
+        _draw_reservoirs(world, config, config.nav_draw + k) for k in range(config.nav_members)
+    ]
+    mem = None if config.memory is None else _stacked([d[1] for d in draws])
+    return _stacked([d[0] for d in draws]), mem
+
+
+def _stacked(blocks: Sequence[Reservoir]) -> Reservoir:
+    """Reservoirs of the same inputs side by side as one: W block-diagonal, W_in and b stacked."""
+    if len(blocks) == 1:
+        return blocks[0]
+    n = sum(r.n_units for r in blocks)
+    W = np.zeros((n, n))
+    i = 0
+    for r in blocks:
+        W[i : i + r.n_units, i : i + r.n_units] = r.W
+        i += r.n_units
+    return Reservoir.from_weights(
+        dataclasses.replace(blocks[0].config, n_units=n),
+        np.concatenate([r.W_in for r in blocks]),
+        W,
+        np.concatenate([r.bias for r in blocks]),
+    )
+
+
+def _draw_reservoirs(
+    world: World, config: HierarchyConfig, draw: int
+) -> tuple[Reservoir, Reservoir | None]:
+    """Draw `draw` of the navigation and memory reservoirs of `config`'s seed for `world`."""
     children = np.random.SeedSequence(config.seed).spawn(3)[1:]
-    if config.nav_draw:
-        children = np.random.SeedSequence([config.seed, config.nav_draw]).spawn(2)
+    if draw:
+        children = np.random.SeedSequence([config.seed, draw]).spawn(2)
     seed_nav, seed_mem = (int(s.generate_state(1)[0]) for s in children)
     R, G = world.n_rooms, len(world.goal_rooms)
     n_rooms = 2 * R + trace_size(world, config)

@@ -152,6 +152,22 @@ class ExperimentConfig:
                 raise ConfigError(f"ExperimentConfig.{name}: must be an integer >= 0, got {v!r}")
         if self.recovery_samples is not None:
             self._check_recovery_steps(self.recovery_samples)
+        if self.hierarchy.nav_members > 1:
+            clash = [
+                name
+                for name, on in (
+                    ("nav_candidates", self.nav_candidates > 1),
+                    ("dagger_rounds", self.dagger_rounds > 0),
+                    ("self_loc_rounds", self.self_loc_rounds > 0),
+                    ("recovery_localization", self.recovery_localization),
+                )
+                if on
+            ]
+            if clash:
+                raise ConfigError(
+                    f"ExperimentConfig.{clash[0]}: not available with hierarchy.nav_members > 1 "
+                    "(the members share one localization module and are trained apart)"
+                )
 
     def _check_recovery_steps(self, samples: int) -> None:
         """Each recovery robot must drive past the supervisor's warm-up."""
@@ -341,6 +357,10 @@ def train(
     # the reservoirs' weights (their spectral radii take a while) are drawn on the worker that
     # is done first with its recordings
     hier = dataclasses.replace(cfg.hierarchy_for(world), seed=cfg.seed)
+    # with navigation members, each is trained as a model of its own and they are joined after
+    # their rounds
+    members = hier.nav_members
+    hier = dataclasses.replace(hier, nav_members=1)
     *recorded, model = run_jobs(
         [
             partial(
@@ -372,10 +392,10 @@ def train(
     t = time.perf_counter()
     model.fit_navigation(nav_sets)
     timings["train_navigation"] = time.perf_counter() - t
-    after = cfg.nav_candidates > 1 and cfg.select_after_rounds
+    after = (cfg.nav_candidates > 1 and cfg.select_after_rounds) or members > 1
     if cfg.nav_candidates > 1 and not after:
         t = time.perf_counter()
-        model = select_navigation(model, nav_sets, cfg, progress=progress)
+        model = select_navigation(model, nav_sets, cfg, progress=progress, workers=workers)
         timings["select_navigation"] = time.perf_counter() - t
 
     # The oracle ablation's sums over the navigation data so far (they need no localization),
@@ -393,15 +413,18 @@ def train(
                 world, model, cfg, s_dag, [loc_set], nav_sets, timings, evaluate_round, progress
             )
         else:
-            # candidate k is the model `train` gives with nav_draw = k, bit for bit
+            # candidate / member k is the model `train` gives with nav_draw = k, bit for bit
             stages = ("self_localization", "recovery", "dagger")
             t, t_rounds = time.perf_counter(), sum(timings.get(x, 0.0) for x in stages)
-            model, (loc_sets, nav_sets, rounds) = _choose_draw(
+            draws = _train_draws(
                 model,
                 base_nav_sets,
                 cfg,
                 progress,
-                then=lambda cand: _train_rounds(
+                workers,
+                members if members > 1 else cfg.nav_candidates,
+                validate=members == 1,
+                then=lambda cand, line: _train_rounds(
                     world,
                     cand,
                     cfg,
@@ -411,11 +434,22 @@ def train(
                     timings,
                     evaluate_round,
                     progress,
+                    line,
                 ),
             )
-            # the candidates' fits and validation drives, without their rounds
+            if members > 1:
+                model = RCHC.side_by_side([d.model for d in draws])
+                # the localization data are every member's; the navigation data, all of theirs
+                loc_sets, nav_sets, rounds = draws[0].extra
+                nav_sets = base_nav_sets + [
+                    x for d in draws for x in d.extra[1][len(base_nav_sets) :]
+                ]
+            else:
+                model, (loc_sets, nav_sets, rounds) = _choose_draw(draws, cfg)
+            # the other draws' fits and rounds and the validation drives, beyond draw 0's rounds
             t_rounds = sum(timings.get(x, 0.0) for x in stages) - t_rounds
-            timings["select_navigation"] = time.perf_counter() - t - t_rounds
+            stage = "navigation_members" if members > 1 else "select_navigation"
+            timings[stage] = time.perf_counter() - t - t_rounds
     finally:
         # waits for the worker, also when a round failed
         t = time.perf_counter()
@@ -448,11 +482,13 @@ def _train_rounds(
     timings: dict[str, float],
     evaluate_round: Callable[[RCHC], dict[str, Any]] | None,
     progress: bool,
+    bar_position: int | None = None,
 ) -> tuple[list[Dataset], list[Dataset], list[dict[str, Any]]]:
     """`train`'s rounds on `model`, in place: own-drive localization, recovery, DAgger.
 
     Returns the localization and navigation datasets with the rounds' data and the DAgger
-    rounds' evaluations; the stage times add to `timings`.
+    rounds' evaluations; the stage times add to `timings`. `bar_position`: the recordings'
+    progress-bar line.
     """
     rounds: list[dict[str, Any]] = []
     t = time.perf_counter()
@@ -471,6 +507,7 @@ def _train_rounds(
             to_loc=True,
             to_nav=False,
             progress=progress,
+            bar_position=bar_position,
         )
     _add_time(timings, "self_localization", t)
     t = time.perf_counter()
@@ -492,6 +529,7 @@ def _train_rounds(
             to_loc=cfg.recovery_localization,
             to_nav=True,
             progress=progress,
+            bar_position=bar_position,
             handover=tuple(cfg.recovery_steps),
             handover_seed=s_hand,
             n_robots=cfg.recovery_robots,
@@ -513,6 +551,7 @@ def _train_rounds(
             to_loc=cfg.dagger_localization,
             to_nav=True,
             progress=progress,
+            bar_position=bar_position,
         )
     if cfg.dagger_rounds and evaluate_round is not None:
         rounds.append({"round": cfg.dagger_rounds, **evaluate_round(model)})
@@ -541,6 +580,7 @@ def _controller_round(
     handover: tuple[int, int, int, int] | None = None,
     handover_seed: int = 0,
     n_robots: int | None = None,
+    bar_position: int | None = None,
 ) -> None:
     """Record a drive led by `model`'s controller, add it to the chosen data and refit.
 
@@ -560,6 +600,7 @@ def _controller_round(
         progress=progress,
         desc=desc,
         supervisor=cfg.supervisor,
+        bar_position=bar_position,
     )
     if to_nav:
         nav_sets.append(data)
@@ -575,55 +616,102 @@ def validation_seed(seed: int) -> int:
 
 
 def select_navigation(
-    model: RCHC, nav_sets: Sequence[Dataset], cfg: ExperimentConfig, progress: bool = False
+    model: RCHC,
+    nav_sets: Sequence[Dataset],
+    cfg: ExperimentConfig,
+    progress: bool = False,
+    workers: int | None = None,
 ) -> RCHC:
     """Train `cfg.nav_candidates` draws of the navigation reservoirs; keep the best in closed loop.
 
-    Draw 0 is `model` itself (already trained on `nav_sets`); each candidate drives the same
-    validation runs (seed `validation_seed(cfg.seed)`, not the evaluation's), and the most
-    shortest paths win, then the most completions, then the fewest collisions. The scores are
-    kept in the chosen model's `info["navigation_selection"]`.
+    The first draw is `model` itself (already trained on `nav_sets`), the others the next draws
+    (`nav_draw` + 1, ...); each candidate drives the same validation runs (seed
+    `validation_seed(cfg.seed)`, not the evaluation's), and the most shortest paths win, then the
+    most completions, then the fewest collisions. The scores are kept in the chosen model's
+    `info["navigation_selection"]`. The odd draws are trained and driven on a worker process
+    beside the even ones (`workers`: as `train`'s); the choice does not depend on it.
     """
-    return _choose_draw(model, nav_sets, cfg, progress)[0]
+    draws = _train_draws(model, nav_sets, cfg, progress, workers, cfg.nav_candidates)
+    return _choose_draw(draws, cfg)[0]
 
 
-def _choose_draw(
+@dataclass
+class _Draw:
+    """A trained draw of the navigation module: the model, its validation row, `then`'s result."""
+
+    model: RCHC
+    row: dict[str, int] | None
+    extra: Any
+
+
+def _train_draws(
     model: RCHC,
     nav_sets: Sequence[Dataset],
     cfg: ExperimentConfig,
     progress: bool,
-    then: Callable[[RCHC], Any] | None = None,
-) -> tuple[RCHC, Any]:
-    """`select_navigation`, with `then(candidate)` (its further training) before each validation.
+    workers: int | None,
+    n: int,
+    validate: bool = True,
+    then: Callable[[RCHC, int | None], Any] | None = None,
+) -> list[_Draw]:
+    """`model` and its next n - 1 draws of the navigation module, fitted on `nav_sets`, trained
+    further by `then(draw, progress-bar line)` and, with `validate`, driven on validation runs.
 
-    Returns the chosen model and what `then` returned for it (None without `then`).
+    The odd ones are trained on a worker process (where there is one) while this one trains the
+    even ones; each draw is the same wherever it is trained.
     """
     n_val, vseed = cfg.validation_runs_for(model.world), validation_seed(cfg.seed)
-    best: tuple[dict[str, int], RCHC, Any] | None = None
-    rows = []
-    for k in range(cfg.nav_candidates):
-        cand = model
-        if k:
-            cand = model.redraw_navigation(k)
-            cand.fit_navigation(nav_sets)
-        extra = None if then is None else then(cand)
-        rows.append(_validation_row(cand, cfg, k, n_val, vseed, progress))
-        if best is None or _score(rows[-1]) > _score(best[0]):
-            best = (rows[-1], cand, extra)
-    _, chosen, extra = best
+    first, lines = model.config.nav_draw, job_lines(2, workers)
+
+    def lane(ks: range, line: int | None) -> list[_Draw]:
+        out = []
+        for k in ks:
+            cand = model
+            if k:
+                cand = model.redraw_navigation(first + k)
+                cand.fit_navigation(nav_sets)
+            extra = None if then is None else then(cand, line)
+            row = None
+            if validate:
+                row = _validation_row(cand, cfg, first + k, n_val, vseed, progress, line)
+            out.append(_Draw(cand, row, extra))
+        return out
+
+    odd = background_job(partial(lane, range(1, n, 2), lines[1]), workers) if n > 1 else None
+    try:
+        done = lane(range(0, n, 1 if odd is None else 2), lines[0])
+    finally:
+        # waits for the worker, also when a draw here failed
+        done_odd = [] if odd is None else odd()
+    return sorted(done + done_odd, key=lambda d: d.model.config.nav_draw)
+
+
+def _choose_draw(draws: list[_Draw], cfg: ExperimentConfig) -> tuple[RCHC, Any]:
+    """The best validated draw (the first of equals) and its `extra`; its info gets the scores."""
+    best = draws[0]
+    for d in draws[1:]:
+        if _score(d.row) > _score(best.row):
+            best = d
+    chosen = best.model
     chosen.info["navigation_selection"] = {
-        "validation_seed": vseed,
-        "runs": n_val,
+        "validation_seed": validation_seed(cfg.seed),
+        "runs": cfg.validation_runs_for(chosen.world),
         "chosen": chosen.config.nav_draw,
-        "candidates": rows,
+        "candidates": [d.row for d in draws],
     }
-    if then is not None:
+    if best.extra is not None:
         chosen.info["navigation_selection"]["after_rounds"] = True
-    return chosen, extra
+    return chosen, best.extra
 
 
 def _validation_row(
-    cand: RCHC, cfg: ExperimentConfig, draw: int, n_val: int, vseed: int, progress: bool
+    cand: RCHC,
+    cfg: ExperimentConfig,
+    draw: int,
+    n_val: int,
+    vseed: int,
+    progress: bool,
+    bar_position: int | None = None,
 ) -> dict[str, int]:
     """A candidate draw's validation drive: {draw, shortest_path, completed, collisions}."""
     s = closed_loop(
@@ -632,6 +720,7 @@ def _validation_row(
         seed=vseed,
         progress=progress,
         desc=f"validation: draw {draw}",
+        bar_position=bar_position,
         **_drive_protocol(cfg),
     ).summary()
     return {"draw": draw, **{key: s[key] for key in ("shortest_path", "completed", "collisions")}}
