@@ -202,6 +202,32 @@ def test_run_matches_direct_transcription(leak, form, seed, n_units, n_inputs, s
     np.testing.assert_allclose(res.run(U), direct_run(res, U), rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("form", ["paper", "standard"])
+def test_block_diagonal_reservoir_runs_its_blocks_apart(form):
+    """Reservoirs side by side (W block-diagonal) run block by block: each block's states are
+    those of its reservoir alone, and they follow eq. (1) transcribed for the whole W."""
+    parts = [small(n_units=20, leak_form=form, seed=s) for s in (1, 2, 3)]
+    W = np.zeros((60, 60))
+    for k, r in enumerate(parts):
+        W[20 * k : 20 * (k + 1), 20 * k : 20 * (k + 1)] = r.W
+    W_in = np.concatenate([r.W_in for r in parts])
+    bias = np.concatenate([r.bias for r in parts])
+    side = Reservoir.from_weights(
+        ReservoirConfig(**{**parts[0].config.to_dict(), "n_units": 60}), W_in, W, bias
+    )
+    assert len(side._Wt_blocks) == 3
+    U = np.random.default_rng(0).uniform(-1, 1, (5, 30, 3))
+    X = side.run(U)
+    np.testing.assert_array_equal(X, np.concatenate([r.run(U) for r in parts], axis=-1))
+    np.testing.assert_allclose(X[2], direct_run(side, U[2]), rtol=0, atol=1e-12)
+    # zeros at the end of row 0 alone do not make blocks: the whole W runs as one
+    W2 = W.copy()
+    W2[30, 5] = 0.3
+    other = Reservoir.from_weights(side.config, W_in, W2, bias)
+    assert len(other._Wt_blocks) == 1
+    np.testing.assert_allclose(other.run(U[2]), direct_run(other, U[2]), rtol=0, atol=1e-12)
+
+
 def test_paper_form_large_leak_and_tiny_leak():
     U = np.random.default_rng(1).uniform(-1, 1, (200, 3))
     for leak in (0.01, 1.0):

@@ -23,6 +23,9 @@ are drawn in float64 from independent children (``Generator.spawn``) of
 ``numpy.random.default_rng(seed)``, in that order, then cast to ``dtype``; so ``W`` depends only on
 (seed, n_units, spectral_radius), and float32 weights are the float64 ones rounded.
 
+A block-diagonal ``W`` of equal blocks (reservoirs side by side, as ``HierarchyConfig.nav_members``
+builds them) is run block by block, with 1 / K of the products of the dense matrix; the blocks are
+found from the weights, so a saved and loaded reservoir runs the same way.
 Persistence stores the weight arrays themselves and loads them as they are (no regeneration), so a
 saved model does not depend on numpy's random streams; shapes and dtype are checked against the
 stored config.
@@ -227,6 +230,9 @@ class Reservoir:
         self._Win_t = np.ascontiguousarray(Win64.T, dtype=dt)
         self._b = b64.astype(dt)
         self._a = dt.type(a)
+        self._Wt_blocks = [
+            (sl, np.ascontiguousarray(self._Wt[sl, sl])) for sl in _diagonal_blocks(self._Wt)
+        ]
 
     # config shortcuts
     @property
@@ -326,11 +332,15 @@ class Reservoir:
     def _steps(self, Xt: np.ndarray, x: np.ndarray) -> None:
         """The time loop: input drives Xt (T, B, N) become the states, in place; x (B, N) x(0)."""
         buf = np.empty(Xt.shape[1:], self.dtype)
-        Wt = self._Wt
+        Wt, blocks = self._Wt, self._Wt_blocks
         a = self._a
         leaky = self.config.leak_form == "standard" and self.config.leak_rate != 1.0
         for xt in Xt:
-            np.dot(x, Wt, out=buf)  # gemv for B = 1, gemm otherwise
+            if len(blocks) == 1:
+                np.dot(x, Wt, out=buf)  # gemv for B = 1, gemm otherwise
+            else:
+                for sl, Wb in blocks:
+                    buf[:, sl] = x[:, sl] @ Wb
             if leaky:
                 buf += xt
                 np.tanh(buf, out=buf)
@@ -397,6 +407,18 @@ class Reservoir:
             f"Reservoir(n_inputs={c.n_inputs}, n_units={c.n_units}, leak_rate={c.leak_rate}, "
             f"leak_form={c.leak_form!r}, dtype={c.dtype!r}, seed={c.seed})"
         )
+
+
+def _diagonal_blocks(W: np.ndarray) -> list[slice]:
+    """The K equal diagonal blocks of W (N, N) if all its other entries are zero, else [all]."""
+    N = W.shape[0]
+    nz = np.flatnonzero(W[0])
+    n = int(nz[-1]) + 1 if nz.size else N
+    if n < N and N % n == 0:
+        off = ~np.kron(np.eye(N // n, dtype=bool), np.ones((n, n), dtype=bool))
+        if not W[off].any():
+            return [slice(i, i + n) for i in range(0, N, n)]
+    return [slice(0, N)]
 
 
 @one_blas_thread
