@@ -792,19 +792,27 @@ def test_evaluation_does_not_depend_on_the_worker_count(e1):
     np.testing.assert_array_equal(poses[2], poses[0])
 
 
-def test_oracle_sums_from_the_training_worker_give_the_same_evaluation(e1):
+@pytest.mark.parametrize("members", [1, 2])
+def test_oracle_sums_from_the_training_worker_give_the_same_evaluation(e1, members):
     """With a recovery round, training on 2 processes computes the oracle ablation's sums of the
     first navigation data on a worker while it records the round; the oracle drive's refit then
-    adds only the round, and every figure equals that of training on 1 process (no such sums)."""
+    adds only the round(s), and every figure equals that of training on 1 process (no such
+    sums); with navigation members, the sums are the joined members'."""
     from rcnav.pipeline import evaluate, train
 
     cfg = dataclasses.replace(
-        TINY, oracle=True, recovery_rounds=1, recovery_samples=8_000, recovery_robots=2
+        TINY,
+        oracle=True,
+        recovery_rounds=1,
+        recovery_samples=8_000,
+        recovery_robots=2,
+        hierarchy=dataclasses.replace(TINY.hierarchy, nav_members=members),
     )
     tr = train(e1, cfg, workers=2)
     tr1 = train(e1, cfg, workers=1)
     assert True in tr.model._nav_sums and True not in tr1.model._nav_sums
-    assert len(tr.model._nav_sums[True][0]) == len(tr.nav_sets) - 1  # all but the round
+    # all but the round of each member
+    assert len(tr.model._nav_sums[True][0]) == len(tr.nav_sets) - members
     np.testing.assert_array_equal(tr.model.nav_readout.W_out, tr1.model.nav_readout.W_out)
     reps = [
         _strip_timings(evaluate(m, cfg, None, seed=0, nav_sets=tr.nav_sets, workers=1)[0])

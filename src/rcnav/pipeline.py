@@ -24,6 +24,7 @@ from rcnav.evaluation import (
 )
 from rcnav.fileio import atomic_write_bytes, atomic_write_json
 from rcnav.hierarchy import RCHC, Controller, HierarchyConfig
+from rcnav.readout import RidgeAccumulator
 from rcnav.supervisor import SupervisorConfig
 from rcnav.threads import background_job, job_lines, run_jobs, thread_map
 from rcnav.world import World
@@ -403,10 +404,8 @@ def train(
     # (With a choice after the rounds the draw, and so the sums, are not known yet.)
     base_nav_sets = list(nav_sets)
     oracle_sums = None
-    if cfg.oracle and cfg.recovery_rounds + cfg.dagger_rounds > 0 and not after:
-        oracle_sums = background_job(
-            partial(model.navigation_sums, base_nav_sets, oracle=True), workers
-        )
+    if cfg.oracle and cfg.recovery_rounds + cfg.dagger_rounds > 0 and not (after and members == 1):
+        oracle_sums = background_job(partial(_oracle_sums, model, members, base_nav_sets), workers)
     try:
         if not after:
             loc_sets, nav_sets, rounds = _train_rounds(
@@ -470,6 +469,15 @@ def train(
         for name, sets in (("localization", loc_sets), ("navigation", nav_sets))
     }
     return TrainResult(model, loc_sets, nav_sets, test_set, timings, rounds, test_set_perturbed)
+
+
+def _oracle_sums(model: RCHC, members: int, nav_sets: list[Dataset]) -> list[RidgeAccumulator]:
+    """The oracle ablation's navigation sums over `nav_sets`, for `model`'s navigation draw and
+    the next `members` - 1 side by side (as `RCHC.side_by_side` joins them)."""
+    if members > 1:
+        config = dataclasses.replace(model.config, nav_members=members)
+        model = dataclasses.replace(model, config=config).redraw_navigation(config.nav_draw)
+    return model.navigation_sums(nav_sets, oracle=True)
 
 
 def _train_rounds(
