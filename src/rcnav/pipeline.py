@@ -323,7 +323,8 @@ def train(
     extras: a choice among `nav_candidates` navigation draws on validation runs (before the
     rounds, or with `select_after_rounds` after them, each draw with rounds of its own), rounds of
     localization on the controller's own drives, `recovery_rounds` of the supervisor's
-    recoveries from the controller's drives, and DAgger rounds.
+    recoveries from the controller's drives, and DAgger rounds. With `hierarchy.nav_members`
+    K > 1, K draws are each trained with rounds of their own and joined (`RCHC.side_by_side`).
     """
     timings: dict[str, float] = {}
     ss = np.random.SeedSequence(cfg.seed)
@@ -401,7 +402,8 @@ def train(
 
     # The oracle ablation's sums over the navigation data so far (they need no localization),
     # on a worker while this process records the rounds below; its refit then adds the rest.
-    # (With a choice after the rounds the draw, and so the sums, are not known yet.)
+    # (With a choice after the rounds the draw, and so the sums, are not known yet; with
+    # navigation members they are the sums of the members side by side.)
     base_nav_sets = list(nav_sets)
     oracle_sums = None
     if cfg.oracle and cfg.recovery_rounds + cfg.dagger_rounds > 0 and not (after and members == 1):
@@ -438,7 +440,8 @@ def train(
             )
             if members > 1:
                 model = RCHC.side_by_side([d.model for d in draws])
-                # the localization data are every member's; the navigation data, all of theirs
+                # one localization dataset list (the rounds leave it alone); every member's
+                # navigation data
                 loc_sets, nav_sets, rounds = draws[0].extra
                 nav_sets = base_nav_sets + [
                     x for d in draws for x in d.extra[1][len(base_nav_sets) :]
