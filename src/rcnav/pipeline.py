@@ -699,10 +699,7 @@ def _train_draws(
 
 def _choose_draw(draws: list[_Draw], cfg: ExperimentConfig) -> tuple[RCHC, Any]:
     """The best validated draw (the first of equals) and its `extra`; its info gets the scores."""
-    best = draws[0]
-    for d in draws[1:]:
-        if _score(d.row) > _score(best.row):
-            best = d
+    best = max(draws, key=lambda d: _score(d.row))  # the first of equals
     chosen = best.model
     chosen.info["navigation_selection"] = {
         "validation_seed": validation_seed(cfg.seed),
