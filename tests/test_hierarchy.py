@@ -487,6 +487,48 @@ def test_navigation_members_side_by_side_are_their_mean(e1, e1_data, tmp_path):
     )
 
 
+def test_members_fitted_on_data_of_their_own(e1, e1_data, monkeypatch):
+    """fit_navigation_members gives the readout of the members fitted apart on their own data,
+    side by side, bit for bit; on the same data, that of fit_navigation; kept sums of each
+    member's first datasets are continued (its other datasets alone are run), the same bits."""
+    members, parts = _small_members(e1, e1_data)
+    both = RCHC.side_by_side(members)
+    refit = both.copy()
+    refit.fit_navigation_members([[p] for p in parts])
+    for name in ("W_out", "bias"):
+        np.testing.assert_array_equal(
+            getattr(refit.nav_readout, name), getattr(both.nav_readout, name)
+        )
+    same, joint = both.copy(), both.copy()
+    same.fit_navigation_members([[parts[0]], [parts[0]]])
+    joint.fit_navigation([parts[0]])
+    np.testing.assert_array_equal(same.nav_readout.W_out, joint.nav_readout.W_out)
+    assert not np.array_equal(same.nav_readout.W_out, refit.nav_readout.W_out)
+    # member 0 on parts 0 then 1, member 1 on part 1 then 0; the first of each kept
+    sets = [[parts[0], parts[1]], [parts[1], parts[0]]]
+    kept = both.copy()
+    kept.fit_navigation_members([s[:1] for s in sets], oracle=True)
+    runs = []
+    nav_states = RCHC.nav_states
+    monkeypatch.setattr(
+        RCHC, "nav_states", lambda self, u: runs.append(self.nav.n_units) or nav_states(self, u)
+    )
+    kept.fit_navigation_members(sets, oracle=True)
+    assert runs == [60, 60]  # one member's reservoirs, one dataset, for each member
+    fresh = dataclasses.replace(both, info={})
+    fresh.fit_navigation_members(sets, oracle=True)
+    assert len(runs) == 6
+    np.testing.assert_array_equal(kept.nav_readout.W_out, fresh.nav_readout.W_out)
+    alone = [m.copy() for m in members]
+    for m, s in zip(alone, sets, strict=True):
+        m.fit_navigation(s, oracle=True)
+    np.testing.assert_array_equal(
+        fresh.nav_readout.W_out, RCHC.side_by_side(alone).nav_readout.W_out
+    )
+    with pytest.raises(ConfigError, match="3 dataset lists for 2 members"):
+        both.fit_navigation_members([sets[0]] * 3)
+
+
 def test_side_by_side_rejects_unfit_members(e1, e1_data):
     members, _ = _small_members(e1, e1_data, k=3)
     with pytest.raises(ConfigError, match="member 1 is not draw 1"):

@@ -12,7 +12,7 @@ import pytest
 from rcnav.cli import main
 from rcnav.errors import ConfigError
 from rcnav.hierarchy import RCHC, HierarchyConfig
-from rcnav.pipeline import PAPER_RESULTS, ExperimentConfig, markdown_report
+from rcnav.pipeline import ONE_MEMBER_ROUTES, PAPER_RESULTS, ExperimentConfig, markdown_report
 
 PNG = b"\x89PNG\r\n\x1a\n"
 QUICK = ExperimentConfig.quick()
@@ -148,6 +148,24 @@ def test_evaluate_prints_json(e1_run, capsys):
     assert 0 <= nav["shortest_path"] <= nav["completed"] <= nav["runs"]
     assert "runs_detail" not in nav
     assert rep["kidnapping"]["runs"] == QUICK.kidnap_runs
+
+
+def test_reproduce_e2_quick_averages_two_navigation_members(tmp_path, capsys, e2):
+    """E2 (12 routes) gets two navigation members by default: the report says so, the saved
+    model holds both, and `rcnav evaluate` on it drives the report's runs again, run for run."""
+    out = tmp_path / "e2"
+    assert _reproduce(out, "e2", "--kidnap-runs", "0") == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["nav_members"] == 2 and report["config"]["nav_members"] is None
+    model = RCHC.load(out / "model.npz", e2)
+    assert model.config.nav_members == 2 and model.nav.n_units == 2 * HierarchyConfig().nav.n_units
+    assert "navigation_members" in report["timings"]
+    capsys.readouterr()
+    argv = ["evaluate", "--model", str(out), "--world", "e2", "--quick", "--quiet"]
+    assert main([*argv, "--kidnap-runs", "0"]) == 0
+    again = json.loads(capsys.readouterr().out)["navigation"]
+    for key in ("runs", "completed", "shortest_path", "collisions"):
+        assert again[key] == report["navigation"][key]
 
 
 def test_drive_writes_png(e1_run, tmp_path, capsys):
@@ -409,7 +427,8 @@ def test_nav_samples_follow_the_routes(e1, e2, two_room_text):
     assert cfg.hierarchy_for(e2).nav.ridge == pytest.approx(base * n2 / 100_000)
     assert ExperimentConfig(nav_samples=50_000).hierarchy_for(e2).nav.ridge == base / 2
     off = ExperimentConfig(scale_nav_ridge=False)
-    assert off.hierarchy_for(e2) == off.hierarchy
+    assert off.hierarchy_for(e1) == off.hierarchy
+    assert off.hierarchy_for(e2) == dataclasses.replace(off.hierarchy, nav_members=2)
     assert cfg.hierarchy_for(e2).loc == cfg.hierarchy.loc
 
 
@@ -781,7 +800,7 @@ def test_evaluation_does_not_depend_on_the_worker_count(e1):
     reps, poses = [], []
     for workers in (1, 2, 3):
         rep, raw = evaluate(
-            tr.model, cfg, tr.test_set, seed=0, nav_sets=tr.nav_sets, workers=workers
+            tr.model, cfg, tr.test_set, seed=0, oracle_sets=tr.oracle_sets, workers=workers
         )
         assert {"eval_navigation", "eval_oracle", "eval_kidnapping"} <= set(rep["timings"])
         reps.append(_strip_timings(rep))
@@ -796,8 +815,9 @@ def test_evaluation_does_not_depend_on_the_worker_count(e1):
 def test_oracle_sums_from_the_training_worker_give_the_same_evaluation(e1, members):
     """With a recovery round, training on 2 processes computes the oracle ablation's sums of the
     first navigation data on a worker while it records the round; the oracle drive's refit then
-    adds only the round(s), and every figure equals that of training on 1 process (no such
-    sums); with navigation members, the sums are the joined members'."""
+    adds only the round, and every figure equals that of training on 1 process (no such sums).
+    Navigation members sum their own data in their lanes (on 1 process too); the refit only
+    solves, and gives the figures of a refit from scratch."""
     from rcnav.pipeline import evaluate, train
 
     cfg = dataclasses.replace(
@@ -806,21 +826,27 @@ def test_oracle_sums_from_the_training_worker_give_the_same_evaluation(e1, membe
         recovery_rounds=1,
         recovery_samples=8_000,
         recovery_robots=2,
-        hierarchy=dataclasses.replace(TINY.hierarchy, nav_members=members),
+        nav_members=members,
     )
     tr = train(e1, cfg, workers=2)
     tr1 = train(e1, cfg, workers=1)
-    assert True in tr.model._nav_sums and True not in tr1.model._nav_sums
-    # all but the round of each member
-    assert len(tr.model._nav_sums[True][0]) == len(tr.nav_sets) - members
+    assert len(tr.oracle_sets) == members
+    kept = [len(refs) for refs, _ in tr.model._nav_sums[True][1]]
+    if members == 1:
+        assert True not in tr1.model._nav_sums
+        assert kept == [len(tr.nav_sets) - 1]  # all but the round
+    else:
+        assert kept == [len(sets) for sets in tr.oracle_sets] == [len(tr.nav_sets) - 1] * 2
     np.testing.assert_array_equal(tr.model.nav_readout.W_out, tr1.model.nav_readout.W_out)
+    unkept = dataclasses.replace(tr.model, info=dict(tr.model.info))  # no kept sums
+    assert not unkept._nav_sums
     reps = [
-        _strip_timings(evaluate(m, cfg, None, seed=0, nav_sets=tr.nav_sets, workers=1)[0])
-        for m in (tr.model, tr1.model)
+        _strip_timings(evaluate(m, cfg, None, seed=0, oracle_sets=tr.oracle_sets, workers=1)[0])
+        for m in (tr.model, unkept, tr1.model)
     ]
-    rep1 = evaluate(tr1.model, cfg, None, seed=0, nav_sets=tr1.nav_sets, workers=1)[0]
+    rep1 = evaluate(tr1.model, cfg, None, seed=0, oracle_sets=tr1.oracle_sets, workers=1)[0]
     assert reps[0]["navigation_oracle_rooms"]["runs"] == 4
-    assert reps[0] == reps[1] == _strip_timings(rep1)
+    assert reps[0] == reps[1] == reps[2] == _strip_timings(rep1)
 
 
 def test_navigation_selection_keeps_the_best_validation_draw(e1):
@@ -889,18 +915,20 @@ def test_selection_after_rounds_keeps_the_best_fully_trained_draw(e1):
 
 def test_navigation_members_are_the_models_trained_alone_side_by_side(e1):
     """With nav_members, train gives the mean of the models it gives with each nav_draw alone
-    (each with its recovery round), bit for bit, and keeps every member's navigation data."""
+    (each with its recovery round), bit for bit, and keeps every member's navigation data; the
+    oracle refit of each member on its own data is that of the models alone, side by side."""
     from rcnav.hierarchy import RCHC
     from rcnav.pipeline import train
 
-    h = dataclasses.replace(TINY.hierarchy, nav_members=2)
-    cfg = dataclasses.replace(TINY, oracle=False, recovery_rounds=1, hierarchy=h)
+    cfg = dataclasses.replace(TINY, oracle=False, recovery_rounds=1, nav_members=2)
     tr = train(e1, cfg)
     assert tr.model.config.nav_members == 2 and "navigation_members" in tr.timings
     alone = [
         train(
             e1,
-            dataclasses.replace(cfg, hierarchy=dataclasses.replace(h, nav_members=1, nav_draw=k)),
+            dataclasses.replace(
+                cfg, nav_members=1, hierarchy=dataclasses.replace(TINY.hierarchy, nav_draw=k)
+            ),
         )
         for k in (0, 1)
     ]
@@ -912,15 +940,42 @@ def test_navigation_members_are_the_models_trained_alone_side_by_side(e1):
     assert [d.meta["seed"] for d in tr.nav_sets[-2:]] == [d.meta["seed"] for d in rec]
     np.testing.assert_array_equal(tr.nav_sets[-1].command, rec[1].command)
     assert len(tr.nav_sets) == len(alone[0].nav_sets) + 1
+    assert [[d.meta["seed"] for d in sets] for sets in tr.oracle_sets] == [
+        [d.meta["seed"] for d in a.nav_sets] for a in alone
+    ]
+    oracles = [a.model.copy() for a in alone]
+    for o, a in zip(oracles, alone, strict=True):
+        o.fit_navigation(a.nav_sets, oracle=True)
+    orc = tr.model.copy()
+    orc.fit_navigation_members(tr.oracle_sets, oracle=True)
+    expect = RCHC.side_by_side(oracles).nav_readout
+    np.testing.assert_array_equal(orc.nav_readout.W_out, expect.W_out)
+    np.testing.assert_array_equal(orc.nav_readout.bias, expect.bias)
+    assert not np.array_equal(orc.nav_readout.W_out, tr.model.nav_readout.W_out)
 
 
 @pytest.mark.parametrize(
     "kw", [{"nav_candidates": 2}, {"dagger_rounds": 1}, {"recovery_localization": True}]
 )
-def test_navigation_members_reject_what_would_split_localization(kw):
+def test_navigation_members_reject_what_would_split_localization(kw, e1, e2):
+    """Set explicitly, two members refuse the options that need one; by default a world of
+    many routes gets two members unless such an option is set."""
+    with pytest.raises(ConfigError, match="nav_members > 1"):
+        dataclasses.replace(TINY, nav_members=2, **kw)
+    assert len(e2.routes) > ONE_MEMBER_ROUTES >= len(e1.routes)
+    assert TINY.nav_members_for(e2) == 2 and TINY.hierarchy_for(e2).nav_members == 2
+    assert TINY.nav_members_for(e1) == 1 and TINY.hierarchy_for(e1).nav_members == 1
+    assert dataclasses.replace(TINY, **kw).nav_members_for(e2) == 1
+    assert dataclasses.replace(TINY, nav_members=3).nav_members_for(e1) == 3
+
+
+@pytest.mark.parametrize("members", [0, 1.5, True, "2"])
+def test_nav_members_must_be_a_positive_integer(members):
+    with pytest.raises(ConfigError, match="ExperimentConfig.nav_members"):
+        dataclasses.replace(TINY, nav_members=members)
     h = dataclasses.replace(TINY.hierarchy, nav_members=2)
-    with pytest.raises(ConfigError, match="nav_members"):
-        dataclasses.replace(TINY, hierarchy=h, **kw)
+    with pytest.raises(ConfigError, match="ExperimentConfig.hierarchy.nav_members"):
+        dataclasses.replace(TINY, hierarchy=h)
 
 
 def test_redraw_navigation_keeps_localization_and_is_deterministic(e1):

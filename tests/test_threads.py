@@ -72,7 +72,7 @@ def test_thread_count_is_one_inside_a_run_jobs_worker():
 
 
 def test_background_job_runs_on_another_process():
-    from rcnav.threads import thread_count
+    from rcnav.threads import available_cores, thread_count
 
     get = background_job(_pid_and(7), workers=2)
     assert get is not None
@@ -80,7 +80,9 @@ def test_background_job_runs_on_another_process():
     out = run_jobs([_pid_and(1), _pid_and(2)], workers=2)
     assert [v for _, v in out] == [1, 4] and os.getpid() not in {p for p, _ in out}
     get2 = background_job(thread_count, workers=2)
-    assert get2() == 1  # a background job's process counts as a worker
+    assert get2() == available_cores()  # it splits its work over threads as this process does
+    nested = background_job(lambda: background_job(_pid_and(1)), workers=2)
+    assert nested() is None  # but its process counts as a worker: no processes of its own
     pid, v = get()
     assert v == 49 and pid != os.getpid()
     assert [v for _, v in run_jobs([_pid_and(1), _pid_and(2)], workers=2)] == [1, 4]

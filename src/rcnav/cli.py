@@ -82,6 +82,7 @@ def _experiment_config(args: argparse.Namespace):
         "loc_samples",
         "nav_samples",
         "nav_candidates",
+        "nav_members",
         "select_after_rounds",
         "warmup",
     ):
@@ -94,9 +95,6 @@ def _experiment_config(args: argparse.Namespace):
     units = getattr(args, "loc_units", None)
     if units is not None:
         h = dataclasses.replace(h, loc=dataclasses.replace(h.loc, n_units=units))
-    members = getattr(args, "nav_members", None)
-    if members is not None:
-        h = dataclasses.replace(h, nav_members=members)
     # validated again with the hierarchy in place
     return dataclasses.replace(cfg, hierarchy=h)
 
@@ -347,7 +345,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=_positive_int,
         default=None,
         help="navigation draws, each trained with a recovery round of its own, whose commands "
-        "are averaged (default 1)",
+        "are averaged (default: 2 in worlds of more than 6 routes between goal rooms, as E2, "
+        "else 1; 1 with --nav-candidates or --dagger-rounds)",
     )
     r.add_argument(
         "--ablations",

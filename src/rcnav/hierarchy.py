@@ -399,6 +399,41 @@ class RCHC:
         return Readout(W, sum(ro.bias for ro in readouts) / K, readouts[0].ridge)
 
     @one_blas_thread
+    def fit_navigation_members(
+        self, member_sets: Sequence[Sequence[Dataset]], oracle: bool = False
+    ) -> None:
+        """Fit each navigation member on data of its own: member k on `member_sets[k]`.
+
+        The readout is the one `side_by_side` gives for the members trained apart on their data,
+        bit for bit; each member continues its kept sums where its datasets begin with theirs.
+        """
+        K = self.config.nav_members
+        if len(member_sets) != K:
+            raise ConfigError(
+                f"fit_navigation_members: {len(member_sets)} dataset lists for {K} members"
+            )
+        accs = []
+        for k, (sets, (acc, n_done)) in enumerate(
+            zip(member_sets, self._kept_sums(oracle, member_sets), strict=True)
+        ):
+            member = self._member(k) if K > 1 else self
+            member._add_navigation_sums([acc], sets[n_done:], oracle, self._max_speed(sets[0]))
+            accs.append(acc)
+        self.keep_member_sums(member_sets, oracle, accs)
+        self.nav_readout = self._mean_readout([a.solve(self.config.nav.ridge) for a in accs])
+        self.info["max_speed"] = self._max_speed(member_sets[0][0])
+
+    def _member(self, k: int) -> RCHC:
+        """Navigation member k alone, untrained: the reservoirs `side_by_side` took from it
+        (their configs keep the first member's seed)."""
+        K = self.config.nav_members
+        config = dataclasses.replace(self.config, nav_draw=self.config.nav_draw + k, nav_members=1)
+        mem = None if self.mem is None else _block(self.mem, k, K)
+        return dataclasses.replace(
+            self, config=config, nav=_block(self.nav, k, K), mem=mem, nav_readout=None, info={}
+        )
+
+    @one_blas_thread
     def navigation_sums(
         self, datasets: Sequence[Dataset], oracle: bool = False
     ) -> list[RidgeAccumulator]:
@@ -409,12 +444,35 @@ class RCHC:
         settings): the sums are added dataset by dataset in order, so a continued fit gives the
         same readout, bit for bit, as a fit from scratch.
         """
+        K = self.config.nav_members
+        kept = self._kept_sums(oracle, [datasets] * K)
+        accs = [acc for acc, _ in kept]
+        columns = self._member_columns() if K > 1 else [slice(None)]
+        # members whose kept sums reach further skip the datasets they hold
+        for i in range(min(n for _, n in kept), len(datasets)):
+            todo = [k for k, (_, n) in enumerate(kept) if n <= i]
+            self._add_navigation_sums(
+                [accs[k] for k in todo],
+                [datasets[i]],
+                oracle,
+                self._max_speed(datasets[0]),
+                [columns[k] for k in todo],
+            )
+        self.keep_navigation_sums(datasets, oracle, accs)
+        return accs
+
+    def _add_navigation_sums(
+        self,
+        accs: Sequence[RidgeAccumulator],
+        datasets: Sequence[Dataset],
+        oracle: bool,
+        max_speed: float,
+        cols: Sequence[np.ndarray | slice] = (slice(None),),
+    ) -> None:
+        """Add each dataset's navigation states, columns `cols[k]` to `accs[k]`, and targets."""
         cfg = self.config.nav
         d = cfg.d_t
-        accs, n_done = self._cached_nav_sums(datasets, oracle)
-        cols = self._member_columns() if len(accs) > 1 else [slice(None)]
-        max_speed = self._max_speed(datasets[0])
-        for data in datasets[n_done:]:
+        for data in datasets:
             loc = (
                 self.true_loc(data.room, data.prev_room) if oracle else self.held_loc(data.sensors)
             )
@@ -426,31 +484,41 @@ class RCHC:
             washout = min(cfg.washout, max(states.shape[1] - 1, 0))
             for acc, c in zip(accs, cols, strict=True):
                 acc.add(states[..., c], Y, mask=mask, washout=washout)
-        self.keep_navigation_sums(datasets, oracle, accs)
-        return accs
 
     def keep_navigation_sums(
         self, datasets: Sequence[Dataset], oracle: bool, accs: list[RidgeAccumulator]
     ) -> None:
         """Keep `accs`, the `navigation_sums` of `datasets` (computed elsewhere, e.g. a worker)."""
-        # solve() leaves the sums as they are; a later fit continues a copy of them
-        refs = [weakref.ref(x) for x in datasets]
-        self._nav_sums[oracle] = (refs, self._nav_fit_parts(oracle), accs)
+        self.keep_member_sums([datasets] * self.config.nav_members, oracle, accs)
 
-    def _cached_nav_sums(
-        self, datasets: Sequence[Dataset], oracle: bool
-    ) -> tuple[list[RidgeAccumulator], int]:
-        """A copy of the kept sums and their dataset count, if `datasets` begins with theirs."""
-        if oracle in self._nav_sums:
-            refs, parts, acc = self._nav_sums[oracle]
-            if (
-                all(a is b for a, b in zip(parts, self._nav_fit_parts(oracle), strict=True))
-                and len(refs) <= len(datasets)
-                and all(r() is x for r, x in zip(refs, datasets, strict=False))
-            ):
-                return copy.deepcopy(acc), len(refs)
-        n = self.nav_features // self.config.nav_members
-        return [RidgeAccumulator(n, 2) for _ in range(self.config.nav_members)], 0
+    def keep_member_sums(
+        self, member_sets: Sequence[Sequence[Dataset]], oracle: bool, accs: list[RidgeAccumulator]
+    ) -> None:
+        """Keep `accs[k]`, navigation member k's sums over `member_sets[k]`, for later fits."""
+        # solve() leaves the sums as they are; a later fit continues a copy of them
+        refs = [[weakref.ref(x) for x in sets] for sets in member_sets]
+        self._nav_sums[oracle] = (self._nav_fit_parts(oracle), list(zip(refs, accs, strict=True)))
+
+    def _kept_sums(
+        self, oracle: bool, member_sets: Sequence[Sequence[Dataset]]
+    ) -> list[tuple[RidgeAccumulator, int]]:
+        """Each member's starting sums: a copy of its kept ones and their dataset count where
+        `member_sets[k]` begins with their datasets, else empty sums and 0."""
+        K = self.config.nav_members
+        n = self.nav_features // K
+        fresh = [(RidgeAccumulator(n, 2), 0) for _ in range(K)]
+        if oracle not in self._nav_sums:
+            return fresh
+        parts, kept = self._nav_sums[oracle]
+        if not all(a is b for a, b in zip(parts, self._nav_fit_parts(oracle), strict=True)):
+            return fresh
+        out = []
+        for (refs, acc), sets, empty in zip(kept, member_sets, fresh, strict=True):
+            if len(refs) <= len(sets) and all(r() is x for r, x in zip(refs, sets, strict=False)):
+                out.append((copy.deepcopy(acc), len(refs)))
+            else:
+                out.append(empty)
+        return out
 
     def __getstate__(self) -> dict[str, Any]:
         """For a model coming back from a worker process: without the kept navigation sums.
@@ -589,6 +657,14 @@ def _stacked(blocks: Sequence[Reservoir]) -> Reservoir:
         W,
         np.concatenate([r.bias for r in blocks]),
     )
+
+
+def _block(res: Reservoir, k: int, K: int) -> Reservoir:
+    """Reservoir k of the K that `_stacked` set side by side in `res`."""
+    n = res.n_units // K
+    i = slice(k * n, (k + 1) * n)
+    config = dataclasses.replace(res.config, n_units=n)
+    return Reservoir.from_weights(config, res.W_in[i], res.W[i, i], res.bias[i])
 
 
 def _draw_reservoirs(

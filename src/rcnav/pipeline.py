@@ -24,7 +24,6 @@ from rcnav.evaluation import (
 )
 from rcnav.fileio import atomic_write_bytes, atomic_write_json
 from rcnav.hierarchy import RCHC, Controller, HierarchyConfig
-from rcnav.readout import RidgeAccumulator
 from rcnav.supervisor import SupervisorConfig
 from rcnav.threads import background_job, job_lines, run_jobs, thread_map
 from rcnav.world import World
@@ -54,6 +53,9 @@ PAPER_RESULTS = {
 HANDOVER_WARMUP = (1000, 2000)
 #: recovery-round samples per route between goal rooms, unless `recovery_samples` is set
 RECOVERY_SAMPLES_PER_ROUTE = 30_000
+#: worlds with more routes between goal rooms get two navigation members unless
+#: `nav_members` is set (E2's 12 routes: 2; E1's 6: 1)
+ONE_MEMBER_ROUTES = 6
 
 
 @dataclass(frozen=True)
@@ -84,6 +86,10 @@ class ExperimentConfig:
     recovery_robots: int = 16
     recovery_steps: tuple[int, int, int, int] = (50, 300, 100, 400)
     recovery_localization: bool = False
+    # navigation draws averaged (`HierarchyConfig.nav_members`); None: `nav_members_for(world)`,
+    # two in E2 (seeds 0-23, 69 runs each: 1610 / 1656 shortest paths, 1620 completions against
+    # 1575, 1594 with one), one in E1 (63 / 63 on every seed already)
+    nav_members: int | None = None
     nav_candidates: int = 1
     # choose among the candidates after the rounds below, each with rounds of its own (E2 seeds
     # 0-11, two draws: 809 / 828 shortest paths against 790 for draw 0); False: before them
@@ -153,22 +159,35 @@ class ExperimentConfig:
                 raise ConfigError(f"ExperimentConfig.{name}: must be an integer >= 0, got {v!r}")
         if self.recovery_samples is not None:
             self._check_recovery_steps(self.recovery_samples)
-        if self.hierarchy.nav_members > 1:
-            clash = [
-                name
-                for name, on in (
-                    ("nav_candidates", self.nav_candidates > 1),
-                    ("dagger_rounds", self.dagger_rounds > 0),
-                    ("self_loc_rounds", self.self_loc_rounds > 0),
-                    ("recovery_localization", self.recovery_localization),
-                )
-                if on
-            ]
-            if clash:
-                raise ConfigError(
-                    f"ExperimentConfig.{clash[0]}: not available with hierarchy.nav_members > 1 "
-                    "(the members share one localization module and are trained apart)"
-                )
+        m = self.nav_members
+        if m is not None and not (isinstance(m, int) and not isinstance(m, bool) and m >= 1):
+            raise ConfigError(
+                f"ExperimentConfig.nav_members: must be a positive integer or None, got {m!r}"
+            )
+        if self.hierarchy.nav_members != 1:
+            raise ConfigError(
+                "ExperimentConfig.hierarchy.nav_members: leave it 1 and set "
+                "ExperimentConfig.nav_members (the experiment's navigation members)"
+            )
+        clash = self._one_member_options()
+        if (m or 1) > 1 and clash:
+            raise ConfigError(
+                f"ExperimentConfig.{clash[0]}: not available with nav_members > 1 (the members "
+                "share one localization module and are trained apart); set nav_members=1"
+            )
+
+    def _one_member_options(self) -> list[str]:
+        """The options set that need a single navigation member."""
+        return [
+            name
+            for name, on in (
+                ("nav_candidates", self.nav_candidates > 1),
+                ("dagger_rounds", self.dagger_rounds > 0),
+                ("self_loc_rounds", self.self_loc_rounds > 0),
+                ("recovery_localization", self.recovery_localization),
+            )
+            if on
+        ]
 
     def _check_recovery_steps(self, samples: int) -> None:
         """Each recovery robot must drive past the supervisor's warm-up."""
@@ -231,9 +250,19 @@ class ExperimentConfig:
         self._check_recovery_steps(n)
         return n
 
+    def nav_members_for(self, world: World) -> int:
+        """Navigation members: as set, else 2 in worlds of more than `ONE_MEMBER_ROUTES` routes
+        between goal rooms and 1 in the others or with an option that needs one member."""
+        if self.nav_members is not None:
+            return self.nav_members
+        if len(world.routes) <= ONE_MEMBER_ROUTES or self._one_member_options():
+            return 1
+        return 2
+
     def hierarchy_for(self, world: World) -> HierarchyConfig:
-        """`hierarchy` with the navigation ridge scaled to the navigation samples (if enabled)."""
-        h = self.hierarchy
+        """`hierarchy` with `nav_members_for(world)` and the navigation ridge scaled to the
+        navigation samples (if enabled)."""
+        h = dataclasses.replace(self.hierarchy, nav_members=self.nav_members_for(world))
         if not self.scale_nav_ridge:
             return h
         ridge = h.nav.ridge * self.nav_samples_for(world) / PAPER_SIZES["nav_train"]
@@ -304,6 +333,13 @@ class TrainResult:
     timings: dict[str, float]
     rounds: list[dict[str, Any]]
     test_set_perturbed: Dataset | None = None
+    # each navigation member's datasets (the base data and its own rounds); None: [nav_sets]
+    member_nav_sets: list[list[Dataset]] | None = None
+
+    @property
+    def oracle_sets(self) -> list[list[Dataset]]:
+        """What each navigation member was fitted on: the oracle ablation's refit (`evaluate`)."""
+        return self.member_nav_sets or [self.nav_sets]
 
 
 def train(
@@ -323,7 +359,7 @@ def train(
     extras: a choice among `nav_candidates` navigation draws on validation runs (before the
     rounds, or with `select_after_rounds` after them, each draw with rounds of its own), rounds of
     localization on the controller's own drives, `recovery_rounds` of the supervisor's
-    recoveries from the controller's drives, and DAgger rounds. With `hierarchy.nav_members`
+    recoveries from the controller's drives, and DAgger rounds. With `nav_members_for(world)`
     K > 1, K draws are each trained with rounds of their own and joined (`RCHC.side_by_side`).
     """
     timings: dict[str, float] = {}
@@ -391,10 +427,12 @@ def train(
     t = time.perf_counter()
     model.fit_localization([loc_set])
     timings["train_localization"] = time.perf_counter() - t
-    t = time.perf_counter()
-    model.fit_navigation(nav_sets)
-    timings["train_navigation"] = time.perf_counter() - t
     after = (cfg.nav_candidates > 1 and cfg.select_after_rounds) or members > 1
+    if not after:
+        # (with draws trained after the rounds, every draw is fitted in its lane below)
+        t = time.perf_counter()
+        model.fit_navigation(nav_sets)
+        timings["train_navigation"] = time.perf_counter() - t
     if cfg.nav_candidates > 1 and not after:
         t = time.perf_counter()
         model = select_navigation(model, nav_sets, cfg, progress=progress, workers=workers)
@@ -402,12 +440,15 @@ def train(
 
     # The oracle ablation's sums over the navigation data so far (they need no localization),
     # on a worker while this process records the rounds below; its refit then adds the rest.
-    # (With a choice after the rounds the draw, and so the sums, are not known yet; with
-    # navigation members they are the sums of the members side by side.)
+    # (With a choice after the rounds the draw, and so the sums, are not known yet; navigation
+    # members sum their own data in their lanes, after their rounds.)
     base_nav_sets = list(nav_sets)
+    member_nav_sets = None
     oracle_sums = None
-    if cfg.oracle and cfg.recovery_rounds + cfg.dagger_rounds > 0 and not (after and members == 1):
-        oracle_sums = background_job(partial(_oracle_sums, model, members, base_nav_sets), workers)
+    if cfg.oracle and cfg.recovery_rounds + cfg.dagger_rounds > 0 and not after:
+        oracle_sums = background_job(
+            partial(model.navigation_sums, base_nav_sets, oracle=True), workers
+        )
     try:
         if not after:
             loc_sets, nav_sets, rounds = _train_rounds(
@@ -415,17 +456,11 @@ def train(
             )
         else:
             # candidate / member k is the model `train` gives with nav_draw = k, bit for bit
-            stages = ("self_localization", "recovery", "dagger")
+            stages = ("self_localization", "recovery", "dagger", "oracle_sums")
             t, t_rounds = time.perf_counter(), sum(timings.get(x, 0.0) for x in stages)
-            draws = _train_draws(
-                model,
-                base_nav_sets,
-                cfg,
-                progress,
-                workers,
-                members if members > 1 else cfg.nav_candidates,
-                validate=members == 1,
-                then=lambda cand, line: _train_rounds(
+
+            def then(cand: RCHC, line: int | None) -> tuple:
+                done = _train_rounds(
                     world,
                     cand,
                     cfg,
@@ -436,18 +471,38 @@ def train(
                     evaluate_round,
                     progress,
                     line,
-                ),
+                )
+                sums = None
+                if members > 1 and cfg.oracle:
+                    # each member's oracle sums over its own data, in its own lane
+                    t_sums = time.perf_counter()
+                    sums = cand.navigation_sums(done[1], oracle=True)[0]
+                    _add_time(timings, "oracle_sums", t_sums)
+                return (*done, sums)
+
+            draws = _train_draws(
+                model,
+                base_nav_sets,
+                cfg,
+                progress,
+                workers,
+                members if members > 1 else cfg.nav_candidates,
+                validate=members == 1,
+                then=then,
             )
             if members > 1:
                 model = RCHC.side_by_side([d.model for d in draws])
                 # one localization dataset list (the rounds leave it alone); every member's
                 # navigation data
-                loc_sets, nav_sets, rounds = draws[0].extra
+                loc_sets, _, rounds, _ = draws[0].extra
+                member_nav_sets = [base_nav_sets + d.extra[1][len(base_nav_sets) :] for d in draws]
                 nav_sets = base_nav_sets + [
-                    x for d in draws for x in d.extra[1][len(base_nav_sets) :]
+                    x for sets in member_nav_sets for x in sets[len(base_nav_sets) :]
                 ]
+                if cfg.oracle:
+                    model.keep_member_sums(member_nav_sets, True, [d.extra[3] for d in draws])
             else:
-                model, (loc_sets, nav_sets, rounds) = _choose_draw(draws, cfg)
+                model, (loc_sets, nav_sets, rounds, _) = _choose_draw(draws, cfg)
             # the other draws' fits and rounds and the validation drives, beyond draw 0's rounds
             t_rounds = sum(timings.get(x, 0.0) for x in stages) - t_rounds
             stage = "navigation_members" if members > 1 else "select_navigation"
@@ -471,16 +526,9 @@ def train(
         ]
         for name, sets in (("localization", loc_sets), ("navigation", nav_sets))
     }
-    return TrainResult(model, loc_sets, nav_sets, test_set, timings, rounds, test_set_perturbed)
-
-
-def _oracle_sums(model: RCHC, members: int, nav_sets: list[Dataset]) -> list[RidgeAccumulator]:
-    """The oracle ablation's navigation sums over `nav_sets`, for `model`'s navigation draw and
-    the next `members` - 1 side by side (as `RCHC.side_by_side` joins them)."""
-    if members > 1:
-        config = dataclasses.replace(model.config, nav_members=members)
-        model = dataclasses.replace(model, config=config).redraw_navigation(config.nav_draw)
-    return model.navigation_sums(nav_sets, oracle=True)
+    return TrainResult(
+        model, loc_sets, nav_sets, test_set, timings, rounds, test_set_perturbed, member_nav_sets
+    )
 
 
 def _train_rounds(
@@ -665,8 +713,9 @@ def _train_draws(
     validate: bool = True,
     then: Callable[[RCHC, int | None], Any] | None = None,
 ) -> list[_Draw]:
-    """`model` and its next n - 1 draws of the navigation module, fitted on `nav_sets`, trained
-    further by `then(draw, progress-bar line)` and, with `validate`, driven on validation runs.
+    """`model` and its next n - 1 draws of the navigation module, fitted on `nav_sets` (`model`
+    only if it has no navigation readout yet), trained further by `then(draw, progress-bar
+    line)` and, with `validate`, driven on validation runs.
 
     The odd ones are trained on a worker process (where there is one) while this one trains the
     even ones; each draw is the same wherever it is trained.
@@ -677,9 +726,8 @@ def _train_draws(
     def lane(ks: range, line: int | None) -> list[_Draw]:
         out = []
         for k in ks:
-            cand = model
-            if k:
-                cand = model.redraw_navigation(first + k)
+            cand = model.redraw_navigation(first + k) if k else model
+            if cand.nav_readout is None:
                 cand.fit_navigation(nav_sets)
             extra = None if then is None else then(cand, line)
             row = None
@@ -751,12 +799,16 @@ def _timed(fn: Callable[..., Any], **kw: Any) -> tuple[Any, float]:
 
 
 def _oracle_drive(
-    model: RCHC, nav_sets: list[Dataset] | None, n_runs: int, seed: int, **kw: Any
+    model: RCHC,
+    oracle_sets: Sequence[Sequence[Dataset]] | None,
+    n_runs: int,
+    seed: int,
+    **kw: Any,
 ) -> ClosedLoopResult:
     """The oracle ablation's drive: the true rooms as input, the readout refitted on them first."""
-    if nav_sets:
+    if oracle_sets:
         model = model.copy()
-        model.fit_navigation(nav_sets, oracle=True)
+        model.fit_navigation_members(oracle_sets, oracle=True)
     return closed_loop(model, n_runs, seed=seed, oracle=True, desc="eval: oracle rooms", **kw)
 
 
@@ -771,7 +823,7 @@ def evaluate(
     test_set: Dataset | None = None,
     progress: bool = False,
     seed: int = 0,
-    nav_sets: list[Dataset] | None = None,
+    oracle_sets: Sequence[Sequence[Dataset]] | None = None,
     perturbed_test_set: Dataset | None = None,
     workers: int | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -783,8 +835,10 @@ def evaluate(
     Localization is scored on `test_set` and, if given, also on `perturbed_test_set` (a drive
     with perturbation bursts, reported as `localization_perturbed`).
 
-    The oracle ablation drives with the true rooms as input; given `nav_sets`, its navigation
-    readout is retrained on the true rooms first (otherwise the model's own readout is used).
+    The oracle ablation drives with the true rooms as input; given `oracle_sets` (each
+    navigation member's datasets, `TrainResult.oracle_sets`), its navigation readout is retrained
+    on the true rooms first, each member on its own data (otherwise the model's own readout is
+    used).
 
     Returns (report dict, raw results for figures).
     """
@@ -819,7 +873,7 @@ def evaluate(
         drives["oracle"] = partial(
             _oracle_drive,
             model,
-            nav_sets,
+            oracle_sets,
             n_runs,
             seed + 1,
             **_drive_protocol(cfg),
@@ -1090,7 +1144,7 @@ def reproduce(
             tr.test_set,
             progress=progress,
             seed=scfg.seed,
-            nav_sets=tr.nav_sets,
+            oracle_sets=tr.oracle_sets,
             perturbed_test_set=tr.test_set_perturbed,
             workers=workers,
         )
@@ -1107,6 +1161,7 @@ def reproduce(
         "seed": cfg.seed,
         **per_seed[0],
         "config": cfg.to_dict(),
+        "nav_members": cfg.nav_members_for(world),
     }
     if n_seeds > 1:
         keys = {
@@ -1192,7 +1247,8 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         lambda c: _abl_hierarchy(c, "nav", ridge=1e-4),
     ),
     "own_drive_localization": (
-        "localization also trained on one round of the controller's own drives",
+        "localization also trained on one round of the controller's own drives (one "
+        "navigation member)",
         lambda c: dataclasses.replace(c, self_loc_rounds=1),
     ),
     "interior_goal_switch": (
@@ -1229,8 +1285,13 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
     ),
     "nav_draw_selection_4": (
         "four draws of the navigation reservoirs, the best on validation runs kept (default: "
-        "the seed's own draw)",
+        "the seed's own draw; one navigation member)",
         lambda c: dataclasses.replace(c, nav_candidates=4),
+    ),
+    "one_nav_member": (
+        "one navigation draw (default: the mean of two in worlds of more than 6 routes between "
+        "goal rooms, as E2; E1 has one either way)",
+        lambda c: dataclasses.replace(c, nav_members=1),
     ),
     "float32_reservoirs": (
         "both reservoirs in float32 (default float64)",
@@ -1267,7 +1328,7 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         lambda c: dataclasses.replace(c, warmup="controller"),
     ),
     "dagger_1_round": (
-        "one DAgger round: the controller drives, the supervisor labels",
+        "one DAgger round: the controller drives, the supervisor labels (one navigation member)",
         lambda c: dataclasses.replace(c, dagger_rounds=1),
     ),
 }

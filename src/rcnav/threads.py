@@ -13,7 +13,9 @@ around `Controller.act` can use `single_blas_thread()` for the same guarantee.
 Jobs that do not depend on each other (a seed's recordings, its evaluation drives) can run at once
 on forked worker processes (`run_jobs`); each job draws from its own seeds and holds BLAS to one
 thread, so the results are the same with any number of workers. One job can also run on a worker
-while this process goes on (`background_job`: the oracle ablation's sums during training).
+while this process goes on (`background_job`: the oracle ablation's sums during training, the
+second navigation member's training); it splits its work over threads as this process does,
+so that whichever finishes first leaves the other both cores.
 
 Within one process, large array work is split over threads (`thread_map`): a large batch of
 reservoir sequences into two halves, a readout's sums into their chunks of 8,192 rows. The parts
@@ -68,11 +70,13 @@ _JOBS: Sequence[Callable[[], object]] = ()
 _BACKGROUND: dict[int, Callable[[], object]] = {}
 # set in every worker process by its initializer
 _IS_WORKER = False
+# threads of `thread_map` in a worker: 1 for `run_jobs`' (they take the cores among them)
+_WORKER_THREADS = 1
 
 
-def _mark_worker() -> None:
-    global _IS_WORKER
-    _IS_WORKER = True
+def _mark_worker(threads: int = 1) -> None:
+    global _IS_WORKER, _WORKER_THREADS
+    _IS_WORKER, _WORKER_THREADS = True, threads
 
 
 def _run_job(i: int) -> object:
@@ -88,10 +92,10 @@ def _in_worker() -> bool:
     return _IS_WORKER
 
 
-def _pool(n: int) -> ProcessPoolExecutor:
-    """n forked worker processes that know they are workers."""
+def _pool(n: int, threads: int = 1) -> ProcessPoolExecutor:
+    """n forked worker processes that know they are workers, `threads` for `thread_map` each."""
     ctx = multiprocessing.get_context("fork")
-    return ProcessPoolExecutor(n, mp_context=ctx, initializer=_mark_worker)
+    return ProcessPoolExecutor(n, mp_context=ctx, initializer=_mark_worker, initargs=(threads,))
 
 
 def _processes(n_jobs: int, workers: int | None) -> int:
@@ -104,7 +108,7 @@ def _processes(n_jobs: int, workers: int | None) -> int:
 
 def thread_count() -> int:
     """Threads `thread_map` uses by default: one per available core, 1 in a `run_jobs` worker."""
-    return 1 if _in_worker() else available_cores()
+    return _WORKER_THREADS if _in_worker() else available_cores()
 
 
 def thread_map(fn: Callable[[T], R], items: Sequence[T], threads: int | None = None) -> list[R]:
@@ -122,14 +126,15 @@ def thread_map(fn: Callable[[T], R], items: Sequence[T], threads: int | None = N
 def background_job(fn: Callable[[], R], workers: int | None = None) -> Callable[[], R] | None:
     """Start fn() on a forked worker process; returns a function that waits for its result.
 
-    None where `run_jobs` would run jobs here (one worker, inside a worker, no fork): the
-    caller then does the work itself when it needs it.
+    The worker's `thread_map` has one thread per core, as this process's: either may be done
+    first and leave the other the cores. None where `run_jobs` would run jobs here (one
+    worker, inside a worker, no fork): the caller then does the work itself when it needs it.
     """
     if _processes(2, workers) < 2:
         return None
     key = max(_BACKGROUND, default=-1) + 1
     _BACKGROUND[key] = fn
-    ex = _pool(1)
+    ex = _pool(1, available_cores())
     try:
         future = ex.submit(_run_background, key)
     except BaseException:
