@@ -375,9 +375,13 @@ class RCHC:
         `oracle`, the true rooms replace the predicted ones.
         """
         accs = self.navigation_sums(datasets, oracle)
-        self.nav_readout = self._mean_readout([a.solve(self.config.nav.ridge) for a in accs])
-        self.info["max_speed"] = self._max_speed(datasets[0])
+        self._solve_navigation(accs, datasets[0])
         return {"samples": int(accs[0].weight_sum[0])}
+
+    def _solve_navigation(self, accs: Sequence[RidgeAccumulator], first: Dataset) -> None:
+        """The navigation readout from each member's sums (`first`: the data's speed scale)."""
+        self.nav_readout = self._mean_readout([a.solve(self.config.nav.ridge) for a in accs])
+        self.info["max_speed"] = self._max_speed(first)
 
     def _member_columns(self) -> list[np.ndarray]:
         """The columns of [x_nav; x_mem] that each navigation member's readout reads."""
@@ -420,8 +424,7 @@ class RCHC:
             member._add_navigation_sums([acc], sets[n_done:], oracle, self._max_speed(sets[0]))
             accs.append(acc)
         self.keep_member_sums(member_sets, oracle, accs)
-        self.nav_readout = self._mean_readout([a.solve(self.config.nav.ridge) for a in accs])
-        self.info["max_speed"] = self._max_speed(member_sets[0][0])
+        self._solve_navigation(accs, member_sets[0][0])
 
     def _member(self, k: int) -> RCHC:
         """Navigation member k alone, untrained: the reservoirs `side_by_side` took from it
