@@ -15,8 +15,21 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 def generate(out, seed=3, *extra) -> int:
-    argv = ["generate", "--world", "e1", "--samples", "2000", "--robots", "4", "--seed", str(seed),
-            "--out", str(out), "--quiet", *extra]
+    argv = [
+        "generate",
+        "--world",
+        "e1",
+        "--samples",
+        "2000",
+        "--robots",
+        "4",
+        "--seed",
+        str(seed),
+        "--out",
+        str(out),
+        "--quiet",
+        *extra,
+    ]
     return main(argv)
 
 
@@ -61,8 +74,18 @@ def test_dataset_show_writes_png(tmp_path, generated, capsys):
 
 
 def test_generate_bad_world(tmp_path, capsys):
-    rc = main(["generate", "--world", "no-such-world", "--samples", "100", "--out",
-               str(tmp_path / "x.npz"), "--quiet"])
+    rc = main(
+        [
+            "generate",
+            "--world",
+            "no-such-world",
+            "--samples",
+            "100",
+            "--out",
+            str(tmp_path / "x.npz"),
+            "--quiet",
+        ]
+    )
     assert rc == 2
     err = capsys.readouterr().err
     assert "rcnav: error" in err and "no-such-world" in err
@@ -116,8 +139,11 @@ def test_dataset_show_wrong_world(tmp_path, generated, capsys):
 
 def test_dataset_show_sidecar_without_world(tmp_path, generated, capsys):
     data = load_dataset(generated)
-    meta = {k: v for k, v in data.meta.items()
-            if k not in ("world", "kind", "format_version", "npz_sha256")}
+    meta = {
+        k: v
+        for k, v in data.meta.items()
+        if k not in ("world", "kind", "format_version", "npz_sha256")
+    }
     path = tmp_path / "nw.npz"
     save_bundle(path, DATASET_KIND, DATASET_VERSION, data.arrays(), meta)
     out = tmp_path / "show.png"

@@ -91,7 +91,9 @@ def test_cli_process_exit_code(tmp_path):
     bad.write_text(builtin_world_path("e1").read_text().replace("rooms = [3, 4]", "rooms = [3, 9]"))
     proc = subprocess.run(
         [sys.executable, "-m", "rcnav.cli", "world", "check", str(bad)],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert proc.returncode == 2
     assert str(bad) in proc.stderr and "doors[2].rooms" in proc.stderr

@@ -99,8 +99,14 @@ def test_record_shapes(e1, n, robots, B, T):
     assert (d.n_sequences, d.n_steps) == (B, T)
     assert d.n_samples >= n and d.n_samples - n < B
     shapes = {
-        "sensors": (B, T, 8), "goal": (B, T), "room": (B, T), "prev_room": (B, T),
-        "command": (B, T, 2), "executed": (B, T, 2), "perturbed": (B, T), "pose": (B, T, 3),
+        "sensors": (B, T, 8),
+        "goal": (B, T),
+        "room": (B, T),
+        "prev_room": (B, T),
+        "command": (B, T, 2),
+        "executed": (B, T, 2),
+        "perturbed": (B, T),
+        "pose": (B, T, 3),
         "segment": (B, T),
     }
     for k, shape in shapes.items():

@@ -32,10 +32,6 @@ KERNEL_TOL = 1e-9
 # --------------------------------------------------------------------------- independent helpers
 
 
-
-
-
-
 def wrap(a):
     return np.angle(np.exp(1j * np.asarray(a)))
 
@@ -52,11 +48,17 @@ def box_world_toml(w: float, h: float, walls: list[list[list[float]]] = (), door
     for pts in all_walls:
         lines += ["[[walls]]", f"points = {[[float(x), float(y)] for x, y in pts]!r}"]
     lines += [
-        "[[rooms]]", "id = 1",
-        f"polygon = [[0.0, 0.0], [{xm!r}, 0.0], [{xm!r}, {h!r}], [0.0, {h!r}]]", "goal = true",
-        "[[rooms]]", "id = 2",
-        f"polygon = [[{xm!r}, 0.0], [{w!r}, 0.0], [{w!r}, {h!r}], [{xm!r}, {h!r}]]", "goal = true",
-        "[[doors]]", "rooms = [1, 2]", f"center = [{xm!r}, {dy!r}]",
+        "[[rooms]]",
+        "id = 1",
+        f"polygon = [[0.0, 0.0], [{xm!r}, 0.0], [{xm!r}, {h!r}], [0.0, {h!r}]]",
+        "goal = true",
+        "[[rooms]]",
+        "id = 2",
+        f"polygon = [[{xm!r}, 0.0], [{w!r}, 0.0], [{w!r}, {h!r}], [{xm!r}, {h!r}]]",
+        "goal = true",
+        "[[doors]]",
+        "rooms = [1, 2]",
+        f"center = [{xm!r}, {dy!r}]",
     ]
     return "\n".join(lines) + "\n"
 
@@ -102,8 +104,10 @@ def cluttered_worlds(draw):
     n = draw(st.integers(0, 5))
     walls = []
     for _ in range(n):
-        pts = [[draw(st.floats(1.0, w - 1.0)), draw(st.floats(1.0, h - 1.0))]
-               for _ in range(draw(st.integers(2, 3)))]
+        pts = [
+            [draw(st.floats(1.0, w - 1.0)), draw(st.floats(1.0, h - 1.0))]
+            for _ in range(draw(st.integers(2, 3)))
+        ]
         arr = np.array(pts)
         if np.any(np.hypot(*np.diff(arr, axis=0).T) < 1.0):
             continue
@@ -132,15 +136,28 @@ def test_no_wall_penetration_random_worlds(world, seed):
     sim.reset(pose=pose)
     cmd = np.zeros((B, 2))
     hold = np.zeros(B, dtype=int)
-    kinds = np.array([[300, 300], [-300, -300], [1000, 1000], [300, 150], [-200, 300],
-                      [300, -300], [5000, 4000]], dtype=float)
+    kinds = np.array(
+        [
+            [300, 300],
+            [-300, -300],
+            [1000, 1000],
+            [300, 150],
+            [-200, 300],
+            [300, -300],
+            [5000, 4000],
+        ],
+        dtype=float,
+    )
     for _ in range(600):
         renew = hold <= 0
         k = renew.sum()
         if k:
             pick = rng.integers(0, len(kinds) + 1, size=k)
-            new = np.where((pick < len(kinds))[:, None], kinds[np.minimum(pick, len(kinds) - 1)],
-                           rng.uniform(-600, 600, size=(k, 2)))
+            new = np.where(
+                (pick < len(kinds))[:, None],
+                kinds[np.minimum(pick, len(kinds) - 1)],
+                rng.uniform(-600, 600, size=(k, 2)),
+            )
             cmd[renew] = new
             hold[renew] = rng.integers(5, 120, size=k)
         hold -= 1
@@ -193,8 +210,9 @@ def test_single_ray_readings_match_analytic_square(x, y, th):
     params = SimParams(SQUARE, sensors=sensors)
     got = read_sensors(params, np.array([x, y, th]))[0]
     w, h = SQUARE.size
-    dist = [analytic_ray(x, y, th + math.radians(a), w, h) - ROBOT.radius
-            for a in sensors.angles_deg]
+    dist = [
+        analytic_ray(x, y, th + math.radians(a), w, h) - ROBOT.radius for a in sensors.angles_deg
+    ]
     expected = sensors.response(np.clip(dist, 0.0, None))
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)
 
@@ -208,8 +226,10 @@ def test_three_ray_readings_are_mean_of_sub_rays(x, y, th):
     w, h = SQUARE.size
     expected = []
     for a in sensors.angles_deg:
-        subs = [analytic_ray(x, y, th + math.radians(a + off), w, h) - ROBOT.radius
-                for off in (-5.0, 0.0, 5.0)]
+        subs = [
+            analytic_ray(x, y, th + math.radians(a + off), w, h) - ROBOT.radius
+            for off in (-5.0, 0.0, 5.0)
+        ]
         expected.append(np.mean(sensors.response(np.clip(subs, 0.0, None))))
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)
 
@@ -258,8 +278,9 @@ def test_straight_motion(speed, th, n):
     start = np.array([[300.0, 300.0, th]])
     _, poses, _ = run_commands(OPEN, start, [[[speed, speed]]] * n)
     dist = speed * V_PER_STEP * ROBOT.dt * n
-    np.testing.assert_allclose(poses[-1, 0, :2], [300 + dist * math.cos(th),
-                                                  300 + dist * math.sin(th)], atol=1e-9)
+    np.testing.assert_allclose(
+        poses[-1, 0, :2], [300 + dist * math.cos(th), 300 + dist * math.sin(th)], atol=1e-9
+    )
     assert abs(wrap(poses[-1, 0, 2] - th)) < 1e-12
     # every step advances by the same amount
     steps = np.diff(np.vstack([start[:, :2], poses[:, 0, :2]]), axis=0)
@@ -278,8 +299,9 @@ def test_turn_in_place(speed, th, n):
 
 
 @settings(max_examples=30)
-@given(st.floats(-300, 300), st.floats(-300, 300), st.floats(-math.pi, math.pi),
-       st.integers(1, 200))
+@given(
+    st.floats(-300, 300), st.floats(-300, 300), st.floats(-math.pi, math.pi), st.integers(1, 200)
+)
 def test_arc_motion(sl, sr, th, n):
     start = np.array([[300.0, 300.0, th]])
     _, poses, _ = run_commands(OPEN, start, [[[sl, sr]]] * n)
@@ -499,7 +521,7 @@ def test_batch_equals_single(name):
     cmds[:, :2] = 300.0  # two robots drive straight into walls
     _, p_all, r_all = run_commands(world, pose, cmds)
     for b in range(B):
-        sim, p_one, r_one = run_commands(world, pose[b:b + 1], cmds[:, b:b + 1])
+        sim, p_one, r_one = run_commands(world, pose[b : b + 1], cmds[:, b : b + 1])
         assert np.array_equal(p_one[:, 0], p_all[:, b])
         assert np.array_equal(r_one[:, 0], r_all[:, b])
 

@@ -18,10 +18,6 @@ ROUTE_STEP_LIMIT = 5000
 # --------------------------------------------------------------------------- independent helpers
 
 
-
-
-
-
 def expected_next(graph: dict[int, set[int]], current: int, goal: int) -> int:
     """The smallest-id neighbour one door closer to the goal (the documented tie-break)."""
     if current == goal:

@@ -20,16 +20,8 @@ SRC = "broken/world.toml"
 # --------------------------------------------------------------------------- independent helpers
 
 
-
-
-
-
 def edges_of(poly: np.ndarray) -> np.ndarray:
     return np.hstack([poly, np.roll(poly, -1, axis=0)])
-
-
-
-
 
 
 def doorway_width(world, door) -> float:
@@ -94,113 +86,253 @@ E1_CASES = [
     ("name-not-string", lambda t: mutate(t, 'name = "e1"', "name = 3"), "name", "string"),
     ("name-empty", lambda t: mutate(t, 'name = "e1"', 'name = ""'), "name", "non-empty"),
     ("missing-size", lambda t: mutate(t, "size = [165.0, 150.0]\n", ""), "size", "[width, height]"),
-    ("size-one-value", lambda t: mutate(t, "size = [165.0, 150.0]", "size = [165.0]"), "size",
-     "[width, height]"),
-    ("size-not-list", lambda t: mutate(t, "size = [165.0, 150.0]", "size = 165.0"), "size",
-     "[width, height]"),
-    ("size-string", lambda t: mutate(t, "size = [165.0, 150.0]", 'size = ["165", 150.0]'),
-     "size[0]", "expected a number"),
-    ("size-zero", lambda t: mutate(t, "size = [165.0, 150.0]", "size = [165.0, 0.0]"), "size",
-     "positive"),
-    ("size-negative", lambda t: mutate(t, "size = [165.0, 150.0]", "size = [-165.0, 150.0]"),
-     "size", "positive"),
-    ("door-unknown-room", lambda t: mutate(t, "rooms = [3, 4]", "rooms = [3, 7]"), "doors[2].rooms",
-     "unknown room id 7"),
-    ("door-same-room", lambda t: mutate(t, "rooms = [3, 4]", "rooms = [4, 4]"), "doors[2].rooms",
-     "two different rooms"),
-    ("door-one-room", lambda t: mutate(t, "rooms = [3, 4]", "rooms = [3]"), "doors[2].rooms",
-     "two room ids"),
-    ("door-bool-room", lambda t: mutate(t, "rooms = [3, 4]", "rooms = [3, true]"),
-     "doors[2].rooms", "two room ids"),
+    (
+        "size-one-value",
+        lambda t: mutate(t, "size = [165.0, 150.0]", "size = [165.0]"),
+        "size",
+        "[width, height]",
+    ),
+    (
+        "size-not-list",
+        lambda t: mutate(t, "size = [165.0, 150.0]", "size = 165.0"),
+        "size",
+        "[width, height]",
+    ),
+    (
+        "size-string",
+        lambda t: mutate(t, "size = [165.0, 150.0]", 'size = ["165", 150.0]'),
+        "size[0]",
+        "expected a number",
+    ),
+    (
+        "size-zero",
+        lambda t: mutate(t, "size = [165.0, 150.0]", "size = [165.0, 0.0]"),
+        "size",
+        "positive",
+    ),
+    (
+        "size-negative",
+        lambda t: mutate(t, "size = [165.0, 150.0]", "size = [-165.0, 150.0]"),
+        "size",
+        "positive",
+    ),
+    (
+        "door-unknown-room",
+        lambda t: mutate(t, "rooms = [3, 4]", "rooms = [3, 7]"),
+        "doors[2].rooms",
+        "unknown room id 7",
+    ),
+    (
+        "door-same-room",
+        lambda t: mutate(t, "rooms = [3, 4]", "rooms = [4, 4]"),
+        "doors[2].rooms",
+        "two different rooms",
+    ),
+    (
+        "door-one-room",
+        lambda t: mutate(t, "rooms = [3, 4]", "rooms = [3]"),
+        "doors[2].rooms",
+        "two room ids",
+    ),
+    (
+        "door-bool-room",
+        lambda t: mutate(t, "rooms = [3, 4]", "rooms = [3, true]"),
+        "doors[2].rooms",
+        "two room ids",
+    ),
     ("duplicate-id", lambda t: mutate(t, "id = 3", "id = 2"), "rooms[2].id", "duplicate room id 2"),
     ("id-zero", lambda t: mutate(t, "id = 3", "id = 0"), "rooms[2].id", "positive integer"),
     ("id-string", lambda t: mutate(t, "id = 3", 'id = "3"'), "rooms[2].id", "positive integer"),
-    ("door-off-boundary", lambda t: mutate(t, "center = [82.5, 45.0]", "center = [82.5, 100.0]"),
-     "doors[1].center", "not on the boundary of room 4"),
-    ("door-near-wall", lambda t: mutate(t, "center = [27.5, 45.0]", "center = [11.0, 45.0]"),
-     "doors[0].center", "from a wall"),
+    (
+        "door-off-boundary",
+        lambda t: mutate(t, "center = [82.5, 45.0]", "center = [82.5, 100.0]"),
+        "doors[1].center",
+        "not on the boundary of room 4",
+    ),
+    (
+        "door-near-wall",
+        lambda t: mutate(t, "center = [27.5, 45.0]", "center = [11.0, 45.0]"),
+        "doors[0].center",
+        "from a wall",
+    ),
     ("door-graph-disconnected", drop_last_door, "doors", "not connected"),
-    ("one-goal-room", lambda t: mutate(t, "goal = true", "goal = false", 2), "rooms",
-     "at least two goal rooms"),
-    ("goal-not-bool", lambda t: mutate(t, "goal = true", 'goal = "yes"'), "rooms[0].goal",
-     "true or false"),
-    ("wall-point-outside", lambda t: mutate(t, "[[0.0, 45.0], [7.5, 45.0]]",
-                                            "[[-1.0, 45.0], [7.5, 45.0]]"),
-     "walls[0].points[0]", "outside size"),
-    ("room-point-outside", lambda t: mutate(t, "[[0.0, 0.0], [165.0, 0.0]",
-                                            "[[0.0, 0.0], [170.0, 0.0]"),
-     "rooms[3].polygon[1]", "outside size"),
-    ("wall-point-above", lambda t: mutate(t, "[[55.0, 45.0], [55.0, 150.0]]",
-                                          "[[55.0, 45.0], [55.0, 150.5]]"),
-     "walls[4].points[1]", "outside size"),
-    ("self-intersecting", lambda t: mutate(
-        t,
-        "[[55.0, 45.0], [110.0, 45.0], [110.0, 100.0], [55.0, 100.0]]",
-        "[[55.0, 45.0], [110.0, 45.0], [110.0, 100.0], [55.0, 100.0], [80.0, 30.0]]",
-    ), "rooms[1].polygon", "self-intersecting"),
-    ("bowtie-polygon", lambda t: mutate(
-        t,
-        "[[55.0, 45.0], [110.0, 45.0], [110.0, 100.0], [55.0, 100.0]]",
-        "[[55.0, 45.0], [110.0, 45.0], [55.0, 100.0], [100.0, 90.0]]",
-    ), "rooms[1].polygon", "self-intersecting"),
-    ("non-numeric-coordinate", lambda t: mutate(t, "[[55.0, 45.0], [110.0, 45.0],",
-                                                '[["55", 45.0], [110.0, 45.0],'),
-     "rooms[1].polygon[0]", "expected a number"),
-    ("bool-coordinate", lambda t: mutate(t, "[[0.0, 45.0], [7.5, 45.0]]",
-                                         "[[0.0, 45.0], [12.5, true]]"),
-     "walls[0].points[1]", "expected a number"),
-    ("nan-coordinate", lambda t: mutate(t, "[[0.0, 45.0], [7.5, 45.0]]",
-                                        "[[0.0, 45.0], [12.5, nan]]"),
-     "walls[0].points[1]", "finite"),
-    ("point-not-pair", lambda t: mutate(t, "[[0.0, 45.0], [7.5, 45.0]]",
-                                        "[[0.0, 45.0], [7.5, 45.0, 1.0]]"),
-     "walls[0].points[1]", "[x, y]"),
-    ("wall-one-point", lambda t: mutate(t, "[[0.0, 45.0], [7.5, 45.0]]", "[[0.0, 45.0]]"),
-     "walls[0].points", "at least 2"),
-    ("wall-zero-length", lambda t: mutate(t, "[[0.0, 45.0], [7.5, 45.0]]",
-                                          "[[0.0, 45.0], [0.0, 45.0]]"),
-     "walls[0].points", "zero-length"),
-    ("walls-not-tables", lambda t: 'walls = 3\n' + t.replace("[[walls]]", "[[wallz]]"), "walls",
-     "array of tables"),
+    (
+        "one-goal-room",
+        lambda t: mutate(t, "goal = true", "goal = false", 2),
+        "rooms",
+        "at least two goal rooms",
+    ),
+    (
+        "goal-not-bool",
+        lambda t: mutate(t, "goal = true", 'goal = "yes"'),
+        "rooms[0].goal",
+        "true or false",
+    ),
+    (
+        "wall-point-outside",
+        lambda t: mutate(t, "[[0.0, 45.0], [7.5, 45.0]]", "[[-1.0, 45.0], [7.5, 45.0]]"),
+        "walls[0].points[0]",
+        "outside size",
+    ),
+    (
+        "room-point-outside",
+        lambda t: mutate(t, "[[0.0, 0.0], [165.0, 0.0]", "[[0.0, 0.0], [170.0, 0.0]"),
+        "rooms[3].polygon[1]",
+        "outside size",
+    ),
+    (
+        "wall-point-above",
+        lambda t: mutate(t, "[[55.0, 45.0], [55.0, 150.0]]", "[[55.0, 45.0], [55.0, 150.5]]"),
+        "walls[4].points[1]",
+        "outside size",
+    ),
+    (
+        "self-intersecting",
+        lambda t: mutate(
+            t,
+            "[[55.0, 45.0], [110.0, 45.0], [110.0, 100.0], [55.0, 100.0]]",
+            "[[55.0, 45.0], [110.0, 45.0], [110.0, 100.0], [55.0, 100.0], [80.0, 30.0]]",
+        ),
+        "rooms[1].polygon",
+        "self-intersecting",
+    ),
+    (
+        "bowtie-polygon",
+        lambda t: mutate(
+            t,
+            "[[55.0, 45.0], [110.0, 45.0], [110.0, 100.0], [55.0, 100.0]]",
+            "[[55.0, 45.0], [110.0, 45.0], [55.0, 100.0], [100.0, 90.0]]",
+        ),
+        "rooms[1].polygon",
+        "self-intersecting",
+    ),
+    (
+        "non-numeric-coordinate",
+        lambda t: mutate(t, "[[55.0, 45.0], [110.0, 45.0],", '[["55", 45.0], [110.0, 45.0],'),
+        "rooms[1].polygon[0]",
+        "expected a number",
+    ),
+    (
+        "bool-coordinate",
+        lambda t: mutate(t, "[[0.0, 45.0], [7.5, 45.0]]", "[[0.0, 45.0], [12.5, true]]"),
+        "walls[0].points[1]",
+        "expected a number",
+    ),
+    (
+        "nan-coordinate",
+        lambda t: mutate(t, "[[0.0, 45.0], [7.5, 45.0]]", "[[0.0, 45.0], [12.5, nan]]"),
+        "walls[0].points[1]",
+        "finite",
+    ),
+    (
+        "point-not-pair",
+        lambda t: mutate(t, "[[0.0, 45.0], [7.5, 45.0]]", "[[0.0, 45.0], [7.5, 45.0, 1.0]]"),
+        "walls[0].points[1]",
+        "[x, y]",
+    ),
+    (
+        "wall-one-point",
+        lambda t: mutate(t, "[[0.0, 45.0], [7.5, 45.0]]", "[[0.0, 45.0]]"),
+        "walls[0].points",
+        "at least 2",
+    ),
+    (
+        "wall-zero-length",
+        lambda t: mutate(t, "[[0.0, 45.0], [7.5, 45.0]]", "[[0.0, 45.0], [0.0, 45.0]]"),
+        "walls[0].points",
+        "zero-length",
+    ),
+    (
+        "walls-not-tables",
+        lambda t: "walls = 3\n" + t.replace("[[walls]]", "[[wallz]]"),
+        "walls",
+        "array of tables",
+    ),
 ]
 
 TWO_CASES = [
-    ("overlap", lambda t: mutate(
-        t,
-        "[[50.0, 0.0], [100.0, 0.0], [100.0, 50.0], [50.0, 50.0]]",
-        "[[50.0, 0.0], [100.0, 0.0], [100.0, 50.0], [50.0, 50.0], [50.0, 45.0], [40.0, 45.0], "
-        "[40.0, 40.0], [50.0, 40.0]]",
-    ), "rooms[1].polygon", "overlaps room 1"),
-    ("not-covering", lambda t: mutate(
-        t,
-        "[[50.0, 0.0], [100.0, 0.0], [100.0, 50.0], [50.0, 50.0]]",
-        "[[50.0, 0.0], [90.0, 0.0], [90.0, 50.0], [50.0, 50.0]]",
-    ), "rooms", "do not cover the free space"),
-    ("door-center-inside-room",
-     lambda t: mutate(t, "center = [50.0, 25.0]", "center = [25.0, 25.0]"),
-     "doors[0].center", "not on the boundary of room 1"),
-    ("door-too-close-to-wall",
-     lambda t: mutate(t, "center = [50.0, 25.0]", "center = [50.0, 12.0]"),
-     "doors[0].center", "from a wall"),
-    ("one-goal", lambda t: t[: t.rindex("goal = true")] + "goal = false" + t[
-        t.rindex("goal = true") + len("goal = true"):], "rooms", "at least two goal rooms"),
-    ("one-room", lambda t: t[: t.index("[[rooms]]\nid = 2")] + t[t.index("[[doors]]"):], "rooms",
-     "at least 2 rooms"),
-    ("zero-area", lambda t: mutate(
-        t,
-        "[[50.0, 0.0], [100.0, 0.0], [100.0, 50.0], [50.0, 50.0]]",
-        "[[50.0, 0.0], [75.0, 0.0], [100.0, 0.0]]",
-    ), "rooms[1].polygon", "zero area"),
-    ("door-missing-center", lambda t: mutate(t, "center = [50.0, 25.0]\n", ""),
-     "doors[0].center[0]", "expected [x, y]"),
-    ("door-center-string", lambda t: mutate(t, "center = [50.0, 25.0]", 'center = ["50", 25.0]'),
-     "doors[0].center[0]", "expected a number"),
+    (
+        "overlap",
+        lambda t: mutate(
+            t,
+            "[[50.0, 0.0], [100.0, 0.0], [100.0, 50.0], [50.0, 50.0]]",
+            "[[50.0, 0.0], [100.0, 0.0], [100.0, 50.0], [50.0, 50.0], [50.0, 45.0], [40.0, 45.0], "
+            "[40.0, 40.0], [50.0, 40.0]]",
+        ),
+        "rooms[1].polygon",
+        "overlaps room 1",
+    ),
+    (
+        "not-covering",
+        lambda t: mutate(
+            t,
+            "[[50.0, 0.0], [100.0, 0.0], [100.0, 50.0], [50.0, 50.0]]",
+            "[[50.0, 0.0], [90.0, 0.0], [90.0, 50.0], [50.0, 50.0]]",
+        ),
+        "rooms",
+        "do not cover the free space",
+    ),
+    (
+        "door-center-inside-room",
+        lambda t: mutate(t, "center = [50.0, 25.0]", "center = [25.0, 25.0]"),
+        "doors[0].center",
+        "not on the boundary of room 1",
+    ),
+    (
+        "door-too-close-to-wall",
+        lambda t: mutate(t, "center = [50.0, 25.0]", "center = [50.0, 12.0]"),
+        "doors[0].center",
+        "from a wall",
+    ),
+    (
+        "one-goal",
+        lambda t: (
+            t[: t.rindex("goal = true")]
+            + "goal = false"
+            + t[t.rindex("goal = true") + len("goal = true") :]
+        ),
+        "rooms",
+        "at least two goal rooms",
+    ),
+    (
+        "one-room",
+        lambda t: t[: t.index("[[rooms]]\nid = 2")] + t[t.index("[[doors]]") :],
+        "rooms",
+        "at least 2 rooms",
+    ),
+    (
+        "zero-area",
+        lambda t: mutate(
+            t,
+            "[[50.0, 0.0], [100.0, 0.0], [100.0, 50.0], [50.0, 50.0]]",
+            "[[50.0, 0.0], [75.0, 0.0], [100.0, 0.0]]",
+        ),
+        "rooms[1].polygon",
+        "zero area",
+    ),
+    (
+        "door-missing-center",
+        lambda t: mutate(t, "center = [50.0, 25.0]\n", ""),
+        "doors[0].center[0]",
+        "expected [x, y]",
+    ),
+    (
+        "door-center-string",
+        lambda t: mutate(t, "center = [50.0, 25.0]", 'center = ["50", 25.0]'),
+        "doors[0].center[0]",
+        "expected a number",
+    ),
     ("no-doors", lambda t: t[: t.index("[[doors]]")], "doors", "not connected"),
-    ("polygon-too-short", lambda t: mutate(
-        t,
-        "[[50.0, 0.0], [100.0, 0.0], [100.0, 50.0], [50.0, 50.0]]",
-        "[[50.0, 0.0], [100.0, 0.0]]",
-    ), "rooms[1].polygon", "at least 3"),
+    (
+        "polygon-too-short",
+        lambda t: mutate(
+            t,
+            "[[50.0, 0.0], [100.0, 0.0], [100.0, 50.0], [50.0, 50.0]]",
+            "[[50.0, 0.0], [100.0, 0.0]]",
+        ),
+        "rooms[1].polygon",
+        "at least 3",
+    ),
 ]
 
 
@@ -244,8 +376,11 @@ def test_exact_self_intersecting_message(e1_text):
         "[165.0, 150.0], [55.0, 150.0], [55.0, 100.0], [110.0, 100.0]]",
         "[165.0, 150.0], [55.0, 100.0], [55.0, 150.0], [110.0, 100.0]]",
     )
-    with pytest.raises(WorldError, match=r"^broken/world\.toml: rooms\[2\]\.polygon: "
-                                         r"self-intersecting$"):
+    with pytest.raises(
+        WorldError,
+        match=r"^broken/world\.toml: rooms\[2\]\.polygon: "
+        r"self-intersecting$",
+    ):
         parse_world(text, SRC)
 
 
@@ -296,8 +431,9 @@ def test_e1_layout(e1):
 
 def _area(poly: np.ndarray) -> float:
     x, y = poly[:, 0], poly[:, 1]
-    return 0.5 * abs(sum(x[i] * y[(i + 1) % len(x)] - x[(i + 1) % len(x)] * y[i]
-                         for i in range(len(x))))
+    return 0.5 * abs(
+        sum(x[i] * y[(i + 1) % len(x)] - x[(i + 1) % len(x)] * y[i] for i in range(len(x)))
+    )
 
 
 @pytest.mark.parametrize("name", ["e2", "e2-symmetric"])
@@ -317,8 +453,10 @@ def test_e2_layout(name):
     assert e2.locate(np.array([50.0, 250.0])) == 1
     assert e2.locate(np.array([250.0, 50.0])) == 9
     doors = {frozenset(d.rooms) for d in e2.doors}
-    expected = {frozenset(p) for p in [(1, 2), (2, 3), (1, 4), (3, 6), (2, 5), (4, 5), (5, 6),
-                                       (5, 8), (7, 8), (8, 9)]}
+    expected = {
+        frozenset(p)
+        for p in [(1, 2), (2, 3), (1, 4), (3, 6), (2, 5), (4, 5), (5, 6), (5, 8), (7, 8), (8, 9)]
+    }
     assert doors == expected
     assert len(e2.doors) == 10
     assert set(e2.goal_rooms.tolist()) == {1, 3, 7, 9}
@@ -332,8 +470,12 @@ def _square_room_shape(world, room_id: int) -> tuple:
     pts = [np.asarray(d.center) - c for d in world.doors if room_id in d.rooms]
     forms = []
     for k in range(4):
-        rot = np.array([[np.cos(k * np.pi / 2), -np.sin(k * np.pi / 2)],
-                        [np.sin(k * np.pi / 2), np.cos(k * np.pi / 2)]])
+        rot = np.array(
+            [
+                [np.cos(k * np.pi / 2), -np.sin(k * np.pi / 2)],
+                [np.sin(k * np.pi / 2), np.cos(k * np.pi / 2)],
+            ]
+        )
         for flip in (1.0, -1.0):
             q = [tuple(np.round(rot @ (p * [flip, 1.0]), 6)) for p in pts]
             forms.append(tuple(sorted(q)))
