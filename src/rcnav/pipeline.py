@@ -87,7 +87,7 @@ class ExperimentConfig:
     recovery_steps: tuple[int, int, int, int] = (50, 300, 100, 400)
     recovery_localization: bool = False
     # navigation draws averaged (`HierarchyConfig.nav_members`); None: `nav_members_for(world)`,
-    # two in E2 (seeds 0-23, 69 runs each: 1610 / 1656 shortest paths, 1620 completions against
+    # two in E2 (seeds 0-23, 69 runs each: 1610 / 1656 shortest paths, 1621 completions against
     # 1575, 1594 with one), one in E1 (63 / 63 on every seed already)
     nav_members: int | None = None
     nav_candidates: int = 1
