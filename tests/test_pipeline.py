@@ -711,10 +711,12 @@ def test_reproduce_size_options_reach_the_config():
         "2",
         "--recovery-samples",
         "90000",
+        "--oracle-refit",
     ]
     cfg = _experiment_config(build_parser().parse_args(argv))
     default = ExperimentConfig()
     assert cfg.nav_candidates == 2
+    assert cfg.oracle_refit and not default.oracle_refit
     assert cfg.recovery_samples == 90_000 and default.recovery_samples is None
     assert cfg.hierarchy.loc.n_units == 400 and default.hierarchy.loc.n_units == 1000
     assert (cfg.loc_samples, cfg.nav_samples) == (900_000, 400_000)
@@ -823,6 +825,7 @@ def test_oracle_sums_from_the_training_worker_give_the_same_evaluation(e1, membe
     cfg = dataclasses.replace(
         TINY,
         oracle=True,
+        oracle_refit=True,
         recovery_rounds=1,
         recovery_samples=8_000,
         recovery_robots=2,
@@ -846,7 +849,15 @@ def test_oracle_sums_from_the_training_worker_give_the_same_evaluation(e1, membe
     ]
     rep1 = evaluate(tr1.model, cfg, None, seed=0, oracle_sets=tr1.oracle_sets, workers=1)[0]
     assert reps[0]["navigation_oracle_rooms"]["runs"] == 4
+    assert reps[0]["navigation_oracle_rooms"]["refit"]
     assert reps[0] == reps[1] == reps[2] == _strip_timings(rep1)
+    # without the refit (the default) training computes no oracle sums and trains the same model
+    plain = train(e1, dataclasses.replace(cfg, oracle_refit=False), workers=2)
+    assert True not in plain.model._nav_sums
+    np.testing.assert_array_equal(plain.model.nav_readout.W_out, tr.model.nav_readout.W_out)
+    rep = evaluate(plain.model, cfg, None, seed=0, workers=1)[0]
+    assert not rep["navigation_oracle_rooms"]["refit"]
+    assert _strip_timings(rep)["navigation"] == reps[0]["navigation"]
 
 
 def test_navigation_selection_keeps_the_best_validation_draw(e1):
@@ -1035,3 +1046,26 @@ def test_every_ablation_gives_a_valid_config_that_differs_from_the_defaults():
         assert isinstance(c, ExperimentConfig) and text, name
         assert c != base, name
     assert ABLATIONS["recovery_60k"][1](base).recovery_samples == 60_000 != base.recovery_samples
+
+
+def test_reproduce_refits_the_oracle_readout_only_when_asked(tmp_path, two_room_text, monkeypatch):
+    """`oracle_refit` decides whether `reproduce` hands the oracle drive the training data."""
+    from rcnav import pipeline
+    from rcnav.world import parse_world
+
+    world = parse_world(two_room_text, "two.toml")
+    seen = []
+    real = pipeline._oracle_drive
+
+    def spy(model, oracle_sets, *args, **kw):
+        seen.append(oracle_sets)
+        return real(model, oracle_sets, *args, **kw)
+
+    monkeypatch.setattr(pipeline, "_oracle_drive", spy)
+    for refit in (False, True):
+        cfg = dataclasses.replace(TINY, oracle=True, oracle_refit=refit)
+        rep = pipeline.reproduce(world, tmp_path / str(refit), cfg, figures=False, workers=1)
+        assert rep["navigation_oracle_rooms"]["refit"] is refit
+        text = (tmp_path / str(refit) / "report.md").read_text()
+        assert ("readout refitted on them" in text) is refit
+    assert seen[0] is None and len(seen[1]) == 1 and seen[1][0]

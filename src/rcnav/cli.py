@@ -84,6 +84,7 @@ def _experiment_config(args: argparse.Namespace):
         "nav_candidates",
         "nav_members",
         "select_after_rounds",
+        "oracle_refit",
         "warmup",
     ):
         v = getattr(args, name, None)
@@ -338,6 +339,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --nav-candidates: choose after the recovery round, each draw trained with "
         "a round of its own (E2 seeds 0-11, two draws: 97.7 %% shortest paths against 95.4 %%; "
         "each extra draw costs its fit, round and validation runs)",
+    )
+    r.add_argument(
+        "--oracle-refit",
+        dest="oracle_refit",
+        action="store_true",
+        default=None,
+        help="refit the navigation readout on the true rooms for the oracle ablation (default: "
+        "the trained readout is fed them; the refit costs about 20 s in E2)",
     )
     r.add_argument(
         "--nav-members",

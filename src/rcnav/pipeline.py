@@ -98,6 +98,11 @@ class ExperimentConfig:
     nav_runs: int = 0
     kidnap_runs: int = 12
     oracle: bool = True
+    # the oracle ablation's navigation readout refitted on the true rooms before its drive (the
+    # module a perfect localization would train); False: the trained readout, fed the true rooms
+    # (E2 seeds 0-23: 1640 / 1656 shortest paths, 1648 completions; refitted 1640, 1649, at
+    # about a quarter more time)
+    oracle_refit: bool = False
     # who drives the closed-loop warm-up segments (`evaluation.closed_loop`): E2 672 / 828
     # shortest paths over seeds 0-11 with the supervisor, 510 / 828 with the controller (both
     # with Table I's 400-unit localization)
@@ -445,7 +450,8 @@ def train(
     base_nav_sets = list(nav_sets)
     member_nav_sets = None
     oracle_sums = None
-    if cfg.oracle and cfg.recovery_rounds + cfg.dagger_rounds > 0 and not after:
+    refit = cfg.oracle and cfg.oracle_refit
+    if refit and cfg.recovery_rounds + cfg.dagger_rounds > 0 and not after:
         oracle_sums = background_job(
             partial(model.navigation_sums, base_nav_sets, oracle=True), workers
         )
@@ -473,7 +479,7 @@ def train(
                     line,
                 )
                 sums = None
-                if members > 1 and cfg.oracle:
+                if members > 1 and refit:
                     # each member's oracle sums over its own data, in its own lane
                     t_sums = time.perf_counter()
                     sums = cand.navigation_sums(done[1], oracle=True)[0]
@@ -499,7 +505,7 @@ def train(
                 nav_sets = base_nav_sets + [
                     x for sets in member_nav_sets for x in sets[len(base_nav_sets) :]
                 ]
-                if cfg.oracle:
+                if refit:
                     model.keep_member_sums(member_nav_sets, True, [d.extra[3] for d in draws])
             else:
                 model, (loc_sets, nav_sets, rounds, _) = _choose_draw(draws, cfg)
@@ -902,6 +908,7 @@ def evaluate(
     if "oracle" in results:
         orc, timings["eval_oracle"] = results["oracle"]
         out["navigation_oracle_rooms"] = _drive_summary(orc, model.world)
+        out["navigation_oracle_rooms"]["refit"] = bool(oracle_sets)
         del out["navigation_oracle_rooms"]["closed_loop_localization"]
     if "kidnapping" in results:
         kid, timings["eval_kidnapping"] = results["kidnapping"]
@@ -988,7 +995,9 @@ def markdown_report(report: dict[str, Any]) -> str:
         o = report["navigation_oracle_rooms"]
         rows.append(
             (
-                "Oracle rooms (ablation): shortest / completed",
+                "Oracle rooms (ablation"
+                + (", readout refitted on them" if o.get("refit") else "")
+                + "): shortest / completed",
                 f"{o['shortest_path']} / {o['completed']} of {o['runs']}",
                 "-",
             )
@@ -1144,7 +1153,7 @@ def reproduce(
             tr.test_set,
             progress=progress,
             seed=scfg.seed,
-            oracle_sets=tr.oracle_sets,
+            oracle_sets=tr.oracle_sets if scfg.oracle_refit else None,
             perturbed_test_set=tr.test_set_perturbed,
             workers=workers,
         )
