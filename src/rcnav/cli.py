@@ -346,7 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         default=None,
         help="refit the navigation readout on the true rooms for the oracle ablation (default: "
-        "the trained readout is fed them; the refit costs about 20 s in E2)",
+        "the trained readout is fed them; the refit costs E2 about 30 s)",
     )
     r.add_argument(
         "--nav-members",
