@@ -707,7 +707,7 @@ def test_reproduce_size_options_reach_the_config():
         "900000",
         "--nav-samples",
         "400000",
-        "--nav-candidates",
+        "--nav-members",
         "2",
         "--recovery-samples",
         "90000",
@@ -715,7 +715,7 @@ def test_reproduce_size_options_reach_the_config():
     ]
     cfg = _experiment_config(build_parser().parse_args(argv))
     default = ExperimentConfig()
-    assert cfg.nav_candidates == 2
+    assert cfg.nav_members == 2 and default.nav_members is None
     assert cfg.oracle_refit and not default.oracle_refit
     assert cfg.recovery_samples == 90_000 and default.recovery_samples is None
     assert cfg.hierarchy.loc.n_units == 400 and default.hierarchy.loc.n_units == 1000
@@ -860,70 +860,6 @@ def test_oracle_sums_from_the_training_worker_give_the_same_evaluation(e1, membe
     assert _strip_timings(rep)["navigation"] == reps[0]["navigation"]
 
 
-def test_navigation_selection_keeps_the_best_validation_draw(e1):
-    """Each candidate's validation score is recomputed independently; the best one is kept."""
-    from rcnav.evaluation import closed_loop
-    from rcnav.pipeline import train, validation_seed
-
-    cfg = dataclasses.replace(TINY, nav_candidates=3, validation_runs=4)
-    tr = train(e1, cfg)
-    sel = tr.model.info["navigation_selection"]
-    assert sel["runs"] == 4 and sel["validation_seed"] == validation_seed(cfg.seed)
-    assert [c["draw"] for c in sel["candidates"]] == [0, 1, 2]
-    assert tr.model.config.nav_draw == sel["chosen"]
-    assert validation_seed(cfg.seed) not in (cfg.seed + 1, cfg.seed + 2)
-    scores = []
-    for c in sel["candidates"]:
-        # rebuild the candidate from the seed's draw 0 and the same data, then drive it again
-        cand = tr.model.redraw_navigation(c["draw"])
-        cand.fit_navigation(tr.nav_sets)  # the long recording and the fresh starts
-        s = closed_loop(cand, 4, seed=sel["validation_seed"]).summary()
-        assert (s["shortest_path"], s["completed"], s["collisions"]) == (
-            c["shortest_path"],
-            c["completed"],
-            c["collisions"],
-        )
-        scores.append((s["shortest_path"], s["completed"], -s["collisions"]))
-    assert sel["chosen"] == scores.index(max(scores))
-    chosen = tr.model.redraw_navigation(sel["chosen"])
-    np.testing.assert_array_equal(tr.model.nav.W_in, chosen.nav.W_in)
-    np.testing.assert_array_equal(tr.model.mem.W, chosen.mem.W)
-
-
-def test_selection_after_rounds_keeps_the_best_fully_trained_draw(e1):
-    """Each candidate is the model `train` gives with its nav_draw (recovery round included),
-    scored by validation runs recomputed here; the best one is kept with its data."""
-    from rcnav.evaluation import closed_loop
-    from rcnav.pipeline import train
-
-    cfg = dataclasses.replace(
-        TINY,
-        nav_candidates=2,
-        select_after_rounds=True,
-        validation_runs=4,
-        oracle=False,
-        recovery_rounds=1,
-    )
-    tr = train(e1, cfg)
-    sel = tr.model.info["navigation_selection"]
-    assert sel["after_rounds"] and [c["draw"] for c in sel["candidates"]] == [0, 1]
-    scores = []
-    for c in sel["candidates"]:
-        h = dataclasses.replace(cfg.hierarchy, nav_draw=c["draw"])
-        alone = train(e1, dataclasses.replace(cfg, nav_candidates=1, hierarchy=h))
-        s = closed_loop(alone.model, 4, seed=sel["validation_seed"]).summary()
-        assert (s["shortest_path"], s["completed"], s["collisions"]) == (
-            c["shortest_path"],
-            c["completed"],
-            c["collisions"],
-        )
-        scores.append((s["shortest_path"], s["completed"], -s["collisions"]))
-        if c["draw"] == sel["chosen"]:
-            np.testing.assert_array_equal(tr.model.nav_readout.W_out, alone.model.nav_readout.W_out)
-            assert len(tr.nav_sets) == len(alone.nav_sets)
-    assert sel["chosen"] == scores.index(max(scores)) == tr.model.config.nav_draw
-
-
 def test_navigation_members_are_the_models_trained_alone_side_by_side(e1):
     """With nav_members, train gives the mean of the models it gives with each nav_draw alone
     (each with its recovery round), bit for bit, and keeps every member's navigation data; the
@@ -966,7 +902,7 @@ def test_navigation_members_are_the_models_trained_alone_side_by_side(e1):
 
 
 @pytest.mark.parametrize(
-    "kw", [{"nav_candidates": 2}, {"dagger_rounds": 1}, {"recovery_localization": True}]
+    "kw", [{"self_loc_rounds": 1}, {"dagger_rounds": 1}, {"recovery_localization": True}]
 )
 def test_navigation_members_reject_what_would_split_localization(kw, e1, e2):
     """Set explicitly, two members refuse the options that need one; by default a world of
@@ -1003,8 +939,8 @@ def test_redraw_navigation_keeps_localization_and_is_deterministic(e1):
     np.testing.assert_array_equal(direct.loc.W_in, m.loc.W_in)
 
 
-@pytest.mark.parametrize("kw", [{"nav_candidates": 0}, {"validation_runs": -1}])
-def test_selection_options_reject_nonsense(kw):
+@pytest.mark.parametrize("kw", [{"self_loc_rounds": -1}, {"dagger_samples": 0}])
+def test_round_options_reject_nonsense(kw):
     from rcnav.errors import ConfigError
 
     with pytest.raises(ConfigError, match=next(iter(kw))):

@@ -81,9 +81,7 @@ def _experiment_config(args: argparse.Namespace):
         "kidnap_runs",
         "loc_samples",
         "nav_samples",
-        "nav_candidates",
         "nav_members",
-        "select_after_rounds",
         "oracle_refit",
         "warmup",
     ):
@@ -324,23 +322,6 @@ def build_parser() -> argparse.ArgumentParser:
         "paper's 100,000; E2 380,000); the navigation ridge scales with them",
     )
     r.add_argument(
-        "--nav-candidates",
-        dest="nav_candidates",
-        type=_positive_int,
-        default=None,
-        help="random draws of the navigation reservoirs to train; the best on validation "
-        "runs is kept (default 1: the seed's own draw)",
-    )
-    r.add_argument(
-        "--select-after-rounds",
-        dest="select_after_rounds",
-        action="store_true",
-        default=None,
-        help="with --nav-candidates: choose after the recovery round, each draw trained with "
-        "a round of its own (E2 seeds 0-11, two draws: 97.7 %% shortest paths against 95.4 %%; "
-        "each extra draw costs its fit, round and validation runs)",
-    )
-    r.add_argument(
         "--oracle-refit",
         dest="oracle_refit",
         action="store_true",
@@ -355,7 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="navigation draws, each trained with a recovery round of its own, whose commands "
         "are averaged (default: 2 in worlds of more than 6 routes between goal rooms, as E2, "
-        "else 1; 1 with --nav-candidates or --dagger-rounds)",
+        "else 1; 1 with --dagger-rounds)",
     )
     r.add_argument(
         "--ablations",

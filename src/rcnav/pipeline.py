@@ -90,11 +90,6 @@ class ExperimentConfig:
     # two in E2 (seeds 0-23, 69 runs each: 1610 / 1656 shortest paths, 1621 completions against
     # 1575, 1594 with one), one in E1 (63 / 63 on every seed already)
     nav_members: int | None = None
-    nav_candidates: int = 1
-    # choose among the candidates after the rounds below, each with rounds of its own (E2 seeds
-    # 0-11, two draws: 809 / 828 shortest paths against 790 for draw 0); False: before them
-    select_after_rounds: bool = False
-    validation_runs: int = 0
     nav_runs: int = 0
     kidnap_runs: int = 12
     oracle: bool = True
@@ -127,7 +122,6 @@ class ExperimentConfig:
             "robots",
             "dagger_samples",
             "recovery_robots",
-            "nav_candidates",
         )
         for name in positive:
             v = getattr(self, name)
@@ -155,7 +149,6 @@ class ExperimentConfig:
             "nav_runs",
             "kidnap_runs",
             "self_loc_rounds",
-            "validation_runs",
             "start_samples",
         )
         for name in counts:
@@ -186,7 +179,6 @@ class ExperimentConfig:
         return [
             name
             for name, on in (
-                ("nav_candidates", self.nav_candidates > 1),
                 ("dagger_rounds", self.dagger_rounds > 0),
                 ("self_loc_rounds", self.self_loc_rounds > 0),
                 ("recovery_localization", self.recovery_localization),
@@ -273,10 +265,6 @@ class ExperimentConfig:
         ridge = h.nav.ridge * self.nav_samples_for(world) / PAPER_SIZES["nav_train"]
         return dataclasses.replace(h, nav=dataclasses.replace(h.nav, ridge=ridge))
 
-    def validation_runs_for(self, world: World) -> int:
-        """Closed-loop runs that choose among navigation draws (default: half the scored runs)."""
-        return self.validation_runs or (self.runs_for(world) + 1) // 2
-
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict."""
         return dataclasses.asdict(self)
@@ -361,11 +349,10 @@ def train(
 
     The navigation data are one long recording plus `start_samples` of short drives from fresh
     starts (each robot at a random pose in a goal room, no perturbation bursts). Optional
-    extras: a choice among `nav_candidates` navigation draws on validation runs (before the
-    rounds, or with `select_after_rounds` after them, each draw with rounds of its own), rounds of
-    localization on the controller's own drives, `recovery_rounds` of the supervisor's
-    recoveries from the controller's drives, and DAgger rounds. With `nav_members_for(world)`
-    K > 1, K draws are each trained with rounds of their own and joined (`RCHC.side_by_side`).
+    extras: rounds of localization on the controller's own drives, `recovery_rounds` of the
+    supervisor's recoveries from the controller's drives, and DAgger rounds. With
+    `nav_members_for(world)` K > 1, K draws are each trained with rounds of their own and joined
+    (`RCHC.side_by_side`).
     """
     timings: dict[str, float] = {}
     ss = np.random.SeedSequence(cfg.seed)
@@ -432,43 +419,37 @@ def train(
     t = time.perf_counter()
     model.fit_localization([loc_set])
     timings["train_localization"] = time.perf_counter() - t
-    after = (cfg.nav_candidates > 1 and cfg.select_after_rounds) or members > 1
-    if not after:
-        # (with draws trained after the rounds, every draw is fitted in its lane below)
+    if members == 1:
+        # (navigation members are each fitted in their lane below)
         t = time.perf_counter()
         model.fit_navigation(nav_sets)
         timings["train_navigation"] = time.perf_counter() - t
-    if cfg.nav_candidates > 1 and not after:
-        t = time.perf_counter()
-        model = select_navigation(model, nav_sets, cfg, progress=progress, workers=workers)
-        timings["select_navigation"] = time.perf_counter() - t
 
     # The oracle ablation's sums over the navigation data so far (they need no localization),
     # on a worker while this process records the rounds below; its refit then adds the rest.
-    # (With a choice after the rounds the draw, and so the sums, are not known yet; navigation
-    # members sum their own data in their lanes, after their rounds.)
+    # (Navigation members sum their own data in their lanes, after their rounds.)
     base_nav_sets = list(nav_sets)
     member_nav_sets = None
     oracle_sums = None
     refit = cfg.oracle and cfg.oracle_refit
-    if refit and cfg.recovery_rounds + cfg.dagger_rounds > 0 and not after:
+    if refit and cfg.recovery_rounds + cfg.dagger_rounds > 0 and members == 1:
         oracle_sums = background_job(
             partial(model.navigation_sums, base_nav_sets, oracle=True), workers
         )
     try:
-        if not after:
+        if members == 1:
             loc_sets, nav_sets, rounds = _train_rounds(
                 world, model, cfg, s_dag, [loc_set], nav_sets, timings, evaluate_round, progress
             )
         else:
-            # candidate / member k is the model `train` gives with nav_draw = k, bit for bit
+            # member k is the model `train` gives with nav_draw = k, bit for bit
             stages = ("self_localization", "recovery", "dagger", "oracle_sums")
             t, t_rounds = time.perf_counter(), sum(timings.get(x, 0.0) for x in stages)
 
-            def then(cand: RCHC, line: int | None) -> tuple:
+            def then(member: RCHC, line: int | None) -> tuple:
                 done = _train_rounds(
                     world,
-                    cand,
+                    member,
                     cfg,
                     s_dag,
                     [loc_set],
@@ -479,40 +460,27 @@ def train(
                     line,
                 )
                 sums = None
-                if members > 1 and refit:
+                if refit:
                     # each member's oracle sums over its own data, in its own lane
                     t_sums = time.perf_counter()
-                    sums = cand.navigation_sums(done[1], oracle=True)[0]
+                    sums = member.navigation_sums(done[1], oracle=True)[0]
                     _add_time(timings, "oracle_sums", t_sums)
                 return (*done, sums)
 
-            draws = _train_draws(
-                model,
-                base_nav_sets,
-                cfg,
-                progress,
-                workers,
-                members if members > 1 else cfg.nav_candidates,
-                validate=members == 1,
-                then=then,
-            )
-            if members > 1:
-                model = RCHC.side_by_side([d.model for d in draws])
-                # one localization dataset list (the rounds leave it alone); every member's
-                # navigation data
-                loc_sets, _, rounds, _ = draws[0].extra
-                member_nav_sets = [base_nav_sets + d.extra[1][len(base_nav_sets) :] for d in draws]
-                nav_sets = base_nav_sets + [
-                    x for sets in member_nav_sets for x in sets[len(base_nav_sets) :]
-                ]
-                if refit:
-                    model.keep_member_sums(member_nav_sets, True, [d.extra[3] for d in draws])
-            else:
-                model, (loc_sets, nav_sets, rounds, _) = _choose_draw(draws, cfg)
-            # the other draws' fits and rounds and the validation drives, beyond draw 0's rounds
+            draws = _train_draws(model, base_nav_sets, progress, workers, members, then)
+            model = RCHC.side_by_side([m for m, _ in draws])
+            # one localization dataset list (the rounds leave it alone); every member's
+            # navigation data
+            loc_sets, _, rounds, _ = draws[0][1]
+            member_nav_sets = [base_nav_sets + x[1][len(base_nav_sets) :] for _, x in draws]
+            nav_sets = base_nav_sets + [
+                x for sets in member_nav_sets for x in sets[len(base_nav_sets) :]
+            ]
+            if refit:
+                model.keep_member_sums(member_nav_sets, True, [x[3] for _, x in draws])
+            # the other members' fits and rounds, beyond member 0's rounds
             t_rounds = sum(timings.get(x, 0.0) for x in stages) - t_rounds
-            stage = "navigation_members" if members > 1 else "select_navigation"
-            timings[stage] = time.perf_counter() - t - t_rounds
+            timings["navigation_members"] = time.perf_counter() - t - t_rounds
     finally:
         # waits for the worker, also when a round failed
         t = time.perf_counter()
@@ -675,71 +643,29 @@ def _controller_round(
     model.fit_navigation(nav_sets)
 
 
-def validation_seed(seed: int) -> int:
-    """Closed-loop seed of the validation runs: never one of the evaluation's (seed + 1, + 2)."""
-    return int(np.random.SeedSequence([seed, 7]).generate_state(1)[0]) + 1_000_000
-
-
-def select_navigation(
-    model: RCHC,
-    nav_sets: Sequence[Dataset],
-    cfg: ExperimentConfig,
-    progress: bool = False,
-    workers: int | None = None,
-) -> RCHC:
-    """Train `cfg.nav_candidates` draws of the navigation reservoirs; keep the best in closed loop.
-
-    The first draw is `model` itself (already trained on `nav_sets`), the others the next draws
-    (`nav_draw` + 1, ...); each candidate drives the same validation runs (seed
-    `validation_seed(cfg.seed)`, not the evaluation's), and the most shortest paths win, then the
-    most completions, then the fewest collisions. The scores are kept in the chosen model's
-    `info["navigation_selection"]`. The odd draws are trained and driven on a worker process
-    beside the even ones (`workers`: as `train`'s); the choice does not depend on it.
-    """
-    draws = _train_draws(model, nav_sets, cfg, progress, workers, cfg.nav_candidates)
-    return _choose_draw(draws, cfg)[0]
-
-
-@dataclass
-class _Draw:
-    """A trained draw of the navigation module: the model, its validation row, `then`'s result."""
-
-    model: RCHC
-    row: dict[str, int] | None
-    extra: Any
-
-
 def _train_draws(
     model: RCHC,
     nav_sets: Sequence[Dataset],
-    cfg: ExperimentConfig,
     progress: bool,
     workers: int | None,
     n: int,
-    validate: bool = True,
-    then: Callable[[RCHC, int | None], Any] | None = None,
-) -> list[_Draw]:
-    """`model` and its next n - 1 draws of the navigation module, fitted on `nav_sets` (`model`
-    only if it has no navigation readout yet), trained further by `then(draw, progress-bar
-    line)` and, with `validate`, driven on validation runs.
+    then: Callable[[RCHC, int | None], Any],
+) -> list[tuple[RCHC, Any]]:
+    """`model` and its next n - 1 draws of the navigation module, each fitted on `nav_sets` and
+    trained further by `then(draw, progress-bar line)`: [(draw, then's result)], in draw order.
 
     The odd ones are trained on a worker process (where there is one) while this one trains the
     even ones; each draw is the same wherever it is trained.
     """
-    n_val, vseed = cfg.validation_runs_for(model.world), validation_seed(cfg.seed)
     first, lines = model.config.nav_draw, job_lines(2, workers)
 
-    def lane(ks: range, line: int | None) -> list[_Draw]:
+    def lane(ks: range, line: int | None) -> list[tuple[RCHC, Any]]:
         out = []
         for k in ks:
-            cand = model.redraw_navigation(first + k) if k else model
-            if cand.nav_readout is None:
-                cand.fit_navigation(nav_sets)
-            extra = None if then is None else then(cand, line)
-            row = None
-            if validate:
-                row = _validation_row(cand, cfg, first + k, n_val, vseed, progress, line)
-            out.append(_Draw(cand, row, extra))
+            draw = model.redraw_navigation(first + k) if k else model
+            if draw.nav_readout is None:
+                draw.fit_navigation(nav_sets)
+            out.append((draw, then(draw, line)))
         return out
 
     odd = background_job(partial(lane, range(1, n, 2), lines[1]), workers) if n > 1 else None
@@ -748,49 +674,7 @@ def _train_draws(
     finally:
         # waits for the worker, also when a draw here failed
         done_odd = [] if odd is None else odd()
-    return sorted(done + done_odd, key=lambda d: d.model.config.nav_draw)
-
-
-def _choose_draw(draws: list[_Draw], cfg: ExperimentConfig) -> tuple[RCHC, Any]:
-    """The best validated draw (the first of equals) and its `extra`; its info gets the scores."""
-    best = max(draws, key=lambda d: _score(d.row))  # the first of equals
-    chosen = best.model
-    chosen.info["navigation_selection"] = {
-        "validation_seed": validation_seed(cfg.seed),
-        "runs": cfg.validation_runs_for(chosen.world),
-        "chosen": chosen.config.nav_draw,
-        "candidates": [d.row for d in draws],
-    }
-    if best.extra is not None:
-        chosen.info["navigation_selection"]["after_rounds"] = True
-    return chosen, best.extra
-
-
-def _validation_row(
-    cand: RCHC,
-    cfg: ExperimentConfig,
-    draw: int,
-    n_val: int,
-    vseed: int,
-    progress: bool,
-    bar_position: int | None = None,
-) -> dict[str, int]:
-    """A candidate draw's validation drive: {draw, shortest_path, completed, collisions}."""
-    s = closed_loop(
-        cand,
-        n_val,
-        seed=vseed,
-        progress=progress,
-        desc=f"validation: draw {draw}",
-        bar_position=bar_position,
-        **_drive_protocol(cfg),
-    ).summary()
-    return {"draw": draw, **{key: s[key] for key in ("shortest_path", "completed", "collisions")}}
-
-
-def _score(row: dict[str, int]) -> tuple[int, int, int]:
-    """Most shortest paths, then most completions, then fewest collisions."""
-    return row["shortest_path"], row["completed"], -row["collisions"]
+    return sorted(done + done_odd, key=lambda d: d[0].config.nav_draw)
 
 
 def _drive_protocol(cfg: ExperimentConfig) -> dict[str, Any]:
@@ -1031,16 +915,6 @@ def markdown_report(report: dict[str, Any]) -> str:
             + ", ".join(f"{k}: {v}" for k, v in nav["wrong_doorways"].items()),
             "",
         ]
-    if "navigation_selection" in report:
-        sel = report["navigation_selection"]
-        scores = ", ".join(
-            f"draw {c['draw']}: {c['shortest_path']} / {c['completed']}" for c in sel["candidates"]
-        )
-        lines += [
-            f"Navigation reservoirs: draw {sel['chosen']} chosen on {sel['runs']} validation runs "
-            f"(shortest / completed: {scores}).",
-            "",
-        ]
     if "seeds" in report:
         s = report["seeds"]
         lines += [
@@ -1159,8 +1033,6 @@ def reproduce(
         )
         rep["timings"] = {**tr.timings, **rep["timings"]}
         rep["dagger_rounds"] = tr.rounds
-        if "navigation_selection" in tr.model.info:
-            rep["navigation_selection"] = tr.model.info["navigation_selection"]
         per_seed.append(rep)
         if k == 0:
             first = {"train": tr, "raw": raw}
@@ -1291,11 +1163,6 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         lambda c: dataclasses.replace(
             _abl_hierarchy(c, "loc", n_units=400), loc_samples=PAPER_SIZES["loc_train"]
         ),
-    ),
-    "nav_draw_selection_4": (
-        "four draws of the navigation reservoirs, the best on validation runs kept (default: "
-        "the seed's own draw; one navigation member)",
-        lambda c: dataclasses.replace(c, nav_candidates=4),
     ),
     "one_nav_member": (
         "one navigation draw (default: the mean of two in worlds of more than 6 routes between "
