@@ -12,7 +12,8 @@ import pytest
 from rcnav.cli import main
 from rcnav.errors import ConfigError
 from rcnav.hierarchy import RCHC, HierarchyConfig
-from rcnav.pipeline import ONE_MEMBER_ROUTES, PAPER_RESULTS, ExperimentConfig, markdown_report
+from rcnav.pipeline import ONE_MEMBER_ROUTES, ExperimentConfig
+from rcnav.report import PAPER_RESULTS, markdown_report
 
 PNG = b"\x89PNG\r\n\x1a\n"
 QUICK = ExperimentConfig.quick()

@@ -1,0 +1,229 @@
+"""The reproduction's report: our figures beside the paper's (Markdown) and its figures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rcnav.evaluation import ClosedLoopResult
+from rcnav.hierarchy import RCHC
+from rcnav.world import World
+
+#: Table II and Section III of the paper, for the report.
+PAPER_RESULTS = {
+    "e1": {
+        "current_accuracy": 0.975,
+        "previous_accuracy": 0.978,
+        "runs": 63,
+        "shortest_path": 63,
+        "completed": 63,
+        "collisions": 0,
+    },
+    "e2": {
+        "current_accuracy": 0.9633,
+        "previous_accuracy": 0.9363,
+        "runs": 23,
+        "shortest_path": 15,
+        "completed": 23,
+        "collisions": None,
+    },
+}
+
+
+def markdown_report(report: dict[str, Any]) -> str:
+    """A table of our figures beside the paper's."""
+    world = report["world"]
+    paper = PAPER_RESULTS.get(world, {})
+    loc, nav = report.get("localization", {}), report["navigation"]
+
+    def pct(x: float | None) -> str:
+        return "-" if x is None else f"{100 * x:.2f} %"
+
+    def frac(a: int | None, b: int | None) -> str:
+        return "-" if a is None or b is None else f"{a} / {b}"
+
+    rows = [
+        (
+            "Localization, current room (test set)",
+            pct(loc.get("current_accuracy")),
+            pct(paper.get("current_accuracy")),
+        ),
+        (
+            "Localization, previous room (test set)",
+            pct(loc.get("previous_accuracy")),
+            pct(paper.get("previous_accuracy")),
+        ),
+        (
+            "Navigation, shortest path",
+            frac(nav["shortest_path"], nav["runs"]),
+            frac(paper.get("shortest_path"), paper.get("runs")),
+        ),
+        (
+            "Navigation, task completion",
+            frac(nav["completed"], nav["runs"]),
+            frac(paper.get("completed"), paper.get("runs")),
+        ),
+        (
+            "Navigation, collisions (contact events)",
+            str(nav["collisions"]),
+            "-" if paper.get("collisions") is None else str(paper["collisions"]),
+        ),
+    ]
+    if "kidnapping" in report:
+        k = report["kidnapping"]
+        rows.append(("Kidnapping, recovered", frac(k["recovered"], k["runs"]), "shown (Fig. 6c)"))
+    if "localization_perturbed" in report:
+        lp = report["localization_perturbed"]
+        rows.insert(
+            2,
+            (
+                "Localization on a test drive with perturbation bursts, current / previous",
+                f"{pct(lp['current_accuracy'])} / {pct(lp['previous_accuracy'])}",
+                "-",
+            ),
+        )
+    cl = nav.get("closed_loop_localization", {})
+    rows.append(
+        (
+            "Closed-loop localization, current / previous",
+            f"{pct(cl.get('current_accuracy'))} / {pct(cl.get('previous_accuracy'))}",
+            "-",
+        )
+    )
+    by_room = cl.get("current_by_room")
+    if by_room:
+        total = sum(v["updates"] for v in by_room.values())
+        cells = [
+            f"{room}: {pct(v['accuracy'])} ({v['updates'] / total:.0%} of the time)"
+            for room, v in by_room.items()
+        ]
+        rows.append(("Closed-loop localization by true current room", ", ".join(cells), "-"))
+    if "navigation_oracle_rooms" in report:
+        o = report["navigation_oracle_rooms"]
+        rows.append(
+            (
+                "Oracle rooms (ablation"
+                + (", readout refitted on them" if o.get("refit") else "")
+                + "): shortest / completed",
+                f"{o['shortest_path']} / {o['completed']} of {o['runs']}",
+                "-",
+            )
+        )
+    lines = [
+        f"# RC-HC reproduction in world `{world}`",
+        "",
+        f"seed {report['seed']}, wall time {report['wall_time_s']:.1f} s",
+        "",
+        "| measure | rcnav | paper |",
+        "|---|---|---|",
+        *[f"| {a} | {b} | {c} |" for a, b, c in rows],
+        "",
+        "Failure categories of the navigation runs: "
+        + ", ".join(f"{k}: {v}" for k, v in sorted(nav.get("failure_categories", {}).items())),
+        "",
+    ]
+    if nav.get("per_route"):
+        lines += [
+            "| route (start -> goal) | runs | completed | shortest path |",
+            "|---|---|---|---|",
+            *[
+                f"| {k} | {v['runs']} | {v['completed']} | {v['shortest']} |"
+                for k, v in nav["per_route"].items()
+            ],
+            "",
+        ]
+    if nav.get("wrong_doorways"):
+        lines += [
+            "Where runs first left a shortest path (doorway from -> into: runs): "
+            + ", ".join(f"{k}: {v}" for k, v in nav["wrong_doorways"].items()),
+            "",
+        ]
+    if "seeds" in report:
+        s = report["seeds"]
+        lines += [
+            "## Across reservoir seeds",
+            "",
+            "| measure | mean | std | per seed |",
+            "|---|---|---|---|",
+        ]
+        for key, vals in s["values"].items():
+            lines.append(
+                f"| {key} | {np.mean(vals):.4g} | {np.std(vals):.3g} | "
+                f"{', '.join(f'{v:.4g}' for v in vals)} |"
+            )
+        lines.append("")
+    if report.get("dagger_rounds"):
+        lines += [
+            "## DAgger rounds (closed loop before each round)",
+            "",
+            "| round | shortest | completed | runs |",
+            "|---|---|---|---|",
+        ]
+        for r in report["dagger_rounds"]:
+            lines.append(
+                f"| {r['round']} | {r['shortest_path']} | {r['completed']} | {r['runs']} |"
+            )
+        lines.append("")
+    if report.get("ablations"):
+        seeds = report.get("seeds", {}).get("seeds", [report["seed"]])
+        base = report["ablations_baseline"]
+        lines += [
+            f"## Ablations (seeds {', '.join(map(str, seeds))}, each trained and evaluated "
+            "from scratch; counts summed over seeds)",
+            "",
+            "| variant | localization cur / prev (mean) | shortest / completed / runs | "
+            "change in shortest | seeds better / worse | collisions |",
+            "|---|---|---|---|---|---|",
+            f"| defaults | {pct(base['localization_current'])} / "
+            f"{pct(base['localization_previous'])} | {base['shortest_path']} / "
+            f"{base['completed']} / {base['runs']} | - | - | {base['collisions']} |",
+        ]
+        for a in report["ablations"]:
+            lines.append(
+                f"| {a['name']}: {a['description']} | {pct(a['localization_current'])} / "
+                f"{pct(a['localization_previous'])} | {a['shortest_path']} / {a['completed']} / "
+                f"{a['runs']} | {a.get('shortest_path_change', 0):+d} | "
+                f"{a.get('seeds_better', '-')} / {a.get('seeds_worse', '-')} | {a['collisions']} |"
+            )
+        lines.append("")
+    lines += ["## Protocol", "", _PROTOCOL, ""]
+    return "\n".join(lines)
+
+
+_PROTOCOL = (
+    "Each closed-loop robot starts at a random pose in a random goal room and first makes a "
+    "warm-up segment to another goal room, which is not scored (the slow localization reservoir "
+    "needs ~1,000 control steps): the supervisor drives it and its 150 steps in the goal room "
+    "while the controller only listens (its reservoirs run, its commands are ignored). After "
+    "reaching a goal room a robot keeps the goal for 150 steps (or until it leaves the room "
+    "again), then a new goal room is drawn; every such segment, from that goal room, is one run, "
+    "driven by the controller. A robot whose run times out starts afresh by the same rule (a "
+    "random pose in a random goal room, zeroed reservoir states, a new warm-up), so every run "
+    "starts in a goal room. Completion: the goal room is reached within 3x the doorway path "
+    "length at 70 % top speed + 20 s. Shortest path: the rooms visited form a shortest path of "
+    "the door graph. Kidnapping: 30 steps after a new goal, the robot is moved to a random room "
+    "other than its current one and the goal."
+)
+
+
+def write_figures(out: Path, world: World, model: RCHC, raw: dict[str, Any]) -> list[str]:
+    """Fig. 5 (localization trace), Fig. 6/7 (trajectories), Fig. 6c (kidnapping)."""
+    from rcnav import plots
+
+    names = []
+    if "loc_trace" in raw:
+        plots.save_figure(
+            plots.localization_figure(world, raw["loc_trace"]), out / "localization.png"
+        )
+        names.append("localization.png")
+    nav: ClosedLoopResult = raw["navigation"]
+    plots.save_figure(
+        plots.runs_figure(world, nav, "RC-HC closed-loop runs"), out / "trajectories.png"
+    )
+    names.append("trajectories.png")
+    if "kidnapping" in raw and raw["kidnapping"].runs:
+        plots.save_figure(plots.kidnap_figure(world, raw["kidnapping"]), out / "kidnapping.png")
+        names.append("kidnapping.png")
+    return names
