@@ -713,9 +713,11 @@ def test_reproduce_size_options_reach_the_config():
         "--recovery-samples",
         "90000",
         "--oracle-refit",
+        "--shared-nav-data",
     ]
     cfg = _experiment_config(build_parser().parse_args(argv))
     default = ExperimentConfig()
+    assert not cfg.member_nav_data and default.member_nav_data
     assert cfg.nav_members == 2 and default.nav_members is None
     assert cfg.oracle_refit and not default.oracle_refit
     assert cfg.recovery_samples == 90_000 and default.recovery_samples is None
@@ -840,7 +842,8 @@ def test_oracle_sums_from_the_training_worker_give_the_same_evaluation(e1, membe
         assert True not in tr1.model._nav_sums
         assert kept == [len(tr.nav_sets) - 1]  # all but the round
     else:
-        assert kept == [len(sets) for sets in tr.oracle_sets] == [len(tr.nav_sets) - 1] * 2
+        # each member's: all but the other's recording and round
+        assert kept == [len(sets) for sets in tr.oracle_sets] == [len(tr.nav_sets) - 2] * 2
     np.testing.assert_array_equal(tr.model.nav_readout.W_out, tr1.model.nav_readout.W_out)
     unkept = dataclasses.replace(tr.model, info=dict(tr.model.info))  # no kept sums
     assert not unkept._nav_sums
@@ -868,7 +871,9 @@ def test_navigation_members_are_the_models_trained_alone_side_by_side(e1):
     from rcnav.hierarchy import RCHC
     from rcnav.pipeline import train
 
-    cfg = dataclasses.replace(TINY, oracle=False, recovery_rounds=1, nav_members=2)
+    cfg = dataclasses.replace(
+        TINY, oracle=False, recovery_rounds=1, nav_members=2, member_nav_data=False
+    )
     tr = train(e1, cfg)
     assert tr.model.config.nav_members == 2 and "navigation_members" in tr.timings
     alone = [
@@ -900,6 +905,45 @@ def test_navigation_members_are_the_models_trained_alone_side_by_side(e1):
     np.testing.assert_array_equal(orc.nav_readout.W_out, expect.W_out)
     np.testing.assert_array_equal(orc.nav_readout.bias, expect.bias)
     assert not np.array_equal(orc.nav_readout.W_out, tr.model.nav_readout.W_out)
+
+
+def test_navigation_members_train_on_recordings_of_their_own(e1):
+    """By default member 1 is trained on a navigation recording of its own (the fresh starts
+    shared) and its recovery round: the joined readout is that of member 0 trained alone and
+    member 1 fitted here on its datasets, bit for bit, also for the oracle refit."""
+    from rcnav.hierarchy import RCHC
+    from rcnav.pipeline import member_nav_seed, train
+
+    cfg = dataclasses.replace(TINY, oracle=False, recovery_rounds=1, nav_members=2)
+    assert cfg.member_nav_data
+    tr = train(e1, cfg)
+    alone = train(e1, dataclasses.replace(cfg, nav_members=1))
+    base, own = alone.nav_sets[:-1], tr.member_nav_sets[1]
+    # member 1: its recording, the shared fresh starts (the same objects), its round
+    assert own[0].meta["seed"] == member_nav_seed(base[0].meta["seed"], 1) != base[0].meta["seed"]
+    assert not np.array_equal(own[0].sensors, base[0].sensors)
+    assert len(own) == len(base) + 1
+    assert all(x is y for x, y in zip(own[1:-1], tr.member_nav_sets[0][1:-1], strict=True))
+    assert [d.meta["seed"] for d in tr.member_nav_sets[0]] == [
+        d.meta["seed"] for d in alone.nav_sets
+    ]
+    assert len(tr.nav_sets) == len(alone.nav_sets) + 2 and tr.nav_sets[-2] is own[0]
+    member1 = alone.model.redraw_navigation(1)
+    member1.fit_navigation(own)
+    joined = RCHC.side_by_side([alone.model, member1])
+    np.testing.assert_array_equal(tr.model.nav_readout.W_out, joined.nav_readout.W_out)
+    np.testing.assert_array_equal(tr.model.nav_readout.bias, joined.nav_readout.bias)
+    oracles = [alone.model.copy(), member1.copy()]
+    for o, sets in zip(oracles, [alone.nav_sets, own], strict=True):
+        o.fit_navigation(sets, oracle=True)
+    orc = tr.model.copy()
+    orc.fit_navigation_members(tr.oracle_sets, oracle=True)
+    np.testing.assert_array_equal(
+        orc.nav_readout.W_out, RCHC.side_by_side(oracles).nav_readout.W_out
+    )
+    shared = train(e1, dataclasses.replace(cfg, member_nav_data=False))
+    assert len(shared.nav_sets) == len(alone.nav_sets) + 1
+    assert not np.array_equal(shared.model.nav_readout.W_out, tr.model.nav_readout.W_out)
 
 
 @pytest.mark.parametrize(

@@ -82,6 +82,7 @@ def _experiment_config(args: argparse.Namespace):
         "loc_samples",
         "nav_samples",
         "nav_members",
+        "member_nav_data",
         "oracle_refit",
         "warmup",
     ):
@@ -337,6 +338,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="navigation draws, each trained with a recovery round of its own, whose commands "
         "are averaged (default: 2 in worlds of more than 6 routes between goal rooms, as E2, "
         "else 1; 1 with --dagger-rounds)",
+    )
+    r.add_argument(
+        "--shared-nav-data",
+        dest="member_nav_data",
+        action="store_const",
+        const=False,
+        default=None,
+        help="train every navigation member on the first navigation recording (default: each "
+        "member after the first on a recording of its own)",
     )
     r.add_argument(
         "--ablations",

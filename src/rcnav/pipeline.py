@@ -67,9 +67,13 @@ class ExperimentConfig:
     recovery_steps: tuple[int, int, int, int] = (50, 300, 100, 400)
     recovery_localization: bool = False
     # navigation draws averaged (`HierarchyConfig.nav_members`); None: `nav_members_for(world)`,
-    # two in E2 (seeds 0-23, 69 runs each: 1610 / 1656 shortest paths, 1621 completions against
-    # 1575, 1594 with one), one in E1 (63 / 63 on every seed already)
+    # two in E2 (seeds 0-23, 69 runs each, on the same recording: 1610 / 1656 shortest paths,
+    # 1621 completions against 1575, 1594 with one), one in E1 (63 / 63 on every seed already)
     nav_members: int | None = None
+    # each navigation member after the first trained on a navigation recording of its own (the
+    # fresh starts shared): E2 seeds 0-23 1645 / 1656 shortest paths, 1647 completions against
+    # 1610, 1621 with all on the first one (False)
+    member_nav_data: bool = True
     nav_runs: int = 0
     kidnap_runs: int = 12
     oracle: bool = True
@@ -371,6 +375,18 @@ def train(
     # their rounds
     members = hier.nav_members
     hier = dataclasses.replace(hier, nav_members=1)
+    own = members - 1 if cfg.member_nav_data else 0
+    for k in range(1, own + 1):
+        plan.append(
+            (
+                cfg.nav_samples_for(world),
+                cfg.nav_robots or cfg.robots,
+                member_nav_seed(s_nav, k),
+                cfg.perturb,
+                f"data: navigation, member {k}",
+                sup,
+            )
+        )
     *recorded, model = run_jobs(
         [
             partial(
@@ -392,7 +408,8 @@ def train(
         + [partial(RCHC.create, world, hier)],
         workers,
     )
-    loc_set, nav_set, test_set, test_set_perturbed, *starts = recorded
+    member_recordings = recorded[len(recorded) - own :] if own else []
+    loc_set, nav_set, test_set, test_set_perturbed, *starts = recorded[: len(recorded) - own]
     nav_sets = [nav_set, *starts]
     timings["datasets"] = time.perf_counter() - t
 
@@ -422,7 +439,13 @@ def train(
                 world, model, cfg, s_dag, [loc_set], nav_sets, timings, evaluate_round, progress
             )
         else:
-            # member k is the model `train` gives with nav_draw = k, bit for bit
+            # member k is the model `train` gives with nav_draw = k on its navigation data, bit
+            # for bit
+            first = model.config.nav_draw
+            member_base = [base_nav_sets] + [
+                [data, *starts] if own else base_nav_sets
+                for data in (member_recordings or [None] * (members - 1))
+            ]
             stages = ("self_localization", "recovery", "dagger", "oracle_sums")
             t, t_rounds = time.perf_counter(), sum(timings.get(x, 0.0) for x in stages)
 
@@ -433,7 +456,7 @@ def train(
                     cfg,
                     s_dag,
                     [loc_set],
-                    list(base_nav_sets),
+                    list(member_base[member.config.nav_draw - first]),
                     timings,
                     evaluate_round,
                     progress,
@@ -447,15 +470,19 @@ def train(
                     _add_time(timings, "oracle_sums", t_sums)
                 return (*done, sums)
 
-            draws = _train_draws(model, base_nav_sets, progress, workers, members, then)
+            draws = _train_draws(model, member_base, progress, workers, then)
             model = RCHC.side_by_side([m for m, _ in draws])
             # one localization dataset list (the rounds leave it alone); every member's
             # navigation data
             loc_sets, _, rounds, _ = draws[0][1]
-            member_nav_sets = [base_nav_sets + x[1][len(base_nav_sets) :] for _, x in draws]
-            nav_sets = base_nav_sets + [
-                x for sets in member_nav_sets for x in sets[len(base_nav_sets) :]
+            # (this process's datasets, not a worker's copies of them)
+            member_nav_sets = [
+                base + x[1][len(base) :] for base, (_, x) in zip(member_base, draws, strict=True)
             ]
+            nav_sets = []
+            for x in (x for sets in member_nav_sets for x in sets):
+                if all(x is not y for y in nav_sets):
+                    nav_sets.append(x)
             if refit:
                 model.keep_member_sums(member_nav_sets, True, [x[3] for _, x in draws])
             # the other members' fits and rounds, beyond member 0's rounds
@@ -623,28 +650,32 @@ def _controller_round(
     model.fit_navigation(nav_sets)
 
 
+def member_nav_seed(s_nav: int, k: int) -> int:
+    """Seed of navigation member k's own recording (k >= 1; member 0 has the seed's, `s_nav`)."""
+    return int(np.random.SeedSequence([s_nav, 77, k]).generate_state(1)[0])
+
+
 def _train_draws(
     model: RCHC,
-    nav_sets: Sequence[Dataset],
+    nav_sets: Sequence[Sequence[Dataset]],
     progress: bool,
     workers: int | None,
-    n: int,
     then: Callable[[RCHC, int | None], Any],
 ) -> list[tuple[RCHC, Any]]:
-    """`model` and its next n - 1 draws of the navigation module, each fitted on `nav_sets` and
-    trained further by `then(draw, progress-bar line)`: [(draw, then's result)], in draw order.
+    """`model` and its next n - 1 draws of the navigation module, draw k fitted on `nav_sets[k]`
+    and trained further by `then(draw, progress-bar line)`: [(draw, then's result)], in order.
 
     The odd ones are trained on a worker process (where there is one) while this one trains the
     even ones; each draw is the same wherever it is trained.
     """
-    first, lines = model.config.nav_draw, job_lines(2, workers)
+    first, lines, n = model.config.nav_draw, job_lines(2, workers), len(nav_sets)
 
     def lane(ks: range, line: int | None) -> list[tuple[RCHC, Any]]:
         out = []
         for k in ks:
             draw = model.redraw_navigation(first + k) if k else model
             if draw.nav_readout is None:
-                draw.fit_navigation(nav_sets)
+                draw.fit_navigation(nav_sets[k])
             out.append((draw, then(draw, line)))
         return out
 
@@ -972,6 +1003,11 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         "one navigation draw (default: the mean of two in worlds of more than 6 routes between "
         "goal rooms, as E2; E1 has one either way)",
         lambda c: dataclasses.replace(c, nav_members=1),
+    ),
+    "shared_nav_data": (
+        "every navigation member trained on the first navigation recording (default: each "
+        "member after the first on a recording of its own)",
+        lambda c: dataclasses.replace(c, member_nav_data=False),
     ),
     "float32_reservoirs": (
         "both reservoirs in float32 (default float64)",
