@@ -336,7 +336,8 @@ def train(
     extras: rounds of localization on the controller's own drives, `recovery_rounds` of the
     supervisor's recoveries from the controller's drives, and DAgger rounds. With
     `nav_members_for(world)` K > 1, K draws are each trained with rounds of their own and joined
-    (`RCHC.side_by_side`).
+    (`RCHC.side_by_side`); with `member_nav_data` each draw after the first has a navigation
+    recording of its own (the fresh starts shared).
     """
     timings: dict[str, float] = {}
     ss = np.random.SeedSequence(cfg.seed)
@@ -442,10 +443,11 @@ def train(
             # member k is the model `train` gives with nav_draw = k on its navigation data, bit
             # for bit
             first = model.config.nav_draw
-            member_base = [base_nav_sets] + [
-                [data, *starts] if own else base_nav_sets
-                for data in (member_recordings or [None] * (members - 1))
-            ]
+            member_base = [base_nav_sets] + (
+                [[data, *starts] for data in member_recordings]
+                if own
+                else [base_nav_sets] * (members - 1)
+            )
             stages = ("self_localization", "recovery", "dagger", "oracle_sums")
             t, t_rounds = time.perf_counter(), sum(timings.get(x, 0.0) for x in stages)
 
@@ -470,7 +472,7 @@ def train(
                     _add_time(timings, "oracle_sums", t_sums)
                 return (*done, sums)
 
-            draws = _train_draws(model, member_base, progress, workers, then)
+            draws = _train_draws(model, member_base, workers, then)
             model = RCHC.side_by_side([m for m, _ in draws])
             # one localization dataset list (the rounds leave it alone); every member's
             # navigation data
@@ -658,12 +660,12 @@ def member_nav_seed(s_nav: int, k: int) -> int:
 def _train_draws(
     model: RCHC,
     nav_sets: Sequence[Sequence[Dataset]],
-    progress: bool,
     workers: int | None,
     then: Callable[[RCHC, int | None], Any],
 ) -> list[tuple[RCHC, Any]]:
-    """`model` and its next n - 1 draws of the navigation module, draw k fitted on `nav_sets[k]`
-    and trained further by `then(draw, progress-bar line)`: [(draw, then's result)], in order.
+    """`model` and its next len(nav_sets) - 1 draws of the navigation module, draw k fitted on
+    `nav_sets[k]` and trained further by `then(draw, progress-bar line)`: [(draw, then's
+    result)], in draw order.
 
     The odd ones are trained on a worker process (where there is one) while this one trains the
     even ones; each draw is the same wherever it is trained.
