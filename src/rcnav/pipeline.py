@@ -350,17 +350,21 @@ def train(
     # Few long test sequences, as in the paper's single 50,000-step test drive: the supervisor's
     # own drives (the paper's had no perturbation bursts), and a second drive with bursts.
     test_robots = int(np.clip(cfg.test_samples // 12_500, 1, cfg.robots))
+
     # (samples, robots, seed, bursts, description, supervisor) of each recording
-    plan = [
-        (cfg.loc_samples, cfg.robots, s_loc, cfg.perturb, "data: localization", loc_sup),
-        (
+    def nav_recording(seed: int, desc: str) -> tuple:
+        return (
             cfg.nav_samples_for(world),
             cfg.nav_robots or cfg.robots,
-            s_nav,
+            seed,
             cfg.perturb,
-            "data: navigation",
+            desc,
             sup,
-        ),
+        )
+
+    plan = [
+        (cfg.loc_samples, cfg.robots, s_loc, cfg.perturb, "data: localization", loc_sup),
+        nav_recording(s_nav, "data: navigation"),
         (cfg.test_samples, test_robots, s_test, False, "data: test", loc_sup),
         (cfg.test_samples, test_robots, s_test_p, True, "data: test, perturbed", loc_sup),
     ]
@@ -377,17 +381,10 @@ def train(
     members = hier.nav_members
     hier = dataclasses.replace(hier, nav_members=1)
     own = members - 1 if cfg.member_nav_data else 0
-    for k in range(1, own + 1):
-        plan.append(
-            (
-                cfg.nav_samples_for(world),
-                cfg.nav_robots or cfg.robots,
-                member_nav_seed(s_nav, k),
-                cfg.perturb,
-                f"data: navigation, member {k}",
-                sup,
-            )
-        )
+    plan += [
+        nav_recording(member_nav_seed(s_nav, k), f"data: navigation, member {k}")
+        for k in range(1, own + 1)
+    ]
     *recorded, model = run_jobs(
         [
             partial(
