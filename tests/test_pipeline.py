@@ -609,7 +609,7 @@ def test_localization_supervisor_records_the_localization_and_test_drives(e1):
 
 
 def test_supervisor_ablations_change_the_supervisors_they_name():
-    from rcnav.pipeline import ABLATIONS
+    from rcnav.ablations import ABLATIONS
     from rcnav.supervisor import SupervisorConfig
 
     base = ExperimentConfig()
@@ -630,7 +630,8 @@ def test_supervisor_ablations_change_the_supervisors_they_name():
 
 def test_ablations_run_every_seed_and_compare_seed_by_seed(e1):
     """Per-seed rows match a direct train + evaluate of that seed; totals and changes add up."""
-    from rcnav.pipeline import ABLATIONS, evaluate, run_ablations, train
+    from rcnav.ablations import ABLATIONS, run_ablations
+    from rcnav.pipeline import evaluate, train
 
     baseline = [{"shortest_path": 1}, {"shortest_path": 0}]
     (row,) = run_ablations(e1, TINY, ["float32_reservoirs"], n_seeds=2, baseline=baseline)
@@ -1019,7 +1020,7 @@ def test_warmup_option_reaches_every_closed_loop_drive(e1, monkeypatch):
 
 
 def test_every_ablation_gives_a_valid_config_that_differs_from_the_defaults():
-    from rcnav.pipeline import ABLATIONS
+    from rcnav.ablations import ABLATIONS
 
     base = ExperimentConfig()
     for name, (text, fn) in ABLATIONS.items():

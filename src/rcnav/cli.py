@@ -101,7 +101,7 @@ def _experiment_config(args: argparse.Namespace):
 
 def _ablation_names(text: str) -> list[str]:
     """`--ablations` value -> variant names ('all': every one)."""
-    from rcnav.pipeline import ABLATIONS
+    from rcnav.ablations import ABLATIONS
 
     if text == "all":
         return list(ABLATIONS)

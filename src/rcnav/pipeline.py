@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -24,7 +23,7 @@ from rcnav.evaluation import (
 )
 from rcnav.fileio import atomic_write_bytes, atomic_write_json
 from rcnav.hierarchy import RCHC, Controller, HierarchyConfig
-from rcnav.report import markdown_report, write_figures
+from rcnav.report import PAPER_RESULTS, markdown_report, write_figures
 from rcnav.supervisor import SupervisorConfig
 from rcnav.threads import background_job, job_lines, run_jobs, thread_map
 from rcnav.world import World
@@ -204,7 +203,7 @@ class ExperimentConfig:
         """Scored navigation runs: the paper's 63 (E1) / 23 (E2), else 10 per route."""
         if self.nav_runs:
             return self.nav_runs
-        return {"e1": 63, "e2": 23}.get(world.name, 10 * len(world.routes))
+        return PAPER_RESULTS.get(world.name, {}).get("runs", 10 * len(world.routes))
 
     def nav_samples_for(self, world: World) -> int:
         """Navigation samples: as set, else 100 per cm of the routes between goal rooms.
@@ -832,9 +831,12 @@ def reproduce(
     `workers`: processes for the recordings and the closed-loop drives of each seed (default:
     one per available core); the results do not depend on it.
 
-    Each variant named in `ablations` (keys of ABLATIONS) is trained and evaluated too, on the
-    same seeds as the defaults, and compared with them seed by seed.
+    Each variant named in `ablations` (keys of `rcnav.ablations.ABLATIONS`) is trained and
+    evaluated too, on the same seeds as the defaults, and compared with them seed by seed.
     """
+    # (the ablation table trains and evaluates through this module)
+    from rcnav.ablations import ABLATIONS, ablation_row, ablation_totals, run_ablations
+
     unknown = [a for a in ablations if a not in ABLATIONS]
     if unknown:
         raise ConfigError(
@@ -896,8 +898,8 @@ def reproduce(
             "values": {name: [f(r) for r in per_seed] for name, f in keys.items()},
         }
     if ablations:
-        baseline = [_ablation_row({**r, "seed": cfg.seed + k}) for k, r in enumerate(per_seed)]
-        report["ablations_baseline"] = _ablation_totals(baseline)
+        baseline = [ablation_row({**r, "seed": cfg.seed + k}) for k, r in enumerate(per_seed)]
+        report["ablations_baseline"] = ablation_totals(baseline)
         report["ablations"] = run_ablations(
             world,
             cfg,
@@ -915,207 +917,6 @@ def reproduce(
     atomic_write_json(out / "report.json", report)
     atomic_write_bytes(out / "report.md", markdown_report(report).encode())
     return report
-
-
-def _abl_hierarchy(cfg: ExperimentConfig, part: str, **kw: Any) -> ExperimentConfig:
-    h = cfg.hierarchy
-    return dataclasses.replace(
-        cfg, hierarchy=dataclasses.replace(h, **{part: dataclasses.replace(getattr(h, part), **kw)})
-    )
-
-
-def _abl_supervisors(cfg: ExperimentConfig, **kw: Any) -> ExperimentConfig:
-    loc = cfg.loc_supervisor
-    return dataclasses.replace(
-        cfg,
-        supervisor=dataclasses.replace(cfg.supervisor, **kw),
-        loc_supervisor=None if loc is None else dataclasses.replace(loc, **kw),
-    )
-
-
-#: Variants measured against the defaults by `reproduce(..., ablations=True)`.
-ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]] = {
-    "no_noise_injection": (
-        "demonstrations without perturbation bursts",
-        lambda c: dataclasses.replace(c, perturb=False),
-    ),
-    "loc_standard_leak_form": (
-        "localization in the standard leaky form (input scaling 10)",
-        lambda c: _abl_hierarchy(c, "loc", leak_form="standard", input_scaling=10.0),
-    ),
-    "no_room_trace": (
-        "navigation without the previous-room trace (the paper's inputs; default leak 0.05)",
-        lambda c: dataclasses.replace(
-            c, hierarchy=dataclasses.replace(c.hierarchy, room_trace_leak=0.0)
-        ),
-    ),
-    "no_nav_memory": (
-        "the paper's single navigation reservoir (no slower memory reservoir beside it)",
-        lambda c: dataclasses.replace(c, hierarchy=dataclasses.replace(c.hierarchy, memory=None)),
-    ),
-    "nav_spectral_radius_0.98": (
-        "navigation reservoir at the paper's spectral radius 0.98 (default 0.5)",
-        lambda c: _abl_hierarchy(c, "nav", spectral_radius=0.98),
-    ),
-    "nav_ridge_1e-4": (
-        "navigation readout with ridge 1e-4 (default 10 per 100,000 samples)",
-        lambda c: _abl_hierarchy(c, "nav", ridge=1e-4),
-    ),
-    "own_drive_localization": (
-        "localization also trained on one round of the controller's own drives (one "
-        "navigation member)",
-        lambda c: dataclasses.replace(c, self_loc_rounds=1),
-    ),
-    "interior_goal_switch": (
-        "supervisors drawing the next goal at a random interior point of the goal room "
-        "(default: 150 steps into the goal room, as the evaluation does)",
-        lambda c: _abl_supervisors(c, goal_dwell_steps=0),
-    ),
-    "loc_interior_goal_switch": (
-        "localization data and test drives from a supervisor drawing the next goal at a random "
-        "interior point of the goal room (the navigation data's: 150 steps into it)",
-        lambda c: dataclasses.replace(
-            c,
-            loc_supervisor=dataclasses.replace(
-                c.loc_supervisor or c.supervisor, goal_dwell_steps=0
-            ),
-        ),
-    ),
-    "shorter_turn_back": (
-        "supervisors turning back the shorter way, left or right (default: always left beyond "
-        "2.6 rad)",
-        lambda c: _abl_supervisors(c, turn_back_angle=math.pi),
-    ),
-    "avoid_gain_250": (
-        "supervisors with the weaker Braitenberg term of earlier versions (avoid_gain 250, "
-        "default 400)",
-        lambda c: _abl_supervisors(c, avoid_gain=250.0),
-    ),
-    "loc_table_i_size": (
-        "Table I's localization reservoir of 400 units on the paper's 500,000 samples (default: "
-        "1000 units on 1,000,000)",
-        lambda c: dataclasses.replace(
-            _abl_hierarchy(c, "loc", n_units=400), loc_samples=PAPER_SIZES["loc_train"]
-        ),
-    ),
-    "one_nav_member": (
-        "one navigation draw (default: the mean of two in worlds of more than 6 routes between "
-        "goal rooms, as E2; E1 has one either way)",
-        lambda c: dataclasses.replace(c, nav_members=1),
-    ),
-    "shared_nav_data": (
-        "every navigation member trained on the first navigation recording (default: each "
-        "member after the first on a recording of its own)",
-        lambda c: dataclasses.replace(c, member_nav_data=False),
-    ),
-    "float32_reservoirs": (
-        "both reservoirs in float32 (default float64)",
-        lambda c: _abl_hierarchy(_abl_hierarchy(c, "loc", dtype="float32"), "nav", dtype="float32"),
-    ),
-    "paper_nav_samples": (
-        "the paper's 100,000 navigation samples in every world (default: 100 per cm of the "
-        "routes, E2 380,000)",
-        lambda c: dataclasses.replace(c, nav_samples=PAPER_SIZES["nav_train"]),
-    ),
-    "no_start_drives": (
-        "no short drives from fresh starts in the navigation data (default 30,000 samples)",
-        lambda c: dataclasses.replace(c, start_samples=0),
-    ),
-    "no_recovery_round": (
-        "no recovery round (default one: 30,000 samples a route, E1 180,000, E2 360,000, from 16 "
-        "robots; after a supervisor warm-up the controller drives for 50-300 steps, masked "
-        "out, then the supervisor for 100-400)",
-        lambda c: dataclasses.replace(c, recovery_rounds=0),
-    ),
-    "recovery_60k": (
-        "a recovery round of 60,000 samples from 16 robots in every world, an earlier default "
-        "(default: 30,000 a route, E1 180,000, E2 360,000)",
-        lambda c: dataclasses.replace(c, recovery_samples=60_000),
-    ),
-    "recovery_180k": (
-        "a recovery round of 180,000 samples in every world, the previous default (default: "
-        "30,000 a route, E1 180,000, E2 360,000)",
-        lambda c: dataclasses.replace(c, recovery_samples=180_000),
-    ),
-    "controller_warmup": (
-        "evaluation only: the controller drives the closed-loop warm-up segments too (default: "
-        "the supervisor, the controller listening)",
-        lambda c: dataclasses.replace(c, warmup="controller"),
-    ),
-    "dagger_1_round": (
-        "one DAgger round: the controller drives, the supervisor labels (one navigation member)",
-        lambda c: dataclasses.replace(c, dagger_rounds=1),
-    ),
-}
-
-
-def _ablation_row(rep: dict[str, Any]) -> dict[str, Any]:
-    """The figures of one seed's report that the ablation table compares."""
-    nav, loc = rep["navigation"], rep["localization"]
-    return {
-        "seed": rep.get("seed"),
-        "localization_current": loc["current_accuracy"],
-        "localization_previous": loc["previous_accuracy"],
-        "runs": nav["runs"],
-        "completed": nav["completed"],
-        "shortest_path": nav["shortest_path"],
-        "collisions": nav["collisions"],
-        "closed_loop_localization": nav["closed_loop_localization"]["current_accuracy"],
-    }
-
-
-def run_ablations(
-    world: World,
-    cfg: ExperimentConfig,
-    names: Sequence[str],
-    n_seeds: int = 1,
-    progress: bool = False,
-    baseline: list[dict[str, Any]] | None = None,
-    workers: int | None = None,
-) -> list[dict[str, Any]]:
-    """Train and evaluate the ABLATIONS variants `names` on seeds cfg.seed .. cfg.seed + n - 1.
-
-    Each row holds the per-seed figures and their totals; given the defaults' per-seed rows
-    (`baseline`, same seeds), also the change in shortest paths and how many seeds got better.
-    """
-    rows = []
-    for name in names:
-        desc, change = ABLATIONS[name]
-        per_seed, t = [], time.perf_counter()
-        for k in range(n_seeds):
-            vcfg = dataclasses.replace(change(cfg), seed=cfg.seed + k, kidnap_runs=0, oracle=False)
-            tr = train(world, vcfg, progress=progress, workers=workers)
-            rep, _ = evaluate(
-                tr.model, vcfg, tr.test_set, progress=progress, seed=vcfg.seed, workers=workers
-            )
-            per_seed.append(_ablation_row({**rep, "seed": vcfg.seed}))
-        row: dict[str, Any] = {
-            "name": name,
-            "description": desc,
-            **_ablation_totals(per_seed),
-            "per_seed": per_seed,
-            "wall_s": time.perf_counter() - t,
-        }
-        if baseline is not None:
-            pairs = [
-                (v["shortest_path"], b["shortest_path"])
-                for v, b in zip(per_seed, baseline, strict=True)
-            ]
-            row["shortest_path_change"] = sum(v - b for v, b in pairs)
-            row["seeds_better"] = sum(v > b for v, b in pairs)
-            row["seeds_worse"] = sum(v < b for v, b in pairs)
-        rows.append(row)
-    return rows
-
-
-def _ablation_totals(per_seed: list[dict[str, Any]]) -> dict[str, Any]:
-    """Counts summed and accuracies averaged over seeds."""
-    out: dict[str, Any] = {
-        k: sum(r[k] for r in per_seed) for k in ("runs", "completed", "shortest_path", "collisions")
-    }
-    for k in ("localization_current", "localization_previous", "closed_loop_localization"):
-        out[k] = float(np.mean([r[k] for r in per_seed]))
-    return out
 
 
 def _round_eval(model: RCHC, cfg: ExperimentConfig) -> dict[str, Any]:
