@@ -256,7 +256,13 @@ def build_parser() -> argparse.ArgumentParser:
             default=None,
             help="scored navigation runs (default: 63 in e1, 23 in e2, else 10/route)",
         )
-        q.add_argument("--kidnap-runs", dest="kidnap_runs", type=int, default=None)
+        q.add_argument(
+            "--kidnap-runs",
+            dest="kidnap_runs",
+            type=int,
+            default=None,
+            help="scored kidnapping runs (default 12, a noisy figure; 0: none)",
+        )
         q.add_argument(
             "--warmup",
             choices=WARMUP_DRIVERS,
