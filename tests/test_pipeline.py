@@ -644,6 +644,8 @@ def test_ablations_run_every_seed_and_compare_seed_by_seed(e1):
     better = (per_seed[0]["shortest_path"] > 1) + (per_seed[1]["shortest_path"] > 0)
     worse = int(per_seed[0]["shortest_path"] < 1)
     assert (row["seeds_better"], row["seeds_worse"]) == (better, worse)
+    assert row["shortest_path_change_mean"] == row["shortest_path_change"] / 2
+    assert "completed_change" not in row  # the baseline given has no completions
 
     vcfg = dataclasses.replace(ABLATIONS["float32_reservoirs"][1](TINY), seed=1, oracle=False)
     assert vcfg.hierarchy.nav.dtype == "float32"
@@ -683,15 +685,65 @@ def test_markdown_report_ablation_table():
             "runs": 20,
             "collisions": 0,
             "shortest_path_change": -3,
+            "shortest_path_change_mean": -1.5,
+            "shortest_path_change_se": 0.5,
+            "completed_change": -2,
             "seeds_better": 0,
             "seeds_worse": 2,
+            "sign_test_p": 0.5,
         }
     ]
     md = markdown_report(rep)
     lines = {line.split("|")[1].strip(): line for line in md.splitlines() if line.startswith("| ")}
     assert "9 / 10 / 20" in lines["defaults"] and "50.00 % / 25.00 %" in lines["defaults"]
     row = [c.strip() for c in lines["x: a variant"].strip("|").split("|")]
-    assert row[1:] == ["75.00 % / 50.00 %", "6 / 8 / 20", "-3", "0 / 2", "0"]
+    assert row[1:] == [
+        "75.00 % / 50.00 %",
+        "6 / 8 / 20",
+        "-3 (-1.50 +- 0.50)",
+        "-2",
+        "0 / 2 (p 0.5)",
+        "0",
+    ]
+    # a report of one seed has no standard error: the total alone
+    del rep["ablations"][0]["shortest_path_change_se"]
+    row = [c.strip() for c in markdown_report(rep).split("x: a variant |")[1].split("|")]
+    assert row[2] == "-3"
+
+
+def test_sign_test_p_matches_the_binomial_distribution():
+    """Two-sided exact sign test against a sum over every split as likely or less."""
+    from math import comb
+
+    from rcnav.ablations import sign_test_p
+
+    for n in range(0, 21):
+        pmf = [comb(n, i) / 2**n for i in range(n + 1)]
+        for better in range(n + 1):
+            want = sum(q for q in pmf if q <= pmf[better] * (1 + 1e-12)) if n else 1.0
+            assert sign_test_p(better, n - better) == pytest.approx(min(1.0, want), rel=1e-12)
+    assert sign_test_p(10, 0) == pytest.approx(2 / 1024)
+    assert sign_test_p(0, 0) == 1.0
+
+
+def test_ablation_changes_are_paired_seed_by_seed():
+    import statistics
+
+    from rcnav.ablations import ablation_changes
+
+    variant = [{"shortest_path": v, "completed": v + 1} for v in (60, 69, 66, 69)]
+    base = [{"shortest_path": b, "completed": b + 2} for b in (62, 67, 66, 65)]
+    ch = ablation_changes(variant, base)
+    d = [-2, 2, 0, 4]
+    assert ch["shortest_path_change"] == sum(d) and ch["completed_change"] == sum(d) - 4
+    assert ch["shortest_path_change_mean"] == pytest.approx(statistics.mean(d))
+    assert ch["shortest_path_change_se"] == pytest.approx(statistics.stdev(d) / 2)
+    assert (ch["seeds_better"], ch["seeds_worse"]) == (2, 1)
+    assert ch["sign_test_p"] == 1.0
+    one = ablation_changes(variant[:1], base[:1])
+    assert one["shortest_path_change_se"] is None and one["shortest_path_change_mean"] == -2
+    with pytest.raises(ValueError, match="3 seeds against 4"):
+        ablation_changes(variant[:3], base)
 
 
 def test_reproduce_size_options_reach_the_config():

@@ -195,15 +195,49 @@ def run_ablations(
             "wall_s": time.perf_counter() - t,
         }
         if baseline is not None:
-            pairs = [
-                (v["shortest_path"], b["shortest_path"])
-                for v, b in zip(per_seed, baseline, strict=True)
-            ]
-            row["shortest_path_change"] = sum(v - b for v, b in pairs)
-            row["seeds_better"] = sum(v > b for v, b in pairs)
-            row["seeds_worse"] = sum(v < b for v, b in pairs)
+            row.update(ablation_changes(per_seed, baseline))
         rows.append(row)
     return rows
+
+
+def ablation_changes(
+    per_seed: Sequence[dict[str, Any]], baseline: Sequence[dict[str, Any]]
+) -> dict[str, Any]:
+    """A variant's per-seed rows against the defaults' on the same seeds, seed by seed.
+
+    Shortest paths: the total change, its mean a seed with the standard error of that mean
+    (sample standard deviation / sqrt(n); None for one seed), the seeds better and worse, and the
+    two-sided sign test p of better against worse (ties left out); completions: the total change.
+    """
+    if len(per_seed) != len(baseline):
+        raise ValueError(
+            f"ablation_changes: {len(per_seed)} seeds against {len(baseline)} in the baseline"
+        )
+    d = [v["shortest_path"] - b["shortest_path"] for v, b in zip(per_seed, baseline, strict=True)]
+    n = len(d)
+    better, worse = sum(x > 0 for x in d), sum(x < 0 for x in d)
+    out: dict[str, Any] = {
+        "shortest_path_change": sum(d),
+        "shortest_path_change_mean": float(np.mean(d)) if n else 0.0,
+        "shortest_path_change_se": float(np.std(d, ddof=1) / np.sqrt(n)) if n > 1 else None,
+        "seeds_better": better,
+        "seeds_worse": worse,
+        "sign_test_p": sign_test_p(better, worse),
+    }
+    if all("completed" in r for r in (*per_seed, *baseline)):
+        out["completed_change"] = sum(
+            v["completed"] - b["completed"] for v, b in zip(per_seed, baseline, strict=True)
+        )
+    return out
+
+
+def sign_test_p(better: int, worse: int) -> float:
+    """Two-sided exact sign test: P(a split at least this uneven | each way 1 / 2); 1 if none."""
+    n, k = better + worse, min(better, worse)
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2**n
+    return min(1.0, 2.0 * tail)
 
 
 def ablation_totals(per_seed: list[dict[str, Any]]) -> dict[str, Any]:

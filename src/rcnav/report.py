@@ -174,22 +174,36 @@ def markdown_report(report: dict[str, Any]) -> str:
             "from scratch; counts summed over seeds)",
             "",
             "| variant | localization cur / prev (mean) | shortest / completed / runs | "
-            "change in shortest | seeds better / worse | collisions |",
-            "|---|---|---|---|---|---|",
+            "change in shortest (a seed: mean +- s.e.) | change in completed | "
+            "seeds better / worse (sign test p) | collisions |",
+            "|---|---|---|---|---|---|---|",
             f"| defaults | {pct(base['localization_current'])} / "
             f"{pct(base['localization_previous'])} | {base['shortest_path']} / "
-            f"{base['completed']} / {base['runs']} | - | - | {base['collisions']} |",
+            f"{base['completed']} / {base['runs']} | - | - | - | {base['collisions']} |",
         ]
         for a in report["ablations"]:
             lines.append(
                 f"| {a['name']}: {a['description']} | {pct(a['localization_current'])} / "
                 f"{pct(a['localization_previous'])} | {a['shortest_path']} / {a['completed']} / "
-                f"{a['runs']} | {a.get('shortest_path_change', 0):+d} | "
-                f"{a.get('seeds_better', '-')} / {a.get('seeds_worse', '-')} | {a['collisions']} |"
+                f"{a['runs']} | {_change(a)} | {a.get('completed_change', 0):+d} | "
+                f"{a.get('seeds_better', '-')} / {a.get('seeds_worse', '-')}"
+                f"{_p(a.get('sign_test_p'))} | {a['collisions']} |"
             )
         lines.append("")
     lines += ["## Protocol", "", _PROTOCOL, ""]
     return "\n".join(lines)
+
+
+def _change(a: dict[str, Any]) -> str:
+    """'+5 (+0.21 +- 0.30)': an ablation's total change in shortest paths, and a seed."""
+    total = f"{a.get('shortest_path_change', 0):+d}"
+    if a.get("shortest_path_change_se") is None:
+        return total
+    return f"{total} ({a['shortest_path_change_mean']:+.2f} +- {a['shortest_path_change_se']:.2f})"
+
+
+def _p(p: float | None) -> str:
+    return "" if p is None else f" (p {p:.2g})"
 
 
 _PROTOCOL = (
