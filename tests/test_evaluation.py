@@ -211,3 +211,20 @@ def test_wrong_doorways_counts_runs_and_leaves_out_kidnapped_ones(e2):
     out = evaluation.wrong_doorways(e2, runs)
     assert out == {"5->6": 2, "8->7": 1}
     assert list(out) == ["5->6", "8->7"]
+
+
+def test_kidnapping_summary_counts_by_the_room_moved_to():
+    def run(kidnapped_to, completed, collisions=0):
+        return evaluation.Run(
+            0, kidnapped_to, 1, [kidnapped_to], completed, False, collisions, 10, 10, kidnapped_to
+        )
+
+    runs = [run(3, True), run(4, False, 2), run(3, False), run(4, True), run(3, True)]
+    s = evaluation.ClosedLoopResult(runs=runs).kidnapping_summary()
+    assert (s["runs"], s["recovered"], s["collisions"]) == (5, 3, 2)
+    assert s["by_room_moved_to"] == {
+        "3": {"runs": 3, "recovered": 2},
+        "4": {"runs": 2, "recovered": 1},
+    }
+    assert list(s["by_room_moved_to"]) == ["3", "4"]
+    assert evaluation.ClosedLoopResult(runs=[]).kidnapping_summary()["by_room_moved_to"] == {}

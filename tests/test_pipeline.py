@@ -97,6 +97,12 @@ def _check_report(report, world_name, seed=0):
     )
     assert _is_int(kid["runs"]) and _is_int(kid["recovered"])
     assert 0 <= kid["recovered"] <= kid["runs"] == QUICK.kidnap_runs
+    if "runs_detail" in kid:  # a kidnapping drive ran
+        by_room = kid["by_room_moved_to"]
+        assert sum(v["runs"] for v in by_room.values()) == kid["runs"]
+        assert sum(v["recovered"] for v in by_room.values()) == kid["recovered"]
+        moved = [r["kidnapped_to"] for r in kid["runs_detail"]]
+        assert {k: v["runs"] for k, v in by_room.items()} == {str(m): moved.count(m) for m in moved}
     assert isinstance(report["wall_time_s"], float) and report["wall_time_s"] > 0
     assert report["config"]["nav_runs"] == QUICK.nav_runs
     assert report["config"]["loc_samples"] == QUICK.loc_samples
@@ -362,6 +368,13 @@ def test_markdown_report_puts_paper_beside_ours():
     rep = _fake_report("e1")
     rep["localization_perturbed"] = {"current_accuracy": 0.75, "previous_accuracy": 0.5}
     assert _table(markdown_report(rep))[perturbed] == ("75.00 % / 50.00 %", "-")
+    by_room = "Kidnapping, recovered by the room moved to"
+    assert by_room not in rows
+    rep["kidnapping"]["by_room_moved_to"] = {
+        "2": {"runs": 3, "recovered": 1},
+        "4": {"runs": 1, "recovered": 0},
+    }
+    assert _table(markdown_report(rep))[by_room] == ("2: 1 / 3, 4: 0 / 1", "-")
 
 
 def test_markdown_report_lists_closed_loop_localization_by_room():

@@ -118,6 +118,20 @@ class ClosedLoopResult:
             "per_route": _per_route(runs),
         }
 
+    def kidnapping_summary(self) -> dict:
+        """Counts of a kidnapping drive: runs, recovered, collisions, and by the room moved to."""
+        by_room: dict[str, dict[str, int]] = {}
+        for r in sorted(self.runs, key=lambda r: r.kidnapped_to):
+            d = by_room.setdefault(str(r.kidnapped_to), {"runs": 0, "recovered": 0})
+            d["runs"] += 1
+            d["recovered"] += int(r.completed)
+        return {
+            "runs": len(self.runs),
+            "recovered": sum(r.completed for r in self.runs),
+            "collisions": sum(r.collisions for r in self.runs),
+            "by_room_moved_to": by_room,
+        }
+
 
 def _per_route(runs: list[Run]) -> dict[str, dict[str, int]]:
     out: dict[str, dict[str, int]] = {}

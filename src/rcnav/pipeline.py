@@ -806,9 +806,7 @@ def evaluate(
     if "kidnapping" in results:
         kid, timings["eval_kidnapping"] = results["kidnapping"]
         out["kidnapping"] = {
-            "runs": len(kid.runs),
-            "recovered": sum(r.completed for r in kid.runs),
-            "collisions": sum(r.collisions for r in kid.runs),
+            **kid.kidnapping_summary(),
             "runs_detail": [dataclasses.asdict(r) for r in kid.runs],
         }
         raw["kidnapping"] = kid

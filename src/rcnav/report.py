@@ -74,6 +74,12 @@ def markdown_report(report: dict[str, Any]) -> str:
     if "kidnapping" in report:
         k = report["kidnapping"]
         rows.append(("Kidnapping, recovered", frac(k["recovered"], k["runs"]), "shown (Fig. 6c)"))
+        if k.get("by_room_moved_to"):
+            cells = [
+                f"{room}: {frac(v['recovered'], v['runs'])}"
+                for room, v in k["by_room_moved_to"].items()
+            ]
+            rows.append(("Kidnapping, recovered by the room moved to", ", ".join(cells), "-"))
     if "localization_perturbed" in report:
         lp = report["localization_perturbed"]
         rows.insert(
