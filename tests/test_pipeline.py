@@ -718,10 +718,10 @@ def test_markdown_report_ablation_table():
         "0 / 2 (p 0.5)",
         "0",
     ]
-    # a report of one seed has no standard error: the total alone
-    del rep["ablations"][0]["shortest_path_change_se"]
+    # a report of one seed has no standard error: the total alone; no completions: "-"
+    del rep["ablations"][0]["shortest_path_change_se"], rep["ablations"][0]["completed_change"]
     row = [c.strip() for c in markdown_report(rep).split("x: a variant |")[1].split("|")]
-    assert row[2] == "-3"
+    assert row[2:4] == ["-3", "-"]
 
 
 def test_sign_test_p_matches_the_binomial_distribution():

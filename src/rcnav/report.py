@@ -191,7 +191,7 @@ def markdown_report(report: dict[str, Any]) -> str:
             lines.append(
                 f"| {a['name']}: {a['description']} | {pct(a['localization_current'])} / "
                 f"{pct(a['localization_previous'])} | {a['shortest_path']} / {a['completed']} / "
-                f"{a['runs']} | {_change(a)} | {a.get('completed_change', 0):+d} | "
+                f"{a['runs']} | {_change(a)} | {_signed(a.get('completed_change'))} | "
                 f"{a.get('seeds_better', '-')} / {a.get('seeds_worse', '-')}"
                 f"{_p(a.get('sign_test_p'))} | {a['collisions']} |"
             )
@@ -206,6 +206,10 @@ def _change(a: dict[str, Any]) -> str:
     if a.get("shortest_path_change_se") is None:
         return total
     return f"{total} ({a['shortest_path_change_mean']:+.2f} +- {a['shortest_path_change_se']:.2f})"
+
+
+def _signed(v: int | None) -> str:
+    return "-" if v is None else f"{v:+d}"
 
 
 def _p(p: float | None) -> str:
