@@ -213,7 +213,8 @@ def ablation_changes(
         raise ValueError(
             f"ablation_changes: {len(per_seed)} seeds against {len(baseline)} in the baseline"
         )
-    d = [v["shortest_path"] - b["shortest_path"] for v, b in zip(per_seed, baseline, strict=True)]
+    pairs = list(zip(per_seed, baseline, strict=True))
+    d = [v["shortest_path"] - b["shortest_path"] for v, b in pairs]
     n = len(d)
     better, worse = sum(x > 0 for x in d), sum(x < 0 for x in d)
     out: dict[str, Any] = {
@@ -225,9 +226,7 @@ def ablation_changes(
         "sign_test_p": sign_test_p(better, worse),
     }
     if all("completed" in r for r in (*per_seed, *baseline)):
-        out["completed_change"] = sum(
-            v["completed"] - b["completed"] for v, b in zip(per_seed, baseline, strict=True)
-        )
+        out["completed_change"] = sum(v["completed"] - b["completed"] for v, b in pairs)
     return out
 
 
