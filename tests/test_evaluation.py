@@ -228,3 +228,44 @@ def test_kidnapping_summary_counts_by_the_room_moved_to():
     }
     assert list(s["by_room_moved_to"]) == ["3", "4"]
     assert evaluation.ClosedLoopResult(runs=[]).kidnapping_summary()["by_room_moved_to"] == {}
+
+
+def test_is_stuck_needs_the_full_window_within_the_radius():
+    rng = np.random.default_rng(0)
+    n, r = evaluation.STUCK_STEPS, evaluation.STUCK_CM
+    still = 50.0 + rng.uniform(-0.3, 0.3, (n, 2)) * r
+    assert evaluation.is_stuck(still)
+    assert not evaluation.is_stuck(still[1:])  # shorter than the window
+    # long travel before the window does not count; a slow drift of 1.2 radii within it does
+    travel = np.column_stack([np.linspace(0.0, 50.0, 3 * n), np.full(3 * n, 50.0)])
+    assert evaluation.is_stuck(np.concatenate([travel, still]))
+    drift = np.column_stack([np.linspace(50.0, 50.0 + 1.2 * r, n), np.full(n, 50.0)])
+    assert not evaluation.is_stuck(drift)
+
+
+def _stuck_by_poses(res, run) -> bool:
+    end = run.start_step + run.steps
+    xy = res.poses[run.robot, max(end - evaluation.STUCK_STEPS, 0) : end, :2]
+    near = np.linalg.norm(xy - xy[-1], axis=1).max() < evaluation.STUCK_CM
+    return not run.completed and len(xy) == evaluation.STUCK_STEPS and bool(near)
+
+
+@pytest.mark.parametrize(
+    ("command", "want"), [((-150.0, 150.0), "stuck"), ((150.0, 250.0), "timeout")]
+)
+def test_a_timeout_is_stuck_when_the_robot_stays_on_its_spot(model, monkeypatch, command, want):
+    """Robots turning on the spot time out stuck; robots driving circles 21 cm across do not."""
+
+    def act(self, readings, goal, true_rooms=None):
+        self.t += 1
+        return np.tile(command, (self.n_robots, 1))
+
+    monkeypatch.setattr(Controller, "act", act)
+    res = evaluation.closed_loop(model, 4, seed=1, n_robots=2, restart=False, warmup="controller")
+    assert len(res.runs) == 4
+    cats = [r.category() for r in res.runs]
+    assert want in cats
+    for r, cat in zip(res.runs, cats, strict=True):
+        assert r.stuck == _stuck_by_poses(res, r)
+        assert cat == ("collision" if r.collisions else "stuck" if r.stuck else "timeout")
+    assert res.summary()["failure_categories"].get(want, 0) == cats.count(want)

@@ -40,6 +40,10 @@ from rcnav.world import World
 
 #: steps a robot keeps its goal after entering the goal room before it gets the next one
 GOAL_DWELL = 150
+#: a timed-out run is "stuck" when the robot stayed within STUCK_CM of its final position over
+#: the run's last STUCK_STEPS steps (32 s): stopped, dithering or turning on the spot
+STUCK_STEPS = 1000
+STUCK_CM = 5.0
 #: who drives the warm-up segments of `closed_loop`
 WARMUP_DRIVERS = ("supervisor", "controller")
 
@@ -59,13 +63,14 @@ class Run:
     limit: int
     kidnapped_to: int = 0
     start_step: int = 0
+    stuck: bool = False
 
     def category(self) -> str:
-        """'ok', 'detour' (completed, not shortest), 'timeout' or 'collision'."""
+        """'ok', 'detour' (not shortest), 'timeout', 'stuck' (timed out standing) or 'collision'."""
         if self.collisions:
             return "collision"
         if not self.completed:
-            return "timeout"
+            return "stuck" if self.stuck else "timeout"
         return "ok" if self.shortest else "detour"
 
 
@@ -221,6 +226,12 @@ def localization_accuracy(model: RCHC, data: Dataset, washout: int | None = None
     }
 
 
+def is_stuck(xy: np.ndarray) -> bool:
+    """Whether a run's last positions (T, 2) span STUCK_STEPS steps within STUCK_CM of the last."""
+    xy = np.asarray(xy, dtype=np.float64)[-STUCK_STEPS:]
+    return len(xy) == STUCK_STEPS and bool(np.linalg.norm(xy - xy[-1], axis=1).max() < STUCK_CM)
+
+
 def _time_limit(sim: Simulator, start_xy: np.ndarray, rooms: list[int]) -> int:
     """Steps allowed for a route: 3x the doorway polyline length at 70 % top speed, + 20 s."""
     robot = sim.params.robot
@@ -355,6 +366,8 @@ def closed_loop(
             timeout = dwell_left[b] < 0 and t - seg_start[b] >= limit[b]
             if arrived or timeout:
                 if scored[b] and done[b] < quota[b]:
+                    n = min(int(t - seg_start[b]), STUCK_STEPS)
+                    stuck = not arrived and is_stuck([p[b, :2] for p in poses[-n:]])
                     runs.append(
                         Run(
                             robot=b,
@@ -370,6 +383,7 @@ def closed_loop(
                             limit=int(limit[b]),
                             kidnapped_to=int(kidnapped_to[b]),
                             start_step=int(seg_start[b]),
+                            stuck=stuck,
                         )
                     )
                     done[b] += 1
