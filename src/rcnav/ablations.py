@@ -125,6 +125,11 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         "out, then the supervisor for 100-400)",
         lambda c: dataclasses.replace(c, recovery_rounds=0),
     ),
+    "two_recovery_rounds": (
+        "two recovery rounds of the default size, the second on the controller refitted after "
+        "the first (default one; E2's reproduction takes 28-45 s longer)",
+        lambda c: dataclasses.replace(c, recovery_rounds=2),
+    ),
     "recovery_60k": (
         "a recovery round of 60,000 samples from 16 robots in every world, an earlier default "
         "(default: 30,000 a route, E1 180,000, E2 360,000)",
