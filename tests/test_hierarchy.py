@@ -489,8 +489,9 @@ def test_navigation_members_side_by_side_are_their_mean(e1, e1_data, tmp_path):
 
 def test_members_fitted_on_data_of_their_own(e1, e1_data, monkeypatch):
     """fit_navigation_members gives the readout of the members fitted apart on their own data,
-    side by side, bit for bit; on the same data, that of fit_navigation; kept sums of each
-    member's first datasets are continued (its other datasets alone are run), the same bits."""
+    side by side, bit for bit; on the same data, that of fit_navigation (to rounding); kept sums
+    of each member's first datasets are continued (its other datasets alone are run), the same
+    bits."""
     members, parts = _small_members(e1, e1_data)
     both = RCHC.side_by_side(members)
     refit = both.copy()
@@ -502,7 +503,9 @@ def test_members_fitted_on_data_of_their_own(e1, e1_data, monkeypatch):
     same, joint = both.copy(), both.copy()
     same.fit_navigation_members([[parts[0]], [parts[0]]])
     joint.fit_navigation([parts[0]])
-    np.testing.assert_array_equal(same.nav_readout.W_out, joint.nav_readout.W_out)
+    # fit_navigation runs the members' reservoirs stacked, whose input products round as each
+    # member's alone on some BLAS kernels and not on others (OpenBLAS's SkylakeX dgemm: 1e-13)
+    np.testing.assert_allclose(same.nav_readout.W_out, joint.nav_readout.W_out, rtol=1e-8)
     assert not np.array_equal(same.nav_readout.W_out, refit.nav_readout.W_out)
     # member 0 on parts 0 then 1, member 1 on part 1 then 0; the first of each kept
     sets = [[parts[0], parts[1]], [parts[1], parts[0]]]

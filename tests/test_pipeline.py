@@ -164,7 +164,16 @@ def test_reproduce_e2_quick_averages_two_navigation_members(tmp_path, capsys, e2
     assert _reproduce(out, "e2", "--kidnap-runs", "0") == 0
     report = json.loads((out / "report.json").read_text())
     assert report["nav_members"] == 2 and report["config"]["nav_members"] is None
+    # and two recovery rounds for each member, the second smaller
+    assert report["recovery_rounds"] == 2 and report["config"]["recovery_rounds"] is None
     model = RCHC.load(out / "model.npz", e2)
+    rounds = [
+        d["samples"]
+        for d in model.info["datasets"]["navigation"]
+        if d["driver"] == "rc-hc+supervisor"
+    ]
+    q = QUICK
+    assert rounds == [q.recovery_samples, q.later_recovery_samples] * 2
     assert model.config.nav_members == 2 and model.nav.n_units == 2 * HierarchyConfig().nav.n_units
     assert "navigation_members" in report["timings"]
     capsys.readouterr()
@@ -447,10 +456,33 @@ def test_nav_samples_follow_the_routes(e1, e2, two_room_text):
 
 
 @pytest.mark.parametrize("bad", [0, -5, 2.5, "many"])
-@pytest.mark.parametrize("name", ["nav_samples", "recovery_samples"])
+@pytest.mark.parametrize("name", ["nav_samples", "recovery_samples", "later_recovery_samples"])
 def test_sample_counts_reject_nonsense(name, bad):
     with pytest.raises(ConfigError, match=name):
         ExperimentConfig(**{name: bad})
+
+
+@pytest.mark.parametrize("bad", [-1, 2.5, True, "two"])
+def test_recovery_rounds_reject_nonsense(bad):
+    with pytest.raises(ConfigError, match="recovery_rounds"):
+        ExperimentConfig(recovery_rounds=bad)
+
+
+def test_recovery_rounds_follow_the_routes(e1, e2, two_room_text):
+    from rcnav.pipeline import ONE_MEMBER_ROUTES
+    from rcnav.world import parse_world
+
+    cfg = ExperimentConfig()
+    assert cfg.recovery_rounds is None
+    for world in (e1, e2, parse_world(two_room_text)):
+        many = len(world.routes) > ONE_MEMBER_ROUTES
+        assert cfg.recovery_rounds_for(world) == (2 if many else 1)
+        # the same rule as the navigation members'
+        assert cfg.recovery_rounds_for(world) == cfg.nav_members_for(world)
+    assert cfg.recovery_rounds_for(e2) == 2 and cfg.recovery_rounds_for(e1) == 1  # README
+    for n in (0, 1, 3):
+        assert ExperimentConfig(recovery_rounds=n).recovery_rounds_for(e2) == n
+        assert ExperimentConfig(recovery_rounds=n).recovery_rounds_for(e1) == n
 
 
 def test_recovery_samples_follow_the_routes(e1, e2, two_room_text):
@@ -464,6 +496,17 @@ def test_recovery_samples_follow_the_routes(e1, e2, two_room_text):
         assert cfg.recovery_samples_for(world) == routes * RECOVERY_SAMPLES_PER_ROUTE
     assert cfg.recovery_samples_for(e1) == 180_000  # the size measured for E1 (README)
     assert ExperimentConfig(recovery_samples=70_000).recovery_samples_for(e2) == 70_000
+    # every later round: half as many a route as the first, unless set
+    from rcnav.pipeline import LATER_RECOVERY_SAMPLES_PER_ROUTE
+
+    for world, routes in ((e1, 6), (e2, 12)):
+        for r in (1, 2):
+            n = cfg.recovery_samples_for(world, r)
+            assert n == routes * LATER_RECOVERY_SAMPLES_PER_ROUTE
+            assert 2 * n == cfg.recovery_samples_for(world, 0)
+    assert cfg.recovery_samples_for(e2, 1) == 180_000  # the size measured for E2 (README)
+    set_later = ExperimentConfig(recovery_samples=70_000, later_recovery_samples=50_000)
+    assert [set_later.recovery_samples_for(e2, r) for r in range(3)] == [70_000, 50_000, 50_000]
     # the sized round is checked against the warm-up too, once the world is known
     many = ExperimentConfig(recovery_robots=64)
     assert many.recovery_samples_for(e2) == 360_000  # 5,625 steps a robot
@@ -482,6 +525,29 @@ def test_training_records_the_recovery_round_sized_by_the_routes(two_room_text, 
     tr = pipeline.train(world, cfg)
     assert [d.meta["driver"] for d in tr.nav_sets] == ["supervisor", "rc-hc+supervisor"]
     assert tr.nav_sets[1].n_samples == 2 * 2_100
+
+
+def test_training_records_a_smaller_second_recovery_round(two_room_text, monkeypatch):
+    from rcnav import pipeline
+    from rcnav.world import parse_world
+
+    monkeypatch.setattr(pipeline, "RECOVERY_SAMPLES_PER_ROUTE", 2_100)
+    monkeypatch.setattr(pipeline, "LATER_RECOVERY_SAMPLES_PER_ROUTE", 1_050)
+    world = parse_world(two_room_text)
+    cfg = ExperimentConfig.quick(
+        recovery_rounds=2,
+        recovery_samples=None,
+        later_recovery_samples=None,
+        recovery_robots=1,
+        start_samples=0,
+    )
+    tr = pipeline.train(world, cfg)
+    rounds = tr.nav_sets[1:]
+    assert [d.meta["driver"] for d in rounds] == ["rc-hc+supervisor"] * 2
+    assert [d.n_samples for d in rounds] == [2 * 2_100, 2 * 1_050]
+    # each round from seeds of its own
+    assert rounds[0].meta["seed"] != rounds[1].meta["seed"]
+    assert not np.array_equal(rounds[0].sensors[0, :500], rounds[1].sensors[0, :500])
 
 
 def test_trained_model_records_the_scaled_ridge(e1):
@@ -524,7 +590,6 @@ def test_recovery_round_masks_the_controller_and_keeps_the_supervisors_recoverie
     )
     tr = train(e1, cfg)
     assert len(tr.nav_sets) == 2 and len(tr.loc_sets) == 1
-    assert ExperimentConfig().recovery_rounds == 1  # one round by default (README)
     rec = tr.nav_sets[1]
     assert rec.n_sequences == 16
     assert rec.meta["driver"] == "rc-hc+supervisor" and rec.meta["mask_driver"]
@@ -557,6 +622,12 @@ def test_recovery_round_too_short_for_the_warm_up_is_rejected():
     with pytest.raises(ConfigError, match="recovery_samples / recovery_robots"):
         ExperimentConfig(recovery_rounds=1, recovery_samples=n - 8, recovery_robots=8)
     ExperimentConfig(recovery_rounds=0, recovery_robots=32)  # not checked when off
+    # the later rounds' size as well, where there are later rounds
+    with pytest.raises(ConfigError, match="later_recovery_samples / recovery_robots.*never drive"):
+        ExperimentConfig(recovery_rounds=2, later_recovery_samples=n - 8, recovery_robots=8)
+    ExperimentConfig(recovery_rounds=1, later_recovery_samples=n - 8, recovery_robots=8)
+    with pytest.raises(ConfigError, match="later_recovery_samples"):
+        ExperimentConfig(later_recovery_samples=n - 8, recovery_robots=8)  # E2: two rounds
     with pytest.raises(ConfigError, match="recovery_robots"):
         ExperimentConfig(recovery_robots=0)
     with pytest.raises(ConfigError, match="start_samples"):
@@ -778,6 +849,10 @@ def test_reproduce_size_options_reach_the_config():
         "2",
         "--recovery-samples",
         "90000",
+        "--later-recovery-samples",
+        "70000",
+        "--recovery-rounds",
+        "3",
         "--oracle-refit",
         "--shared-nav-data",
     ]
@@ -787,6 +862,8 @@ def test_reproduce_size_options_reach_the_config():
     assert cfg.nav_members == 2 and default.nav_members is None
     assert cfg.oracle_refit and not default.oracle_refit
     assert cfg.recovery_samples == 90_000 and default.recovery_samples is None
+    assert cfg.later_recovery_samples == 70_000 and default.later_recovery_samples is None
+    assert cfg.recovery_rounds == 3 and default.recovery_rounds is None
     assert cfg.hierarchy.loc.n_units == 400 and default.hierarchy.loc.n_units == 1000
     assert (cfg.loc_samples, cfg.nav_samples) == (900_000, 400_000)
     assert cfg.hierarchy.loc.leak_rate == default.hierarchy.loc.leak_rate
@@ -1093,6 +1170,7 @@ def test_every_ablation_gives_a_valid_config_that_differs_from_the_defaults():
         assert isinstance(c, ExperimentConfig) and text, name
         assert c != base, name
     assert ABLATIONS["recovery_60k"][1](base).recovery_samples == 60_000 != base.recovery_samples
+    assert ABLATIONS["one_recovery_round"][1](base).recovery_rounds == 1 != base.recovery_rounds
 
 
 def test_reproduce_refits_the_oracle_readout_only_when_asked(tmp_path, two_room_text, monkeypatch):

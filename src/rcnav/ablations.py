@@ -120,25 +120,31 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         lambda c: dataclasses.replace(c, start_samples=0),
     ),
     "no_recovery_round": (
-        "no recovery round (default one: 30,000 samples a route, E1 180,000, E2 360,000, from 16 "
-        "robots; after a supervisor warm-up the controller drives for 50-300 steps, masked "
-        "out, then the supervisor for 100-400)",
+        "no recovery round (default: one of 30,000 samples a route, E1 180,000, E2 360,000, "
+        "from 16 robots, and in E2 a second of 180,000; after a supervisor warm-up the "
+        "controller drives for 50-300 steps, masked out, then the supervisor for 100-400)",
         lambda c: dataclasses.replace(c, recovery_rounds=0),
     ),
+    "one_recovery_round": (
+        "one recovery round in every world, the previous default (default: two in worlds of "
+        "more than 6 routes, as E2, the second of 15,000 samples a route, 180,000 in E2, on the "
+        "controller refitted after the first; one in the others, as E1)",
+        lambda c: dataclasses.replace(c, recovery_rounds=1),
+    ),
     "two_recovery_rounds": (
-        "two recovery rounds of the default size, the second on the controller refitted after "
-        "the first (default one; E2's reproduction takes 28-45 s longer)",
+        "two recovery rounds in every world (default: two in worlds of more than 6 routes, as "
+        "E2, one in the others, as E1)",
         lambda c: dataclasses.replace(c, recovery_rounds=2),
     ),
     "recovery_60k": (
-        "a recovery round of 60,000 samples from 16 robots in every world, an earlier default "
-        "(default: 30,000 a route, E1 180,000, E2 360,000)",
-        lambda c: dataclasses.replace(c, recovery_samples=60_000),
+        "one recovery round of 60,000 samples from 16 robots in every world, an earlier default "
+        "(default: 30,000 a route, E1 180,000, E2 360,000, and a second of 180,000 in E2)",
+        lambda c: dataclasses.replace(c, recovery_samples=60_000, recovery_rounds=1),
     ),
     "recovery_180k": (
-        "a recovery round of 180,000 samples in every world, the previous default (default: "
-        "30,000 a route, E1 180,000, E2 360,000)",
-        lambda c: dataclasses.replace(c, recovery_samples=180_000),
+        "one recovery round of 180,000 samples in every world, an earlier default (default: "
+        "30,000 a route, E1 180,000, E2 360,000, and a second of 180,000 in E2)",
+        lambda c: dataclasses.replace(c, recovery_samples=180_000, recovery_rounds=1),
     ),
     "controller_warmup": (
         "evaluation only: the controller drives the closed-loop warm-up segments too (default: "

@@ -76,6 +76,7 @@ def _experiment_config(args: argparse.Namespace):
         "dagger_rounds",
         "recovery_rounds",
         "recovery_samples",
+        "later_recovery_samples",
         "nav_robots",
         "nav_runs",
         "kidnap_runs",
@@ -289,15 +290,24 @@ def build_parser() -> argparse.ArgumentParser:
         dest="recovery_rounds",
         type=int,
         default=None,
-        help="rounds of supervisor recoveries from the controller's own drives (default 1)",
+        help="rounds of supervisor recoveries from the controller's own drives (default: 2 in "
+        "worlds of more than 6 routes between goal rooms, as E2; 1 in the others, as E1)",
     )
     r.add_argument(
         "--recovery-samples",
         dest="recovery_samples",
         type=_positive_int,
         default=None,
-        help="samples of each recovery round (default: 30,000 per route between goal rooms; "
-        "E1 180,000, E2 360,000)",
+        help="samples of the first recovery round (default: 30,000 per route between goal "
+        "rooms; E1 180,000, E2 360,000)",
+    )
+    r.add_argument(
+        "--later-recovery-samples",
+        dest="later_recovery_samples",
+        type=_positive_int,
+        default=None,
+        help="samples of each recovery round after the first (default: 15,000 per route "
+        "between goal rooms; E2 180,000)",
     )
     r.add_argument(
         "--nav-robots",

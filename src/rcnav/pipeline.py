@@ -32,6 +32,9 @@ from rcnav.world import World
 HANDOVER_WARMUP = (1000, 2000)
 #: recovery-round samples per route between goal rooms, unless `recovery_samples` is set
 RECOVERY_SAMPLES_PER_ROUTE = 30_000
+#: samples per route of each recovery round after the first, unless `later_recovery_samples`
+#: is set
+LATER_RECOVERY_SAMPLES_PER_ROUTE = 15_000
 #: worlds with more routes between goal rooms get two navigation members unless
 #: `nav_members` is set (E2's 12 routes: 2; E1's 6: 1)
 ONE_MEMBER_ROUTES = 6
@@ -59,9 +62,14 @@ class ExperimentConfig:
     start_samples: int = 30_000
     # the supervisor's recoveries from where the controller strays, added to the navigation data:
     # E2 442 / 828 shortest paths against 398, E1 744 / 756 against 730 (seeds 0-11)
-    recovery_rounds: int = 1
-    # None: sized by the world's routes (`recovery_samples_for`): E1 180,000, E2 360,000
+    # None: `recovery_rounds_for(world)`, two in worlds of more than `ONE_MEMBER_ROUTES` routes
+    # between goal rooms (E2), one in the others (E1)
+    recovery_rounds: int | None = None
+    # the first round's samples; None: sized by the world's routes (`recovery_samples_for`): E1
+    # 180,000, E2 360,000
     recovery_samples: int | None = None
+    # each later round's samples; None: 15,000 per route (E2 180,000)
+    later_recovery_samples: int | None = None
     recovery_robots: int = 16
     recovery_steps: tuple[int, int, int, int] = (50, 300, 100, 400)
     recovery_localization: bool = False
@@ -93,7 +101,7 @@ class ExperimentConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("nav_samples", "recovery_samples"):
+        for name in ("nav_samples", "recovery_samples", "later_recovery_samples"):
             v = getattr(self, name)
             if v is not None and not (isinstance(v, int) and v >= 1):
                 raise ConfigError(
@@ -127,7 +135,6 @@ class ExperimentConfig:
             )
         counts = (
             "nav_robots",
-            "recovery_rounds",
             "dagger_rounds",
             "nav_runs",
             "kidnap_runs",
@@ -138,8 +145,15 @@ class ExperimentConfig:
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 0):
                 raise ConfigError(f"ExperimentConfig.{name}: must be an integer >= 0, got {v!r}")
+        v = self.recovery_rounds
+        if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and v >= 0):
+            raise ConfigError(
+                f"ExperimentConfig.recovery_rounds: must be an integer >= 0 or None, got {v!r}"
+            )
         if self.recovery_samples is not None:
             self._check_recovery_steps(self.recovery_samples)
+        if self.later_recovery_samples is not None and (v is None or v > 1):
+            self._check_recovery_steps(self.later_recovery_samples, "later_recovery_samples")
         m = self.nav_members
         if m is not None and not (isinstance(m, int) and not isinstance(m, bool) and m >= 1):
             raise ConfigError(
@@ -169,12 +183,12 @@ class ExperimentConfig:
             if on
         ]
 
-    def _check_recovery_steps(self, samples: int) -> None:
+    def _check_recovery_steps(self, samples: int, name: str = "recovery_samples") -> None:
         """Each recovery robot must drive past the supervisor's warm-up."""
         steps = -(-samples // self.recovery_robots)
-        if self.recovery_rounds and steps <= HANDOVER_WARMUP[1]:
+        if self.recovery_rounds != 0 and steps <= HANDOVER_WARMUP[1]:
             raise ConfigError(
-                f"ExperimentConfig.recovery_samples / recovery_robots: {samples} samples give "
+                f"ExperimentConfig.{name} / recovery_robots: {samples} samples give "
                 f"each recovery robot {steps} steps, not more than the supervisor's warm-up of "
                 f"up to {HANDOVER_WARMUP[1]}, so the controller would never drive"
             )
@@ -191,6 +205,7 @@ class ExperimentConfig:
             dagger_samples=10_000,
             start_samples=8_000,
             recovery_samples=8_000,
+            later_recovery_samples=6_000,
             recovery_robots=2,
             nav_runs=8,
             kidnap_runs=2,
@@ -218,16 +233,31 @@ class ExperimentConfig:
         length = sum(world.path_length(world.route(a, b)) for a, b in world.routes)
         return max(PAPER_SIZES["nav_train"], int(round(100 * length / 20_000)) * 20_000)
 
-    def recovery_samples_for(self, world: World) -> int:
-        """Samples of each recovery round: as set, else 30,000 per route between goal rooms.
+    def recovery_rounds_for(self, world: World) -> int:
+        """Recovery rounds: as set, else 2 in worlds of more than `ONE_MEMBER_ROUTES` routes
+        between goal rooms and 1 in the others."""
+        if self.recovery_rounds is not None:
+            return self.recovery_rounds
+        return 1 if len(world.routes) <= ONE_MEMBER_ROUTES else 2
+
+    def recovery_samples_for(self, world: World, round: int = 0) -> int:
+        """Samples of recovery round `round` (0: the first): as set, else per route between goal
+        rooms, 30,000 in the first round and 15,000 in each later one.
 
         E1's six routes give 180,000 (every one of seeds 0-11 takes 63 / 63 shortest paths),
-        E2's twelve 360,000 (seeds 0-23: 1575 / 1656 shortest paths against 1512 with 180,000).
+        E2's twelve 360,000 (seeds 0-23: 1575 / 1656 shortest paths against 1512 with 180,000)
+        and then 180,000.
         """
-        if self.recovery_samples is not None:
-            return self.recovery_samples
-        n = RECOVERY_SAMPLES_PER_ROUTE * len(world.routes)
-        self._check_recovery_steps(n)
+        if round == 0:
+            n, per_route = self.recovery_samples, RECOVERY_SAMPLES_PER_ROUTE
+            name = "recovery_samples"
+        else:
+            n, per_route = self.later_recovery_samples, LATER_RECOVERY_SAMPLES_PER_ROUTE
+            name = "later_recovery_samples"
+        if n is not None:
+            return n
+        n = per_route * len(world.routes)
+        self._check_recovery_steps(n, name)
         return n
 
     def nav_members_for(self, world: World) -> int:
@@ -332,8 +362,8 @@ def train(
 
     The navigation data are one long recording plus `start_samples` of short drives from fresh
     starts (each robot at a random pose in a goal room, no perturbation bursts). Optional
-    extras: rounds of localization on the controller's own drives, `recovery_rounds` of the
-    supervisor's recoveries from the controller's drives, and DAgger rounds. With
+    extras: rounds of localization on the controller's own drives, `recovery_rounds_for(world)`
+    rounds of the supervisor's recoveries from the controller's drives, and DAgger rounds. With
     `nav_members_for(world)` K > 1, K draws are each trained with rounds of their own and joined
     (`RCHC.side_by_side`); with `member_nav_data` each draw after the first has a navigation
     recording of its own (the fresh starts shared).
@@ -426,7 +456,7 @@ def train(
     member_nav_sets = None
     oracle_sums = None
     refit = cfg.oracle and cfg.oracle_refit
-    if refit and cfg.recovery_rounds + cfg.dagger_rounds > 0 and members == 1:
+    if refit and cfg.recovery_rounds_for(world) + cfg.dagger_rounds > 0 and members == 1:
         oracle_sums = background_job(
             partial(model.navigation_sums, base_nav_sets, oracle=True), workers
         )
@@ -549,7 +579,7 @@ def _train_rounds(
         )
     _add_time(timings, "self_localization", t)
     t = time.perf_counter()
-    for r in range(cfg.recovery_rounds):
+    for r in range(cfg.recovery_rounds_for(world)):
         # The controller drives for a while (masked out of the targets), then the supervisor
         # takes over: it demonstrates recoveries from where the controller itself strays.
         s_rec, s_hand = (
@@ -559,7 +589,7 @@ def _train_rounds(
             world,
             model,
             cfg,
-            cfg.recovery_samples_for(world),
+            cfg.recovery_samples_for(world, r),
             s_rec,
             f"data: recovery round {r + 1}",
             loc_sets,
@@ -877,6 +907,7 @@ def reproduce(
         **per_seed[0],
         "config": cfg.to_dict(),
         "nav_members": cfg.nav_members_for(world),
+        "recovery_rounds": cfg.recovery_rounds_for(world),
     }
     if n_seeds > 1:
         keys = {
