@@ -35,9 +35,14 @@ RECOVERY_SAMPLES_PER_ROUTE = 30_000
 #: samples per route of each recovery round after the first, unless `later_recovery_samples`
 #: is set
 LATER_RECOVERY_SAMPLES_PER_ROUTE = 15_000
-#: worlds with more routes between goal rooms get two navigation members unless
-#: `nav_members` is set (E2's 12 routes: 2; E1's 6: 1)
+#: worlds with more routes between goal rooms get two navigation members and two recovery
+#: rounds unless `nav_members` / `recovery_rounds` is set (E2's 12 routes: 2; E1's 6: 1)
 ONE_MEMBER_ROUTES = 6
+
+
+def _many_routes(world: World) -> bool:
+    """Whether `world` has more than `ONE_MEMBER_ROUTES` routes between goal rooms."""
+    return len(world.routes) > ONE_MEMBER_ROUTES
 
 
 @dataclass(frozen=True)
@@ -238,17 +243,17 @@ class ExperimentConfig:
         between goal rooms and 1 in the others."""
         if self.recovery_rounds is not None:
             return self.recovery_rounds
-        return 1 if len(world.routes) <= ONE_MEMBER_ROUTES else 2
+        return 2 if _many_routes(world) else 1
 
-    def recovery_samples_for(self, world: World, round: int = 0) -> int:
-        """Samples of recovery round `round` (0: the first): as set, else per route between goal
-        rooms, 30,000 in the first round and 15,000 in each later one.
+    def recovery_samples_for(self, world: World, r: int = 0) -> int:
+        """Samples of recovery round r (0: the first): as set, else per route between goal rooms,
+        30,000 in the first round and 15,000 in each later one.
 
         E1's six routes give 180,000 (every one of seeds 0-11 takes 63 / 63 shortest paths),
         E2's twelve 360,000 (seeds 0-23: 1575 / 1656 shortest paths against 1512 with 180,000)
         and then 180,000.
         """
-        if round == 0:
+        if r == 0:
             n, per_route = self.recovery_samples, RECOVERY_SAMPLES_PER_ROUTE
             name = "recovery_samples"
         else:
@@ -265,7 +270,7 @@ class ExperimentConfig:
         between goal rooms and 1 in the others or with an option that needs one member."""
         if self.nav_members is not None:
             return self.nav_members
-        if len(world.routes) <= ONE_MEMBER_ROUTES or self._one_member_options():
+        if not _many_routes(world) or self._one_member_options():
             return 1
         return 2
 
