@@ -229,6 +229,42 @@ def test_controller_reproduces_offline_computation(e1_model):
     assert np.ptp(cmds[:, 4::5]) > 1.0
 
 
+def test_controller_features_are_the_refits_states(e1_model, monkeypatch):
+    """The states a controller keeps on a drive are those a refit computes for it, to rounding;
+    a refit given them runs no reservoir and gets the same readout to rounding."""
+    m = e1_model
+    data = record(m.world, 4 * 1_203, n_robots=4, seed=98)
+    ctrl = Controller(m, 4, keep_features=True)
+    assert ctrl.navigation_features().shape == (4, 0, m.nav_features)
+    for t in range(data.n_steps):
+        ctrl.act(data.sensors[:, t], data.goal[:, t])
+    feats = ctrl.navigation_features()
+    assert feats.shape == (4, 1_203 // 5, m.nav.n_units + m.mem.n_units)
+    loc = m.held_loc(data.sensors)
+    u = m.nav_inputs(data.sensors[:, 4::5], m.nav_rooms(loc[:, 4::5]), data.goal[:, 4::5])
+    np.testing.assert_allclose(feats, m.nav_states(u), rtol=0, atol=1e-12)
+
+    base, _ = _nav_fit(m, data)
+    calls = []
+    nav_states = RCHC.nav_states
+    monkeypatch.setattr(RCHC, "nav_states", lambda self, u: calls.append(1) or nav_states(self, u))
+    fit = RCHC(m.world, m.config, m.loc, m.nav, m.loc_readout, mem=m.mem)
+    fit.fit_navigation([data], features={data: feats})
+    assert not calls
+    np.testing.assert_allclose(fit.nav_readout.W_out, base.W_out, rtol=1e-6, atol=1e-9)
+    # the given states are the ones used
+    other = RCHC(m.world, m.config, m.loc, m.nav, m.loc_readout, mem=m.mem)
+    other.fit_navigation([data], features={data: feats[:, ::-1].copy()})
+    assert not np.allclose(other.nav_readout.W_out, base.W_out, atol=1e-3)
+    bad = RCHC(m.world, m.config, m.loc, m.nav, m.loc_readout, mem=m.mem)
+    with pytest.raises(ConfigError, match=r"navigation features: need shape \(4, 240, 1200\)"):
+        bad.fit_navigation([data], features={data: feats[:, 1:]})
+    with pytest.raises(ConfigError, match="oracle"):
+        bad.fit_navigation([data], oracle=True, features={data: feats})
+    with pytest.raises(ConfigError, match="keep_features"):
+        Controller(m, 4).navigation_features()
+
+
 def test_controller_loc_uses_only_every_tenth_reading(e1_model):
     """Readings between localization samples must not affect the predicted rooms."""
     m = e1_model

@@ -611,6 +611,30 @@ def test_recovery_round_masks_the_controller_and_keeps_the_supervisors_recoverie
         assert set(runs[:-1].tolist()) <= {5, 7} and len(runs) > 10
 
 
+def test_recovery_round_refit_takes_the_controllers_states(e1, monkeypatch):
+    """The refit after a recovery round runs no reservoir over the round's drive: it takes the
+    states the controller computed on it, and gets the readout of a refit from scratch."""
+    from rcnav.hierarchy import RCHC
+    from rcnav.pipeline import train
+
+    batches = []
+    nav_states = RCHC.nav_states
+    monkeypatch.setattr(
+        RCHC, "nav_states", lambda self, u: batches.append(len(u)) or nav_states(self, u)
+    )
+    cfg = ExperimentConfig.quick(
+        recovery_rounds=1, recovery_samples=9_000, recovery_robots=3, start_samples=0
+    )
+    tr = train(e1, cfg)
+    assert [d.n_sequences for d in tr.nav_sets] == [16, 3]
+    assert batches == [16]
+    m = tr.model
+    fresh = RCHC(e1, m.config, m.loc, m.nav, m.loc_readout, mem=m.mem)
+    fresh.fit_navigation(tr.nav_sets)
+    assert batches == [16, 16, 3]
+    np.testing.assert_allclose(m.nav_readout.W_out, fresh.nav_readout.W_out, rtol=1e-6, atol=1e-9)
+
+
 def test_recovery_round_too_short_for_the_warm_up_is_rejected():
     from rcnav.pipeline import HANDOVER_WARMUP
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import weakref
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -367,14 +367,22 @@ class RCHC:
         return np.concatenate([x, self.mem.run(u)], axis=-1)
 
     @one_blas_thread
-    def fit_navigation(self, datasets: Sequence[Dataset], oracle: bool = False) -> dict:
+    def fit_navigation(
+        self,
+        datasets: Sequence[Dataset],
+        oracle: bool = False,
+        features: Mapping[Dataset, np.ndarray] | None = None,
+    ) -> dict:
         """Train the navigation readout on the localization module's own predictions.
 
         Targets are the supervisor's commands / max speed at the navigation samples; perturbed
         steps are masked out of the targets (their inputs still drive the reservoir). With
-        `oracle`, the true rooms replace the predicted ones.
+        `oracle`, the true rooms replace the predicted ones. `features`: for datasets that this
+        model's controller drove, the [x_nav; x_mem] (B, T // d_nav, nav_features) it computed
+        on the way (`Controller.navigation_features`), used instead of running the reservoirs
+        over them again (the same states to rounding, about 1e-15).
         """
-        accs = self.navigation_sums(datasets, oracle)
+        accs = self.navigation_sums(datasets, oracle, features)
         self._solve_navigation(accs, datasets[0])
         return {"samples": int(accs[0].weight_sum[0])}
 
@@ -438,15 +446,20 @@ class RCHC:
 
     @one_blas_thread
     def navigation_sums(
-        self, datasets: Sequence[Dataset], oracle: bool = False
+        self,
+        datasets: Sequence[Dataset],
+        oracle: bool = False,
+        features: Mapping[Dataset, np.ndarray] | None = None,
     ) -> list[RidgeAccumulator]:
         """The navigation readout's least-squares sums over `datasets` (one per navigation
-        member, of its own states), kept for later fits.
+        member, of its own states), kept for later fits; `features` as in `fit_navigation`.
 
         Continues the kept sums if `datasets` begins with their datasets (same modules and
         settings): the sums are added dataset by dataset in order, so a continued fit gives the
-        same readout, bit for bit, as a fit from scratch.
+        same readout, bit for bit, as a fit from scratch given the same `features`.
         """
+        if features and oracle:
+            raise ConfigError("navigation features of a drive are not the oracle's (true rooms)")
         K = self.config.nav_members
         kept = self._kept_sums(oracle, [datasets] * K)
         accs = [acc for acc, _ in kept]
@@ -460,6 +473,7 @@ class RCHC:
                 oracle,
                 self._max_speed(datasets[0]),
                 [columns[k] for k in todo],
+                features,
             )
         self.keep_navigation_sums(datasets, oracle, accs)
         return accs
@@ -471,17 +485,31 @@ class RCHC:
         oracle: bool,
         max_speed: float,
         cols: Sequence[np.ndarray | slice] = (slice(None),),
+        features: Mapping[Dataset, np.ndarray] | None = None,
     ) -> None:
-        """Add each dataset's navigation states, columns `cols[k]` to `accs[k]`, and targets."""
+        """Add each dataset's navigation states, columns `cols[k]` to `accs[k]`, and targets
+        (the states of `features`' datasets as given)."""
         cfg = self.config.nav
         d = cfg.d_t
+        sl = slice(d - 1, None, d)
         for data in datasets:
-            loc = (
-                self.true_loc(data.room, data.prev_room) if oracle else self.held_loc(data.sensors)
-            )
-            sl = slice(d - 1, None, d)
-            u = self.nav_inputs(data.sensors[:, sl], self.nav_rooms(loc[:, sl]), data.goal[:, sl])
-            states = self.nav_states(u)
+            states = None if features is None else features.get(data)
+            if states is None:
+                loc = (
+                    self.true_loc(data.room, data.prev_room)
+                    if oracle
+                    else self.held_loc(data.sensors)
+                )
+                u = self.nav_inputs(
+                    data.sensors[:, sl], self.nav_rooms(loc[:, sl]), data.goal[:, sl]
+                )
+                states = self.nav_states(u)
+            B, T = data.sensors.shape[:2]
+            if states.shape != (B, T // d, self.nav_features):
+                raise ConfigError(
+                    f"navigation features: need shape {(B, T // d, self.nav_features)} for a "
+                    f"dataset of {B} sequences of {T} steps, got {states.shape}"
+                )
             Y = data.command[:, sl] / max_speed
             mask = ~data.perturbed[:, sl]
             washout = min(cfg.washout, max(states.shape[1] - 1, 0))
@@ -712,12 +740,19 @@ def world_sensor_count() -> int:
 
 
 class Controller:
-    """Closed-loop RC-HC for B robots: call `act` once per control step with the new readings."""
+    """Closed-loop RC-HC for B robots: call `act` once per control step with the new readings.
 
-    def __init__(self, model: RCHC, n_robots: int, oracle: bool = False):
+    With `keep_features` it keeps the [x_nav; x_mem] of every navigation update
+    (`navigation_features`), what `RCHC.fit_navigation` would compute again for the drive.
+    """
+
+    def __init__(
+        self, model: RCHC, n_robots: int, oracle: bool = False, keep_features: bool = False
+    ):
         if model.nav_readout is None or (model.loc_readout is None and not oracle):
             raise ConfigError("the model is not trained")
         self.model, self.n_robots, self.oracle = model, int(n_robots), oracle
+        self._features: list[np.ndarray] | None = [] if keep_features else None
         dt = model.loc.dtype
         self.x_loc = np.zeros((n_robots, model.loc.n_units), dt)
         self.x_nav = np.zeros((n_robots, model.nav.n_units), model.nav.dtype)
@@ -744,6 +779,14 @@ class Controller:
         ):
             if a is not None:
                 a[robots] = 0
+
+    def navigation_features(self) -> np.ndarray:
+        """The kept [x_nav; x_mem] of the navigation updates so far, (B, updates, nav_features)."""
+        if self._features is None:
+            raise ConfigError("the controller keeps no features: create it with keep_features")
+        if not self._features:
+            return np.zeros((self.n_robots, 0, self.model.nav_features), self.x_nav.dtype)
+        return np.stack(self._features, axis=1)
 
     def predicted_rooms(self) -> np.ndarray:
         """Latest predicted (current, previous) room ids (B, 2); 0 before the first update."""
@@ -780,6 +823,9 @@ class Controller:
             if m.mem is not None:
                 self.x_mem = m.mem.step(self.x_mem, u)
                 x = np.concatenate([x, self.x_mem], axis=-1)
+            if self._features is not None:
+                # (a copy: `reset` zeroes rows of the states in place)
+                self._features.append(x if m.mem is not None else x.copy())
             y = m.nav_readout.predict(x) * self.max_speed
             self.command = np.clip(y, -self.max_speed, self.max_speed)
         self.t += 1

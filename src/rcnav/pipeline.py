@@ -305,8 +305,9 @@ class _ControllerDriver:
         n_robots: int,
         handover: tuple[int, int, int, int] | None = None,
         seed: int = 0,
+        keep_features: bool = False,
     ):
-        self.ctrl = Controller(model, n_robots)
+        self.ctrl = Controller(model, n_robots, keep_features=keep_features)
         self.handover = handover
         if handover is not None:
             self.name = "rc-hc+supervisor"
@@ -659,28 +660,36 @@ def _controller_round(
 
     With `handover` the controller and the supervisor take turns and the controller's steps are
     masked out of the targets (recovery rounds); without it the controller drives throughout.
-    Localization is refitted if the drive joined its data; navigation is refitted always.
+    Localization is refitted if the drive joined its data; navigation is refitted always, on
+    the states the controller computed on the drive where localization stays as it drove.
     """
     n_robots = n_robots or cfg.robots
+    # the navigation states the controller computes on the drive are those of the refit, unless
+    # localization is refitted first
+    driver = _ControllerDriver(model, n_robots, handover, handover_seed, to_nav and not to_loc)
     data = record(
         world,
         n_samples,
         n_robots,
         seed,
         perturb=False,
-        driver=_ControllerDriver(model, n_robots, handover, handover_seed),
+        driver=driver,
         mask_driver=handover is not None,
         progress=progress,
         desc=desc,
         supervisor=cfg.supervisor,
         bar_position=bar_position,
     )
+    features = None
+    if to_nav and not to_loc:
+        features = {data: driver.ctrl.navigation_features()}
+    del driver  # and the per-update states it kept (the refit reads the stacked copy)
     if to_nav:
         nav_sets.append(data)
     if to_loc:
         loc_sets.append(data)
         model.fit_localization(loc_sets)
-    model.fit_navigation(nav_sets)
+    model.fit_navigation(nav_sets, features=features)
 
 
 def member_nav_seed(s_nav: int, k: int) -> int:
