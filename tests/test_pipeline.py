@@ -1098,8 +1098,14 @@ def test_navigation_members_train_on_recordings_of_their_own(e1):
     member1 = alone.model.redraw_navigation(1)
     member1.fit_navigation(own)
     joined = RCHC.side_by_side([alone.model, member1])
-    np.testing.assert_array_equal(tr.model.nav_readout.W_out, joined.nav_readout.W_out)
-    np.testing.assert_array_equal(tr.model.nav_readout.bias, joined.nav_readout.bias)
+    # member 0 bit for bit; member 1 to rounding: its training's refit took the states its
+    # controller computed on the round, this refit computes them again (1e-15 apart)
+    cols = tr.model._member_columns()
+    W, W_joined = tr.model.nav_readout.W_out, joined.nav_readout.W_out
+    np.testing.assert_array_equal(W[:, cols[0]], W_joined[:, cols[0]])
+    assert not np.array_equal(W[:, cols[0]], W[:, cols[1]])
+    np.testing.assert_allclose(W[:, cols[1]], W_joined[:, cols[1]], rtol=1e-6, atol=1e-10)
+    np.testing.assert_allclose(tr.model.nav_readout.bias, joined.nav_readout.bias, atol=1e-10)
     oracles = [alone.model.copy(), member1.copy()]
     for o, sets in zip(oracles, [alone.nav_sets, own], strict=True):
         o.fit_navigation(sets, oracle=True)
