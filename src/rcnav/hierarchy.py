@@ -554,7 +554,8 @@ class RCHC:
     def __getstate__(self) -> dict[str, Any]:
         """For a model coming back from a worker process: without the kept navigation sums.
 
-        They hold weak references to their datasets; a refit from scratch gives the same bits.
+        They hold weak references to their datasets; a refit from scratch gives the same bits
+        (to rounding where the fit took a controller's states, `fit_navigation`'s `features`).
         """
         return {**self.__dict__, "_nav_sums": {}}
 
