@@ -164,7 +164,7 @@ def test_reproduce_e2_quick_averages_two_navigation_members(tmp_path, capsys, e2
     assert _reproduce(out, "e2", "--kidnap-runs", "0") == 0
     report = json.loads((out / "report.json").read_text())
     assert report["nav_members"] == 2 and report["config"]["nav_members"] is None
-    # and two recovery rounds for each member, the second smaller
+    # and two recovery rounds for each member (the quick run's second set smaller)
     assert report["recovery_rounds"] == 2 and report["config"]["recovery_rounds"] is None
     model = RCHC.load(out / "model.npz", e2)
     rounds = [
@@ -496,15 +496,13 @@ def test_recovery_samples_follow_the_routes(e1, e2, two_room_text):
         assert cfg.recovery_samples_for(world) == routes * RECOVERY_SAMPLES_PER_ROUTE
     assert cfg.recovery_samples_for(e1) == 180_000  # the size measured for E1 (README)
     assert ExperimentConfig(recovery_samples=70_000).recovery_samples_for(e2) == 70_000
-    # every later round: half as many a route as the first, unless set
-    from rcnav.pipeline import LATER_RECOVERY_SAMPLES_PER_ROUTE
-
-    for world, routes in ((e1, 6), (e2, 12)):
+    # every later round: as many as the first, unless set
+    for world in (e1, e2):
         for r in (1, 2):
-            n = cfg.recovery_samples_for(world, r)
-            assert n == routes * LATER_RECOVERY_SAMPLES_PER_ROUTE
-            assert 2 * n == cfg.recovery_samples_for(world, 0)
-    assert cfg.recovery_samples_for(e2, 1) == 180_000  # the size measured for E2 (README)
+            assert cfg.recovery_samples_for(world, r) == cfg.recovery_samples_for(world, 0)
+    assert cfg.recovery_samples_for(e2, 1) == 360_000  # the size measured for E2 (README)
+    set_first = ExperimentConfig(recovery_samples=70_000)
+    assert [set_first.recovery_samples_for(e2, r) for r in range(3)] == [70_000] * 3
     set_later = ExperimentConfig(recovery_samples=70_000, later_recovery_samples=50_000)
     assert [set_later.recovery_samples_for(e2, r) for r in range(3)] == [70_000, 50_000, 50_000]
     # the sized round is checked against the warm-up too, once the world is known
@@ -527,12 +525,13 @@ def test_training_records_the_recovery_round_sized_by_the_routes(two_room_text, 
     assert tr.nav_sets[1].n_samples == 2 * 2_100
 
 
-def test_training_records_a_smaller_second_recovery_round(two_room_text, monkeypatch):
+def test_training_records_a_second_recovery_round_of_the_first_ones_size(
+    two_room_text, monkeypatch
+):
     from rcnav import pipeline
     from rcnav.world import parse_world
 
     monkeypatch.setattr(pipeline, "RECOVERY_SAMPLES_PER_ROUTE", 2_100)
-    monkeypatch.setattr(pipeline, "LATER_RECOVERY_SAMPLES_PER_ROUTE", 1_050)
     world = parse_world(two_room_text)
     cfg = ExperimentConfig.quick(
         recovery_rounds=2,
@@ -544,7 +543,7 @@ def test_training_records_a_smaller_second_recovery_round(two_room_text, monkeyp
     tr = pipeline.train(world, cfg)
     rounds = tr.nav_sets[1:]
     assert [d.meta["driver"] for d in rounds] == ["rc-hc+supervisor"] * 2
-    assert [d.n_samples for d in rounds] == [2 * 2_100, 2 * 1_050]
+    assert [d.n_samples for d in rounds] == [2 * 2_100, 2 * 2_100]
     # each round from seeds of its own
     assert rounds[0].meta["seed"] != rounds[1].meta["seed"]
     assert not np.array_equal(rounds[0].sensors[0, :500], rounds[1].sensors[0, :500])

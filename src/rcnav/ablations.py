@@ -121,14 +121,14 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
     ),
     "no_recovery_round": (
         "no recovery round (default: one of 30,000 samples a route, E1 180,000, E2 360,000, "
-        "from 16 robots, and in E2 a second of 180,000; after a supervisor warm-up the "
+        "from 16 robots, and in E2 a second of the same size; after a supervisor warm-up the "
         "controller drives for 50-300 steps, masked out, then the supervisor for 100-400)",
         lambda c: dataclasses.replace(c, recovery_rounds=0),
     ),
     "one_recovery_round": (
         "one recovery round in every world, the previous default (default: two in worlds of "
-        "more than 6 routes, as E2, the second of 15,000 samples a route, 180,000 in E2, on the "
-        "controller refitted after the first; one in the others, as E1)",
+        "more than 6 routes, as E2, the second as large as the first, on the controller "
+        "refitted after the first; one in the others, as E1)",
         lambda c: dataclasses.replace(c, recovery_rounds=1),
     ),
     "two_recovery_rounds": (
@@ -138,13 +138,18 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
     ),
     "recovery_60k": (
         "one recovery round of 60,000 samples from 16 robots in every world, an earlier default "
-        "(default: 30,000 a route, E1 180,000, E2 360,000, and a second of 180,000 in E2)",
+        "(default: 30,000 a route, E1 180,000, E2 360,000, and a second of 360,000 in E2)",
         lambda c: dataclasses.replace(c, recovery_samples=60_000, recovery_rounds=1),
     ),
     "recovery_180k": (
         "one recovery round of 180,000 samples in every world, an earlier default (default: "
-        "30,000 a route, E1 180,000, E2 360,000, and a second of 180,000 in E2)",
+        "30,000 a route, E1 180,000, E2 360,000, and a second of 360,000 in E2)",
         lambda c: dataclasses.replace(c, recovery_samples=180_000, recovery_rounds=1),
+    ),
+    "later_recovery_180k": (
+        "each recovery round after the first of 180,000 samples, the previous default in E2 "
+        "(default: as large as the first, E2 360,000)",
+        lambda c: dataclasses.replace(c, later_recovery_samples=180_000),
     ),
     "controller_warmup": (
         "evaluation only: the controller drives the closed-loop warm-up segments too (default: "

@@ -306,8 +306,8 @@ def build_parser() -> argparse.ArgumentParser:
         dest="later_recovery_samples",
         type=_positive_int,
         default=None,
-        help="samples of each recovery round after the first (default: 15,000 per route "
-        "between goal rooms; E2 180,000)",
+        help="samples of each recovery round after the first (default: the first round's; "
+        "E2 360,000)",
     )
     r.add_argument(
         "--nav-robots",

@@ -32,9 +32,6 @@ from rcnav.world import World
 HANDOVER_WARMUP = (1000, 2000)
 #: recovery-round samples per route between goal rooms, unless `recovery_samples` is set
 RECOVERY_SAMPLES_PER_ROUTE = 30_000
-#: samples per route of each recovery round after the first, unless `later_recovery_samples`
-#: is set
-LATER_RECOVERY_SAMPLES_PER_ROUTE = 15_000
 #: worlds with more routes between goal rooms get two navigation members and two recovery
 #: rounds unless `nav_members` / `recovery_rounds` is set (E2's 12 routes: 2; E1's 6: 1)
 ONE_MEMBER_ROUTES = 6
@@ -73,7 +70,9 @@ class ExperimentConfig:
     # the first round's samples; None: sized by the world's routes (`recovery_samples_for`): E1
     # 180,000, E2 360,000
     recovery_samples: int | None = None
-    # each later round's samples; None: 15,000 per route (E2 180,000)
+    # each later round's samples; None: the first round's (E2 360,000: seeds 0-23, 69 runs a
+    # drive, held-out 3295 / 3312 completed against 3288 with 180,000, 25 failed runs of 4968
+    # over three drives against 38, 1.05-1.07 times the time)
     later_recovery_samples: int | None = None
     recovery_robots: int = 16
     recovery_steps: tuple[int, int, int, int] = (50, 300, 100, 400)
@@ -246,23 +245,20 @@ class ExperimentConfig:
         return 2 if _many_routes(world) else 1
 
     def recovery_samples_for(self, world: World, r: int = 0) -> int:
-        """Samples of recovery round r (0: the first): as set, else per route between goal rooms,
-        30,000 in the first round and 15,000 in each later one.
+        """Samples of recovery round r (0: the first): as set, else 30,000 per route between goal
+        rooms; a later round without `later_recovery_samples` takes the first round's size.
 
         E1's six routes give 180,000 (every one of seeds 0-11 takes 63 / 63 shortest paths),
-        E2's twelve 360,000 (seeds 0-23: 1575 / 1656 shortest paths against 1512 with 180,000)
-        and then 180,000.
+        E2's twelve 360,000 in each of its two rounds (seeds 0-23: 1575 / 1656 shortest paths
+        against 1512 with 180,000 in one round; 25 failed runs of 4968 against 38 with a second
+        round of 180,000).
         """
-        if r == 0:
-            n, per_route = self.recovery_samples, RECOVERY_SAMPLES_PER_ROUTE
-            name = "recovery_samples"
-        else:
-            n, per_route = self.later_recovery_samples, LATER_RECOVERY_SAMPLES_PER_ROUTE
-            name = "later_recovery_samples"
-        if n is not None:
-            return n
-        n = per_route * len(world.routes)
-        self._check_recovery_steps(n, name)
+        if r > 0 and self.later_recovery_samples is not None:
+            return self.later_recovery_samples
+        if self.recovery_samples is not None:
+            return self.recovery_samples
+        n = RECOVERY_SAMPLES_PER_ROUTE * len(world.routes)
+        self._check_recovery_steps(n, "recovery_samples")
         return n
 
     def nav_members_for(self, world: World) -> int:
