@@ -662,7 +662,8 @@ def _controller_round(
     n_robots = n_robots or cfg.robots
     # the navigation states the controller computes on the drive are those of the refit, unless
     # localization is refitted first
-    driver = _ControllerDriver(model, n_robots, handover, handover_seed, to_nav and not to_loc)
+    keep = to_nav and not to_loc
+    driver = _ControllerDriver(model, n_robots, handover, handover_seed, keep)
     data = record(
         world,
         n_samples,
@@ -676,9 +677,7 @@ def _controller_round(
         supervisor=cfg.supervisor,
         bar_position=bar_position,
     )
-    features = None
-    if to_nav and not to_loc:
-        features = {data: driver.ctrl.navigation_features()}
+    features = {data: driver.ctrl.navigation_features()} if keep else None
     del driver  # and the per-update states it kept (the refit reads the stacked copy)
     if to_nav:
         nav_sets.append(data)
