@@ -749,6 +749,22 @@ def test_config_saved_before_the_trace_loads_without_it():
     assert HierarchyConfig.from_dict(d).room_trace_leak == 0.0
 
 
+def test_with_dtype_sets_every_reservoir_and_nothing_else(e1):
+    base = HierarchyConfig(seed=2)
+    h = base.with_dtype("float32")
+    assert (h.loc.dtype, h.nav.dtype, h.memory.dtype) == ("float32",) * 3
+    back = h.with_dtype("float64")
+    assert back == base
+    assert HierarchyConfig(memory=None).with_dtype("float32").memory is None
+    m = RCHC.create(e1, h)
+    assert {m.loc.dtype, m.nav.dtype, m.mem.dtype} == {np.dtype(np.float32)}
+    # the weights are the float64 draw's, rounded
+    ref = RCHC.create(e1, base)
+    np.testing.assert_array_equal(m.mem.W, ref.mem.W.astype(np.float32))
+    with pytest.raises(ConfigError, match="dtype"):
+        base.with_dtype("float16")
+
+
 def test_controller_trace_restarts_with_reset(e1_model):
     m = e1_model
     data = record(m.world, 2 * 300, n_robots=2, seed=4)

@@ -755,7 +755,8 @@ def test_ablations_run_every_seed_and_compare_seed_by_seed(e1):
     assert "completed_change" not in row  # the baseline given has no completions
 
     vcfg = dataclasses.replace(ABLATIONS["float32_reservoirs"][1](TINY), seed=1, oracle=False)
-    assert vcfg.hierarchy.nav.dtype == "float32"
+    h = vcfg.hierarchy
+    assert (h.loc.dtype, h.nav.dtype, h.memory.dtype) == ("float32",) * 3
     tr = train(e1, dataclasses.replace(vcfg, kidnap_runs=0))
     rep, _ = evaluate(tr.model, vcfg, tr.test_set, seed=1)
     assert per_seed[1]["shortest_path"] == rep["navigation"]["shortest_path"]
@@ -878,6 +879,8 @@ def test_reproduce_size_options_reach_the_config():
         "3",
         "--oracle-refit",
         "--shared-nav-data",
+        "--dtype",
+        "float32",
     ]
     cfg = _experiment_config(build_parser().parse_args(argv))
     default = ExperimentConfig()
@@ -890,7 +893,10 @@ def test_reproduce_size_options_reach_the_config():
     assert cfg.hierarchy.loc.n_units == 400 and default.hierarchy.loc.n_units == 1000
     assert (cfg.loc_samples, cfg.nav_samples) == (900_000, 400_000)
     assert cfg.hierarchy.loc.leak_rate == default.hierarchy.loc.leak_rate
-    assert cfg.hierarchy.nav == default.hierarchy.nav
+    h, d = cfg.hierarchy, default.hierarchy
+    assert [m.dtype for m in (h.loc, h.nav, h.memory)] == ["float32"] * 3
+    assert [m.dtype for m in (d.loc, d.nav, d.memory)] == ["float64"] * 3
+    assert h.nav == dataclasses.replace(d.nav, dtype="float32")
     base = _experiment_config(build_parser().parse_args(argv[:5]))
     assert base == default
 

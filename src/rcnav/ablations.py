@@ -107,8 +107,9 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         lambda c: dataclasses.replace(c, member_nav_data=False),
     ),
     "float32_reservoirs": (
-        "both reservoirs in float32 (default float64)",
-        lambda c: _abl_hierarchy(_abl_hierarchy(c, "loc", dtype="float32"), "nav", dtype="float32"),
+        "every reservoir (localization, navigation, memory) in float32, `--dtype float32` "
+        "(default float64)",
+        lambda c: dataclasses.replace(c, hierarchy=c.hierarchy.with_dtype("float32")),
     ),
     "paper_nav_samples": (
         "the paper's 100,000 navigation samples in every world (default: 100 per cm of the "

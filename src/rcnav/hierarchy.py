@@ -28,7 +28,7 @@ import numpy as np
 from rcnav.datasets import Dataset
 from rcnav.errors import ConfigError, FileFormatError
 from rcnav.readout import Readout, RidgeAccumulator, group_argmax, winner_take_all
-from rcnav.reservoir import Reservoir, ReservoirConfig, load_modules, save_modules
+from rcnav.reservoir import DTYPES, Reservoir, ReservoirConfig, load_modules, save_modules
 from rcnav.threads import one_blas_thread
 from rcnav.world import World
 
@@ -49,8 +49,9 @@ class ModuleConfig:
     d_t: int = 5
     ridge: float = 1e-4
     washout: int = 20
-    # float32 runs 2-2.5x faster with the same localization, but navigation was a little worse
-    # in both worlds over seeds 0-2 (README), so float64 stays the default.
+    # float32 (`HierarchyConfig.with_dtype`, `rcnav reproduce --dtype float32`): E2's reproduction
+    # 1.3-1.7 times as fast, the same localization, navigation within the noise and a little
+    # worse (E2 seeds 0-23: 4936 / 4968 closed-loop runs completed against 4943); float64 stays
     dtype: str = "float64"
 
     def __post_init__(self) -> None:
@@ -174,6 +175,18 @@ class HierarchyConfig:
                 f"HierarchyConfig.memory.d_t: must equal nav.d_t ({self.nav.d_t}), "
                 f"got {self.memory.d_t}"
             )
+
+    def with_dtype(self, dtype: str) -> HierarchyConfig:
+        """Every reservoir (localization, navigation, memory) in `dtype` ("float64", "float32")."""
+        if dtype not in DTYPES:
+            raise ConfigError(f"dtype: must be one of {tuple(DTYPES)}, got {dtype!r}")
+        memory = None if self.memory is None else dataclasses.replace(self.memory, dtype=dtype)
+        return dataclasses.replace(
+            self,
+            loc=dataclasses.replace(self.loc, dtype=dtype),
+            nav=dataclasses.replace(self.nav, dtype=dtype),
+            memory=memory,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict."""
