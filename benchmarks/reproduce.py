@@ -1,11 +1,14 @@
 """Stage timings of `rcnav reproduce` for a world (default e1; pass e2 or a path as argv[1]).
 
+argv[2], optional: the reservoirs' dtype (float64, the default, or float32: `--dtype`).
+
 Last line: JSON {"world": ..., "wall_s": ..., "stages": {...}, "reference_s": [...],
 "shortest_path": ..., ...}. `reference_s`: a yardstick (100,000 supervisor samples in E1,
 32 robots) timed just before and just after, to compare runs of one version on machines of varying
 speed; `machine_s`: a fixed NumPy workload, the same for every version of the package.
 """
 
+import dataclasses
 import json
 import sys
 import tempfile
@@ -48,11 +51,14 @@ def machine() -> float:
 
 def main() -> None:
     world = load_world(sys.argv[1] if len(sys.argv) > 1 else "e1")
+    dtype = sys.argv[2] if len(sys.argv) > 2 else "float64"
+    cfg = ExperimentConfig()
+    cfg = dataclasses.replace(cfg, hierarchy=cfg.hierarchy.with_dtype(dtype))
     reproduce(world, tempfile.mkdtemp(), ExperimentConfig.quick(), figures=False)  # JIT warm-up
     before, machine_before = reference(), machine()
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as out:
-        rep = reproduce(world, out, ExperimentConfig())
+        rep = reproduce(world, out, cfg)
     wall = time.perf_counter() - t0
     after, machine_after = reference(), machine()
     nav = rep["navigation"]
@@ -60,6 +66,7 @@ def main() -> None:
         json.dumps(
             {
                 "world": world.name,
+                "dtype": dtype,
                 "wall_s": wall,
                 "stages": rep["timings"],
                 "reference_s": [before, after],
