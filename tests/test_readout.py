@@ -346,3 +346,28 @@ def test_upsample_to_length():
         upsample(Y[:0], 2, length=3)
     with pytest.raises(ConfigError, match="length"):
         upsample(Y, 2, length=-1)
+
+
+def test_chunk_rows_cross_sequences_as_the_flattened_states(monkeypatch):
+    """Chunks read straight from (B, T, n) states, across sequence ends and after a washout,
+    hold the rows of the flattened states: the same sums as M^T M of the whole M, per mask."""
+    import rcnav.readout as readout
+
+    rng = np.random.default_rng(8)
+    X = rng.standard_normal((3, 50, 6)).astype(np.float32)
+    Y = rng.standard_normal((3, 50, 2))
+    mask = np.ones((3, 50, 2), bool)
+    mask[..., 1] = rng.random((3, 50)) > 0.4
+    out = np.empty((31, 6), np.float32)
+    readout._rows_into(X[:, 5:], slice(40, 71), out)
+    np.testing.assert_array_equal(out, X[:, 5:].reshape(-1, 6)[40:71])
+    monkeypatch.setattr(readout, "_CHUNK_ROWS", 32)  # chunks end inside sequences
+    acc = RidgeAccumulator(6, 2)
+    acc.add(X, Y, mask=mask, washout=5)
+    M = np.hstack([X[:, 5:].reshape(-1, 6).astype(np.float64), np.ones((135, 1))])
+    keep = mask[:, 5:].reshape(-1, 2)
+    for k in range(2):
+        Mk = M[keep[:, k]]
+        np.testing.assert_allclose(acc._A[k], Mk.T @ Mk, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(acc._B[:, k], Mk.T @ Y[:, 5:].reshape(-1, 2)[keep[:, k], k])
+    assert acc.n_rows == 135

@@ -13,6 +13,7 @@ deficient; eigenvalues below ``rcond * max eigenvalue`` count as zero.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -201,18 +202,25 @@ class RidgeAccumulator:
                 if not np.all(np.isfinite(w)) or np.any(w < 0):
                     raise ConfigError("mask weights must be finite and >= 0")
             w = w[..., washout:, :] if w.shape == Y.shape else w[..., washout:]
+        # (B, T, n): the rows are read chunk by chunk from here, never copied whole
         X = X[..., washout:, :]
+        X = X[None] if X.ndim == 2 else X
         Y = Y[..., washout:, :]
-        X = X.reshape(-1, n)
         Y = Y.reshape(-1, m)
+        rows = len(Y)
         if w is not None:
-            w = w.reshape(len(X), -1)
+            w = w.reshape(rows, -1)
             if w.shape[1] > 1 and np.all(w == w[:, :1]):
                 w = w[:, :1]
-        # the chunks' sums on threads, added in chunk order: the same sums with any thread count
-        chunks = [slice(i, i + _CHUNK_ROWS) for i in range(0, len(X), _CHUNK_ROWS)]
+        # the chunks' sums on threads, added in chunk order: the same sums with any thread count;
+        # each thread fills its chunks' M in buffers of its own
+        chunks = [slice(i, min(i + _CHUNK_ROWS, rows)) for i in range(0, rows, _CHUNK_ROWS)]
+        scratch = threading.local()
         parts = thread_map(
-            lambda sl: _chunk_sums(X[sl], Y[sl], None if w is None else w[sl], self.dtype), chunks
+            lambda sl: _chunk_sums(
+                X, sl, Y[sl], None if w is None else w[sl], self.dtype, _buffers(scratch)
+            ),
+            chunks,
         )
         for chunk in parts:
             if len(chunk) > 1 and not self.per_output:
@@ -224,7 +232,7 @@ class RidgeAccumulator:
                     self._A += MtM
                 self._B[:, cols] += MtY
                 self._weight[cols] += weight
-        self.n_rows += len(X)
+        self.n_rows += rows
 
     def solve(self, ridge: float = 0.0, rcond: float | None = None) -> Readout:
         """Readout minimising sum w |y - W_out x - bias|^2 + ridge |W_out|^2 (bias unpenalised).
@@ -251,38 +259,84 @@ class RidgeAccumulator:
         return Readout(sol[:-1].T, sol[-1], ridge=ridge)
 
 
+def _buffers(scratch: threading.local) -> dict[str, np.ndarray]:
+    """This thread's reusable arrays in `scratch` (an `add` call's), by name."""
+    if not hasattr(scratch, "arrays"):
+        scratch.arrays = {}
+    return scratch.arrays
+
+
+def _scratch(arrays: dict[str, np.ndarray], name: str, shape: tuple, dtype: Any) -> np.ndarray:
+    """A C-contiguous array of `shape` over the buffer `arrays[name]`, grown as needed."""
+    size = int(np.prod(shape))
+    buf = arrays.get(name)
+    if buf is None or buf.size < size or buf.dtype != np.dtype(dtype):
+        buf = arrays[name] = np.empty(size, dtype)
+    return buf[:size].reshape(shape)
+
+
+def _rows_into(X: np.ndarray, sl: slice, out: np.ndarray) -> None:
+    """Rows sl of X (B, T, n) flattened to (B * T, n), written into out (rows, n)."""
+    T = X.shape[1]
+    r = sl.start
+    while r < sl.stop:
+        b, t = divmod(r, T)
+        k = min(T - t, sl.stop - r)
+        out[r - sl.start : r - sl.start + k] = X[b, t : t + k]
+        r += k
+
+
 def _chunk_sums(
-    X: np.ndarray, Y: np.ndarray, w: np.ndarray | None, dtype: np.dtype
+    X: np.ndarray,
+    sl: slice,
+    Y: np.ndarray,
+    w: np.ndarray | None,
+    dtype: np.dtype,
+    arrays: dict[str, np.ndarray],
 ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
     """One chunk's (cols, M^T W M, M^T W Y[:, cols], weight sum) per distinct mask column.
 
-    X (N, n), Y (N, m), w (N, 1) or (N, m) sample weights or None; M = [X, 1].
+    X (B, T, n) states whose flattened rows sl are the chunk; Y (N, m) and w (N, 1) or (N, m)
+    sample weights or None: the chunk's; M = [X rows, 1], built in `arrays` (`_buffers`).
     """
     m = Y.shape[1]
+    n = X.shape[-1]
+    N = sl.stop - sl.start
     if w is None or w.shape[1] == 1:
         groups = [(np.arange(m), None if w is None else w[:, 0])]
     else:
         patterns, inverse = np.unique(w.T, axis=0, return_inverse=True)
         groups = [(np.flatnonzero(inverse.ravel() == g), p) for g, p in enumerate(patterns)]
+    Xr = None
     out = []
     for cols, wc in groups:
-        Xc, Yc = X, Y
+        Yc, keep = Y, None
         if wc is not None:
             keep = wc > 0
-            if not keep.all():
-                Xc, Yc, wc = Xc[keep], Yc[keep], wc[keep]
+            if keep.all():
+                keep = None
+            else:
+                Yc, wc = Yc[keep], wc[keep]
             if wc.dtype == np.bool_:
                 wc = None
-        n = X.shape[1]
-        M = np.empty((len(Xc), n + 1), dtype)
-        M[:, :n] = Xc
+        rows = N if keep is None else int(keep.sum())
+        M = _scratch(arrays, "M", (rows, n + 1), dtype)
+        if keep is None:
+            _rows_into(X, sl, M[:, :n])
+        else:
+            if Xr is None:
+                Xr = _scratch(arrays, "rows", (N, n), X.dtype)
+                _rows_into(X, sl, Xr)
+            kept = _scratch(arrays, "kept", (rows, n), X.dtype)
+            # (mode "clip" writes into `kept` directly; "raise" would buffer it anew)
+            M[:, :n] = np.take(Xr, np.flatnonzero(keep), axis=0, out=kept, mode="clip")
         M[:, n] = 1.0
         Yk = Yc[:, cols].astype(dtype)
         if wc is not None:
             s = np.sqrt(wc)
             M *= s[:, None]
             Yk *= s[:, None]
-        out.append((cols, M.T @ M, M.T @ Yk, len(Xc) if wc is None else wc.sum()))
+        out.append((cols, M.T @ M, M.T @ Yk, rows if wc is None else wc.sum()))
     return out
 
 
