@@ -36,6 +36,8 @@ __all__ = [
 ]
 
 _CHUNK_ROWS = 8192
+# rows copied at a time into a chunk's M (the kept rows' temporary stays small)
+_BLOCK_ROWS = 512
 
 
 class Readout:
@@ -275,14 +277,20 @@ def _scratch(arrays: dict[str, np.ndarray], name: str, shape: tuple, dtype: Any)
     return buf[:size].reshape(shape)
 
 
-def _rows_into(X: np.ndarray, sl: slice, out: np.ndarray) -> None:
-    """Rows sl of X (B, T, n) flattened to (B * T, n), written into out (rows, n)."""
+def _rows_into(X: np.ndarray, sl: slice, out: np.ndarray, keep: np.ndarray | None = None) -> None:
+    """Rows sl of X (B, T, n) flattened to (B * T, n), those where keep (rows of sl,) is True if
+    given, written in order into out (rows, n); in blocks of `_BLOCK_ROWS` rows, so that no
+    temporary array is large."""
     T = X.shape[1]
-    r = sl.start
+    r, o = sl.start, 0
     while r < sl.stop:
         b, t = divmod(r, T)
-        k = min(T - t, sl.stop - r)
-        out[r - sl.start : r - sl.start + k] = X[b, t : t + k]
+        k = min(T - t, sl.stop - r, _BLOCK_ROWS)
+        rows = X[b, t : t + k]
+        if keep is not None:
+            rows = rows[keep[r - sl.start : r - sl.start + k]]
+        out[o : o + len(rows)] = rows
+        o += len(rows)
         r += k
 
 
@@ -307,7 +315,6 @@ def _chunk_sums(
     else:
         patterns, inverse = np.unique(w.T, axis=0, return_inverse=True)
         groups = [(np.flatnonzero(inverse.ravel() == g), p) for g, p in enumerate(patterns)]
-    Xr = None
     out = []
     for cols, wc in groups:
         Yc, keep = Y, None
@@ -321,15 +328,7 @@ def _chunk_sums(
                 wc = None
         rows = N if keep is None else int(keep.sum())
         M = _scratch(arrays, "M", (rows, n + 1), dtype)
-        if keep is None:
-            _rows_into(X, sl, M[:, :n])
-        else:
-            if Xr is None:
-                Xr = _scratch(arrays, "rows", (N, n), X.dtype)
-                _rows_into(X, sl, Xr)
-            kept = _scratch(arrays, "kept", (rows, n), X.dtype)
-            # (mode "clip" writes into `kept` directly; "raise" would buffer it anew)
-            M[:, :n] = np.take(Xr, np.flatnonzero(keep), axis=0, out=kept, mode="clip")
+        _rows_into(X, sl, M[:, :n], keep)
         M[:, n] = 1.0
         Yk = Yc[:, cols].astype(dtype)
         if wc is not None:
