@@ -215,13 +215,11 @@ class RidgeAccumulator:
             if w.shape[1] > 1 and np.all(w == w[:, :1]):
                 w = w[:, :1]
         # the chunks' sums on threads, added in chunk order: the same sums with any thread count;
-        # each thread fills its chunks' M in buffers of its own
+        # each thread fills its chunks' M in a buffer of its own
         chunks = [slice(i, min(i + _CHUNK_ROWS, rows)) for i in range(0, rows, _CHUNK_ROWS)]
         scratch = threading.local()
         parts = thread_map(
-            lambda sl: _chunk_sums(
-                X, sl, Y[sl], None if w is None else w[sl], self.dtype, _buffers(scratch)
-            ),
+            lambda sl: _chunk_sums(X, sl, Y[sl], None if w is None else w[sl], self.dtype, scratch),
             chunks,
         )
         for chunk in parts:
@@ -261,19 +259,13 @@ class RidgeAccumulator:
         return Readout(sol[:-1].T, sol[-1], ridge=ridge)
 
 
-def _buffers(scratch: threading.local) -> dict[str, np.ndarray]:
-    """This thread's reusable arrays in `scratch` (an `add` call's), by name."""
-    if not hasattr(scratch, "arrays"):
-        scratch.arrays = {}
-    return scratch.arrays
-
-
-def _scratch(arrays: dict[str, np.ndarray], name: str, shape: tuple, dtype: Any) -> np.ndarray:
-    """A C-contiguous array of `shape` over the buffer `arrays[name]`, grown as needed."""
-    size = int(np.prod(shape))
-    buf = arrays.get(name)
+def _chunk_matrix(scratch: threading.local, shape: tuple[int, int], dtype: Any) -> np.ndarray:
+    """A C-contiguous (rows, n + 1) array for a chunk's M, over this thread's buffer in `scratch`
+    (an `add` call's), grown as needed."""
+    size = shape[0] * shape[1]
+    buf = getattr(scratch, "M", None)
     if buf is None or buf.size < size or buf.dtype != np.dtype(dtype):
-        buf = arrays[name] = np.empty(size, dtype)
+        buf = scratch.M = np.empty(size, dtype)
     return buf[:size].reshape(shape)
 
 
@@ -300,12 +292,12 @@ def _chunk_sums(
     Y: np.ndarray,
     w: np.ndarray | None,
     dtype: np.dtype,
-    arrays: dict[str, np.ndarray],
+    scratch: threading.local,
 ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
     """One chunk's (cols, M^T W M, M^T W Y[:, cols], weight sum) per distinct mask column.
 
     X (B, T, n) states whose flattened rows sl are the chunk; Y (N, m) and w (N, 1) or (N, m)
-    sample weights or None: the chunk's; M = [X rows, 1], built in `arrays` (`_buffers`).
+    sample weights or None: the chunk's; M = [X rows, 1], built in `scratch` (`_chunk_matrix`).
     """
     m = Y.shape[1]
     n = X.shape[-1]
@@ -327,7 +319,7 @@ def _chunk_sums(
             if wc.dtype == np.bool_:
                 wc = None
         rows = N if keep is None else int(keep.sum())
-        M = _scratch(arrays, "M", (rows, n + 1), dtype)
+        M = _chunk_matrix(scratch, (rows, n + 1), dtype)
         _rows_into(X, sl, M[:, :n], keep)
         M[:, n] = 1.0
         Yk = Yc[:, cols].astype(dtype)
