@@ -101,24 +101,15 @@ def test_background_job_raises_the_jobs_error_and_frees_the_process():
     assert run_jobs([_pid_and(3)], workers=2) == [(os.getpid(), 9)]
 
 
-# The setting of NumPy's huge-page advice in a fresh process: the previous value its switch
-# returns (1 / 0), after `import rcnav` or not; "none" where this NumPy has no switch.
+# NumPy's huge-page advice in a fresh process after `import rcnav`: the previous value its
+# switch returns (1 / 0)
 _ADVICE_CHILD = """
-import sys
-if sys.argv[1] == "rcnav":
-    import rcnav  # noqa: F401
-try:
-    from numpy._core.multiarray import _set_madvise_hugepage
-except ImportError:
-    try:
-        from numpy.core.multiarray import _set_madvise_hugepage
-    except ImportError:
-        _set_madvise_hugepage = None
-print("none" if _set_madvise_hugepage is None else int(_set_madvise_hugepage(True)))
+import rcnav
+print(int(rcnav._huge_page_switch()(True)))
 """
 
 
-def _advice_in_fresh_process(importing: str, value: str | None) -> str:
+def _advice_in_fresh_process(value: str | None) -> str:
     import subprocess
     import sys
 
@@ -126,22 +117,20 @@ def _advice_in_fresh_process(importing: str, value: str | None) -> str:
     if value is not None:
         env["NUMPY_MADVISE_HUGEPAGE"] = value
     out = subprocess.run(
-        [sys.executable, "-c", _ADVICE_CHILD, importing],
-        env=env,
-        check=True,
-        capture_output=True,
-        text=True,
+        [sys.executable, "-c", _ADVICE_CHILD], env=env, check=True, capture_output=True, text=True
     )
     return out.stdout.strip()
 
 
 def test_importing_rcnav_turns_numpy_huge_page_advice_off_unless_the_user_chose():
-    if _advice_in_fresh_process("numpy", None) == "none":
+    from rcnav import _huge_page_switch
+
+    if _huge_page_switch() is None:
         pytest.skip("this NumPy has no huge-page switch")
-    assert _advice_in_fresh_process("rcnav", None) == "0"
+    assert _advice_in_fresh_process(None) == "0"
     # the user's choice, either way, is kept
-    assert _advice_in_fresh_process("rcnav", "1") == "1"
-    assert _advice_in_fresh_process("rcnav", "0") == "0"
+    assert _advice_in_fresh_process("1") == "1"
+    assert _advice_in_fresh_process("0") == "0"
 
 
 def test_forked_workers_inherit_the_huge_page_setting():

@@ -26,15 +26,11 @@ def _huge_page_switch() -> Callable[[bool], bool] | None:
     return _set_madvise_hugepage
 
 
-def _no_huge_page_advice() -> bool | None:
-    """Turn NumPy's huge-page advice off unless NUMPY_MADVISE_HUGEPAGE is set; the old setting.
-
-    None where the variable is set or this NumPy has no such switch (nothing changed).
-    """
+def _no_huge_page_advice() -> None:
+    """Turn NumPy's huge-page advice off, unless NUMPY_MADVISE_HUGEPAGE is set."""
     switch = _huge_page_switch()
-    if "NUMPY_MADVISE_HUGEPAGE" in os.environ or switch is None:
-        return None
-    return bool(switch(False))
+    if switch is not None and "NUMPY_MADVISE_HUGEPAGE" not in os.environ:
+        switch(False)
 
 
 _no_huge_page_advice()
