@@ -208,7 +208,16 @@ def test_drive_writes_png(e1_run, tmp_path, capsys):
     assert ("NOT reached" in text) == (rc == 1)
 
 
-def test_drive_unknown_room(e1_run, tmp_path, capsys):
+@pytest.mark.parametrize(
+    ("start", "goal", "says"),
+    [
+        ("1", "9", "goal 9 is not one of"),  # no such room
+        ("9", "1", "no room 9 (start)"),
+        ("1", "4", "goal 4 is not one of"),  # E1's corridor: not a goal room
+        ("3", "3", "the same room"),
+    ],
+)
+def test_drive_refuses_rooms_it_cannot_drive(e1_run, tmp_path, capsys, start, goal, says):
     out, _, _ = e1_run
     rc = main(
         [
@@ -218,15 +227,15 @@ def test_drive_unknown_room(e1_run, tmp_path, capsys):
             "--world",
             "e1",
             "--start",
-            "1",
+            start,
             "--goal",
-            "9",
+            goal,
             "--out",
             str(tmp_path / "d.png"),
         ]
     )
     assert rc == 2
-    assert "9" in capsys.readouterr().err
+    assert says in capsys.readouterr().err
     assert not (tmp_path / "d.png").exists()
 
 

@@ -7,7 +7,7 @@ import dataclasses
 import sys
 from collections.abc import Callable, Sequence
 
-from rcnav.errors import ConfigError, FileFormatError, RcnavError
+from rcnav.errors import FileFormatError, RcnavError
 
 
 def _world_check(args: argparse.Namespace) -> int:
@@ -172,9 +172,6 @@ def _drive(args: argparse.Namespace) -> int:
     from rcnav.plots import save_figure, trajectories_figure
 
     model, world = _load_model(args)
-    for room in (args.start, args.goal):
-        if room not in world.room_ids:
-            raise ConfigError(f"--start/--goal: world {world.name!r} has no room {room}")
     res = drive(model, args.start, args.goal, seed=args.seed, warmup=not args.no_warmup)
     path = save_figure(
         trajectories_figure(

@@ -445,6 +445,15 @@ def drive(
     from rcnav.supervisor import Supervisor
 
     world = model.world
+    if start not in world.room_ids:
+        raise ConfigError(f"drive: world {world.name!r} has no room {start} (start)")
+    if goal not in world.goal_rooms:
+        raise ConfigError(
+            f"drive: goal {goal} is not one of world {world.name!r}'s goal rooms "
+            f"{world.goal_rooms.tolist()}"
+        )
+    if start == goal:
+        raise ConfigError(f"drive: start and goal are the same room ({goal})")
     ss_sim, ss_sup, ss_pick = np.random.SeedSequence(seed).spawn(3)
     rng = np.random.default_rng(ss_pick)
     sim = Simulator(world, 1, seed=ss_sim)

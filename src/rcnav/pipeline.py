@@ -797,26 +797,10 @@ def evaluate(
     # the drives are independent (own seeds, own copy of the model in a worker): any number of
     # workers gives the same results
     n_runs = cfg.runs_for(world)
-    drives: dict[str, Callable[..., ClosedLoopResult]] = {
-        "navigation": partial(
-            closed_loop,
-            model,
-            n_runs,
-            seed=seed + 1,
-            desc="eval: navigation",
-            **_drive_protocol(cfg),
-        )
-    }
-    if cfg.oracle:
-        drives["oracle"] = partial(
-            _oracle_drive,
-            model,
-            oracle_sets,
-            n_runs,
-            seed + 1,
-            **_drive_protocol(cfg),
-        )
+    drives: dict[str, Callable[..., ClosedLoopResult]] = {}
     if cfg.kidnap_runs:
+        # first: its runs are the longest (a goal reached, the kidnap, another goal), so the
+        # others can share the second worker meanwhile
         drives["kidnapping"] = partial(
             closed_loop,
             model,
@@ -824,6 +808,23 @@ def evaluate(
             seed=seed + 2,
             kidnap=True,
             desc="eval: kidnapping",
+            **_drive_protocol(cfg),
+        )
+    drives["navigation"] = partial(
+        closed_loop,
+        model,
+        n_runs,
+        seed=seed + 1,
+        desc="eval: navigation",
+        **_drive_protocol(cfg),
+    )
+    if cfg.oracle:
+        drives["oracle"] = partial(
+            _oracle_drive,
+            model,
+            oracle_sets,
+            n_runs,
+            seed + 1,
             **_drive_protocol(cfg),
         )
     t = time.perf_counter()
