@@ -392,8 +392,10 @@ def build_parser() -> argparse.ArgumentParser:
     dr = sub.add_parser("drive", help="drive one robot from a start room to a goal and plot it")
     dr.add_argument("--model", required=True)
     dr.add_argument("--world", required=True)
-    dr.add_argument("--start", type=int, required=True)
-    dr.add_argument("--goal", type=int, required=True)
+    dr.add_argument("--start", type=int, required=True, help="room id the robot starts in")
+    dr.add_argument(
+        "--goal", type=int, required=True, help="one of the world's goal rooms, not --start"
+    )
     dr.add_argument("--seed", type=int, default=0)
     dr.add_argument(
         "--no-warmup",
