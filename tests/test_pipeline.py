@@ -161,7 +161,8 @@ def test_reproduce_e2_quick_averages_two_navigation_members(tmp_path, capsys, e2
     """E2 (12 routes) gets two navigation members by default: the report says so, the saved
     model holds both, and `rcnav evaluate` on it drives the report's runs again, run for run."""
     out = tmp_path / "e2"
-    assert _reproduce(out, "e2", "--kidnap-runs", "0") == 0
+    # (2 runs: the quick model's E2 runs mostly time out, and E2's limits are long)
+    assert _reproduce(out, "e2", "--kidnap-runs", "0", "--nav-runs", "2") == 0
     report = json.loads((out / "report.json").read_text())
     assert report["nav_members"] == 2 and report["config"]["nav_members"] is None
     # and two recovery rounds for each member (the quick run's second set smaller)
@@ -178,8 +179,9 @@ def test_reproduce_e2_quick_averages_two_navigation_members(tmp_path, capsys, e2
     assert "navigation_members" in report["timings"]
     capsys.readouterr()
     argv = ["evaluate", "--model", str(out), "--world", "e2", "--quick", "--quiet"]
-    assert main([*argv, "--kidnap-runs", "0"]) == 0
+    assert main([*argv, "--kidnap-runs", "0", "--nav-runs", "2"]) == 0
     again = json.loads(capsys.readouterr().out)["navigation"]
+    assert again["runs"] == 2
     for key in ("runs", "completed", "shortest_path", "collisions"):
         assert again[key] == report["navigation"][key]
 
