@@ -214,7 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("world", help="built-in name (e1, e2) or path to a TOML file")
     c.set_defaults(func=_world_check)
     s = world.add_parser("show", help="draw walls, rooms, doors and a robot with its sensor rays")
-    s.add_argument("world")
+    s.add_argument("world", help="built-in name (e1, e2) or path to a TOML file")
     s.add_argument("--out", required=True, help="PNG file to write")
     s.set_defaults(func=_world_show)
 
@@ -229,7 +229,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=PAPER_SIZES["loc_train"],
         help="control steps to record in all (default: the paper's 500,000)",
     )
-    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--seed", type=int, default=0, help="seed of the drives (default 0)")
     g.add_argument("--robots", type=_positive_int, default=32, help="robots recorded at once")
     g.add_argument("--no-perturb", action="store_true", help="no noise-injection bursts")
     g.add_argument("--out", required=True, help="output .npz (a .json sidecar is written beside)")
@@ -240,15 +240,25 @@ def build_parser() -> argparse.ArgumentParser:
         dest="dataset_command", required=True
     )
     d = ds.add_parser("show", help="plot a sample of trajectories on the world, coloured by time")
-    d.add_argument("dataset")
-    d.add_argument("--out", required=True)
+    d.add_argument("dataset", help="a dataset's .npz (its .json sidecar beside it)")
+    d.add_argument("--out", required=True, help="PNG file to write")
     d.add_argument("--world", default=None, help="world (default: the one the dataset names)")
-    d.add_argument("--sequences", type=_positive_int, default=2)
-    d.add_argument("--steps", type=_positive_int, default=6000)
+    d.add_argument(
+        "--sequences", type=_positive_int, default=2, help="sequences to draw (default 2)"
+    )
+    d.add_argument(
+        "--steps", type=_positive_int, default=6000, help="first steps of each (default 6000)"
+    )
     d.set_defaults(func=_dataset_show)
 
     def add_eval_options(q: argparse.ArgumentParser) -> None:
-        q.add_argument("--seed", type=int, default=0)
+        q.add_argument(
+            "--seed",
+            type=int,
+            default=0,
+            help="default 0; the closed-loop drives use seed + 1 (navigation, oracle) and "
+            "seed + 2 (kidnapping); reproduce also draws its datasets and reservoirs from it",
+        )
         q.add_argument("--quick", action="store_true", help="a small smoke-sized run")
         q.add_argument(
             "--nav-runs",
@@ -284,7 +294,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--world", default="e1", help="built-in name or TOML path (default e1)")
     r.add_argument("--out", required=True, help="output directory")
     r.add_argument("--seeds", type=_positive_int, default=1, help="random reservoirs to try")
-    r.add_argument("--dagger-rounds", dest="dagger_rounds", type=int, default=None)
+    r.add_argument(
+        "--dagger-rounds",
+        dest="dagger_rounds",
+        type=int,
+        default=None,
+        help="DAgger rounds after the recovery rounds: the controller drives, the supervisor "
+        "labels its steps, both modules refitted (default 0; each round evaluated in the report)",
+    )
     r.add_argument(
         "--recovery-rounds",
         dest="recovery_rounds",
@@ -385,18 +402,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("evaluate", help="closed-loop evaluation of a saved model")
     e.add_argument("--model", required=True, help="model directory (or its model.npz)")
-    e.add_argument("--world", required=True)
+    e.add_argument("--world", required=True, help="the model's world: built-in name or TOML path")
     add_eval_options(e)
     e.set_defaults(func=_evaluate)
 
     dr = sub.add_parser("drive", help="drive one robot from a start room to a goal and plot it")
-    dr.add_argument("--model", required=True)
-    dr.add_argument("--world", required=True)
+    dr.add_argument("--model", required=True, help="model directory (or its model.npz)")
+    dr.add_argument("--world", required=True, help="the model's world: built-in name or TOML path")
     dr.add_argument("--start", type=int, required=True, help="room id the robot starts in")
     dr.add_argument(
         "--goal", type=int, required=True, help="one of the world's goal rooms, not --start"
     )
-    dr.add_argument("--seed", type=int, default=0)
+    dr.add_argument(
+        "--seed", type=int, default=0, help="seed of the start pose, noise and warm-up (default 0)"
+    )
     dr.add_argument(
         "--no-warmup",
         action="store_true",
