@@ -1,0 +1,105 @@
+"""Closed-loop figures over many random reservoirs, as the README's Results quote them.
+
+argv: world (e1, e2 or a path), first seed, last seed, runs a drive (default: the world's
+`rcnav reproduce` runs, 63 in E1 and 23 in E2; the README's E2 figures use 69).
+
+Per seed: the defaults trained as `rcnav reproduce` trains them, then the development drive
+(closed-loop seed = seed + 1, with the oracle-rooms and kidnapping drives, as in the report)
+and two held-out drives (closed-loop seeds seed + 101 and seed + 202, which no default was
+chosen on). One JSON line a seed: "loc" (test drive current / previous), "dev", "held_out"
+([completed, shortest, runs with a collision] a drive), "closed_loop_loc", "oracle",
+"kidnapping", "train_s", "total_s". Last line: JSON of the totals over the seeds.
+"""
+
+import dataclasses
+import json
+import sys
+import time
+from functools import partial
+
+import numpy as np
+
+from rcnav.evaluation import closed_loop
+from rcnav.pipeline import ExperimentConfig, _drive_protocol, evaluate, train
+from rcnav.threads import run_jobs
+from rcnav.world import load_world
+
+HELD_OUT = (101, 202)
+
+
+def _counts(summary: dict) -> list[int]:
+    return [summary["completed"], summary["shortest_path"], summary["collisions"]]
+
+
+def one_seed(world, seed: int, runs: int) -> dict:
+    """Train seed `seed`'s defaults and drive them: the per-seed JSON record."""
+    t = time.perf_counter()
+    cfg = dataclasses.replace(ExperimentConfig(), seed=seed, nav_runs=runs)
+    tr = train(world, cfg)
+    train_s = time.perf_counter() - t
+    oracle_sets = tr.oracle_sets if cfg.oracle_refit else None  # as `reproduce`
+    rep, _ = evaluate(tr.model, cfg, tr.test_set, seed=seed, oracle_sets=oracle_sets)
+    nav = rep["navigation"]
+    drives = [
+        partial(closed_loop, tr.model, runs, seed=seed + k, **_drive_protocol(cfg))
+        for k in HELD_OUT
+    ]
+    held = [_counts(r.summary()) for r in run_jobs(drives)]
+    loc = rep["localization"]
+    return {
+        "seed": seed,
+        "runs": runs,
+        "loc": [loc["current_accuracy"], loc["previous_accuracy"]],
+        "dev": _counts(nav),
+        "held_out": held,
+        "closed_loop_loc": nav["closed_loop_localization"]["current_accuracy"],
+        "oracle": _counts(rep["navigation_oracle_rooms"]),
+        "kidnapping": [rep["kidnapping"]["recovered"], rep["kidnapping"]["runs"]],
+        "train_s": round(train_s, 1),
+        "total_s": round(time.perf_counter() - t, 1),
+    }
+
+
+def totals(rows: list[dict]) -> dict:
+    """Sums over the seeds' records (completed, shortest, runs with a collision)."""
+    runs = sum(r["runs"] for r in rows)
+    dev = np.sum([r["dev"] for r in rows], axis=0).tolist()
+    held = np.sum([h for r in rows for h in r["held_out"]], axis=0).tolist()
+    return {
+        "seeds": [r["seed"] for r in rows],
+        "dev": {"runs": runs, "completed": dev[0], "shortest": dev[1], "collisions": dev[2]},
+        "held_out": {
+            "runs": runs * len(HELD_OUT),
+            "completed": held[0],
+            "shortest": held[1],
+            "collisions": held[2],
+        },
+        "seeds_all_held_out_completed": sum(
+            all(h[0] == r["runs"] for h in r["held_out"]) for r in rows
+        ),
+        "oracle_completed": sum(r["oracle"][0] for r in rows),
+        "kidnapping": [
+            sum(r["kidnapping"][0] for r in rows),
+            sum(r["kidnapping"][1] for r in rows),
+        ],
+        "loc_mean": np.mean([r["loc"] for r in rows], axis=0).round(4).tolist(),
+        "closed_loop_loc_mean": round(float(np.mean([r["closed_loop_loc"] for r in rows])), 4),
+        "total_s": round(sum(r["total_s"] for r in rows), 1),
+    }
+
+
+def main() -> None:
+    if len(sys.argv) < 4:
+        sys.exit("usage: seeds.py WORLD FIRST_SEED LAST_SEED [RUNS]")
+    world = load_world(sys.argv[1])
+    first, last = int(sys.argv[2]), int(sys.argv[3])
+    runs = int(sys.argv[4]) if len(sys.argv) > 4 else ExperimentConfig().runs_for(world)
+    rows = []
+    for seed in range(first, last + 1):
+        rows.append(one_seed(world, seed, runs))
+        print(json.dumps(rows[-1]), flush=True)
+    print(json.dumps({"world": world.name, **totals(rows)}))
+
+
+if __name__ == "__main__":
+    main()
