@@ -441,6 +441,7 @@ def drive(
     while the controller only listens (its reservoirs update, its commands are ignored), so the
     slow localization reservoir is warm when RC-HC takes over. Returns poses (T, 3) from the
     take-over, the rooms visited, whether the goal was reached, steps and collisions.
+    ConfigError if `start` is no room of the world, `goal` no goal room, or they are the same.
     """
     from rcnav.supervisor import Supervisor
 
