@@ -47,3 +47,15 @@ def wall_segments(world) -> np.ndarray:
         for p, q in zip(pts[:-1], pts[1:], strict=True):
             segs.append([*p, *q])
     return np.array(segs, dtype=float)
+
+
+def write_signed_sidecar(side, meta: dict) -> None:
+    """Write an edited sidecar with its 'meta_sha256' made to match (a crafted file, as opposed to
+    a hand edit): SHA-256 of the body, every field but the header ones, as sorted compact JSON."""
+    import hashlib
+    import json
+
+    header = ("kind", "format_version", "npz_sha256", "meta_sha256")
+    body = {k: v for k, v in meta.items() if k not in header}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"))
+    side.write_text(json.dumps({**meta, "meta_sha256": hashlib.sha256(text.encode()).hexdigest()}))

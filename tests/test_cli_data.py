@@ -149,3 +149,32 @@ def test_dataset_show_sidecar_without_world(tmp_path, generated, capsys):
     out = tmp_path / "show.png"
     assert main(["dataset", "show", str(path), "--out", str(out)]) == 2
     assert not out.exists()
+
+
+@pytest.mark.parametrize("command", ["generate", "reproduce", "evaluate", "drive"])
+def test_negative_seed_is_a_usage_error(command, capsys):
+    argv = {
+        "generate": ["generate", "--world", "e1", "--out", "x.npz"],
+        "reproduce": ["reproduce", "--out", "never-made"],
+        "evaluate": ["evaluate", "--model", "m", "--world", "e1"],
+        "drive": ["drive", "--model", "m", "--world", "e1", "--start", "1", "--goal", "2"],
+    }[command]
+    with pytest.raises(SystemExit) as e:
+        main([*argv, "--seed", "-1"])
+    assert e.value.code == 2
+    assert "--seed: expected an integer >= 0, got '-1'" in capsys.readouterr().err
+
+
+def test_generate_output_names(tmp_path, capsys):
+    """Any suffix but .npz is kept and .npz appended (a name with a dot in it is not cut
+    short, so runs named e1.seed1 and e1.seed2 do not overwrite each other); a folder is refused."""
+    assert generate(tmp_path / "e1.seed1") == 0
+    assert generate(tmp_path / "e1.seed2") == 0
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["e1.seed1.json", "e1.seed1.npz", "e1.seed2.json", "e1.seed2.npz"]
+    load_dataset(tmp_path / "e1.seed1")  # loads by the same name
+    capsys.readouterr()
+    (tmp_path / "dir").mkdir()
+    assert generate(tmp_path / "dir") == 2
+    assert "is a directory" in capsys.readouterr().err
+    assert not (tmp_path / "dir.npz").exists()

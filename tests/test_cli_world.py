@@ -97,3 +97,23 @@ def test_cli_process_exit_code(tmp_path):
     )
     assert proc.returncode == 2
     assert str(bad) in proc.stderr and "doors[2].rooms" in proc.stderr
+
+
+def test_world_show_writes_the_format_its_suffix_names(tmp_path, capsys):
+    assert main(["world", "show", "e1", "--out", str(tmp_path / "w.pdf")]) == 0
+    assert (tmp_path / "w.pdf").read_bytes().startswith(b"%PDF")
+    assert main(["world", "show", "e1", "--out", str(tmp_path / "w")]) == 0
+    assert (tmp_path / "w.png").read_bytes().startswith(PNG_SIGNATURE)
+    capsys.readouterr()
+    for bad, fragment in (("w.xyz", "not '.xyz'"), (".", "is a directory")):
+        assert main(["world", "show", "e1", "--out", str(tmp_path / bad)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("rcnav: error: ") and fragment in err and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["w.pdf", "w.png"]
+
+
+def test_an_output_path_that_cannot_be_written_is_a_one_line_error(tmp_path, capsys):
+    (tmp_path / "afile").write_text("")
+    assert main(["world", "show", "e1", "--out", str(tmp_path / "afile" / "w.png")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rcnav: error: ") and "afile" in err and len(err.splitlines()) == 1

@@ -470,3 +470,61 @@ def test_world_field_missing(tmp_path, small, e1):
     save_bundle(tmp_path / "w.npz", DATASET_KIND, DATASET_VERSION, small.arrays(), meta)
     load_dataset(tmp_path / "w.npz")  # fine without a world to check against
     expect_error(tmp_path / "w.npz", "w.npz", "world.sha256", world=e1)
+
+
+# ------------------------------------------------------------------ edited sidecars, bad values
+
+
+def test_hand_edited_sidecar_is_refused(saved):
+    """The sidecar's body has a hash of its own: an edit (here the wheel speed the navigation
+    targets are scaled by) is refused, not trusted."""
+    side = saved.with_suffix(".json")
+    meta = json.loads(side.read_text())
+    meta["robot"]["max_speed"] = 150.0
+    side.write_text(json.dumps(meta))
+    expect_error(saved, "d.json", "meta_sha256", "edited")
+
+
+def test_sidecar_hash_is_of_the_body_as_canonical_json(saved):
+    """An independent computation of the body's hash gives the one the file holds."""
+    from independent import write_signed_sidecar
+
+    side = saved.with_suffix(".json")
+    stored = json.loads(side.read_text())["meta_sha256"]
+    copy = saved.with_name("copy.json")
+    write_signed_sidecar(copy, json.loads(side.read_text()))
+    assert json.loads(copy.read_text())["meta_sha256"] == stored
+    assert len(stored) == 64
+
+
+def _bad(small: Dataset, **changes) -> Dataset:
+    arrays = {**small.arrays(), **{k: v for k, v in changes.items() if k != "meta"}}
+    return Dataset(**arrays, meta=changes.get("meta", small.meta))
+
+
+@pytest.mark.parametrize(
+    "field, change",
+    [
+        ("command", lambda d: {"command": np.where(d.command > 0, np.nan, d.command)}),
+        ("pose", lambda d: {"pose": np.full_like(d.pose, np.inf)}),
+        ("robot.max_speed", lambda d: {"meta": {**d.meta, "robot": {"max_speed": 0.0}}}),
+        ("robot.max_speed", lambda d: {"meta": {**d.meta, "robot": {"max_speed": "fast"}}}),
+        ("'robot'", lambda d: {"meta": {**d.meta, "robot": []}}),
+        ("sensors.angles_deg", lambda d: {"meta": {**d.meta, "sensors": {"angles_deg": 5}}}),
+    ],
+)
+def test_values_and_metadata_are_checked(small, field, change):
+    small.validate()
+    with pytest.raises(FileFormatError, match=re.escape(field)):
+        _bad(small, **change(small)).validate("here.npz")
+
+
+def test_rooms_must_be_the_worlds(small, e1):
+    small.check_world(e1)
+    for field, change in (
+        ("room", {"room": np.where(small.room == 1, 99, small.room)}),
+        ("prev_room", {"prev_room": np.full_like(small.prev_room, -1)}),
+        ("goal", {"goal": np.full_like(small.goal, 4)}),  # the corridor is no goal room
+    ):
+        with pytest.raises(FileFormatError, match=rf"here.npz: {field}: \[(99|-1|4)\] not among"):
+            _bad(small, **change).check_world(e1, "here.npz")

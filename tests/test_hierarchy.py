@@ -10,9 +10,11 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import re
 
 import numpy as np
 import pytest
+from independent import write_signed_sidecar
 
 from rcnav.datasets import Dataset, record
 from rcnav.errors import ConfigError, FileFormatError
@@ -648,7 +650,7 @@ def test_load_rejects_other_bundle_format(e1, e1_model, tmp_path):
     side = tmp_path / "m.json"
     meta = json.loads(side.read_text())
     meta["extra"]["format"] = "something-else"
-    side.write_text(json.dumps(meta))
+    write_signed_sidecar(side, meta)
     with pytest.raises(FileFormatError, match="format"):
         RCHC.load(path, e1)
 
@@ -803,6 +805,47 @@ def test_memory_config_and_modules_must_agree(e1, e1_model, tmp_path):
     meta_path = tmp_path / "m.json"
     meta = json.loads(meta_path.read_text())
     meta["extra"]["config"]["memory"] = None  # the file still holds the 'memory' module
-    meta_path.write_text(json.dumps(meta))
+    write_signed_sidecar(meta_path, meta)
     with pytest.raises(FileFormatError, match="config.memory"):
+        RCHC.load(path, e1)
+
+
+def test_hand_edited_model_sidecar_is_refused(e1, e1_model, tmp_path):
+    """Edits that would change what the saved arrays mean (the localization rate, a reservoir's
+    leak, the wheel speed) are refused, naming the sidecar."""
+    path = e1_model.save(tmp_path / "m.npz")
+    side = tmp_path / "m.json"
+    original = side.read_text()
+    for edit in (
+        lambda m: m["extra"]["config"]["loc"].update(d_t=5),
+        lambda m: m["modules"]["localization"]["reservoir"].update(leak_rate=0.5),
+        lambda m: m["extra"]["info"].update(max_speed=0.0),
+    ):
+        meta = json.loads(original)
+        edit(meta)
+        side.write_text(json.dumps(meta))
+        with pytest.raises(FileFormatError, match=r"m\.json: .*'meta_sha256'"):
+            RCHC.load(path, e1)
+    side.write_text(original)
+    RCHC.load(path, e1)
+
+
+@pytest.mark.parametrize(
+    "field, edit",
+    [
+        ("'info.max_speed'", lambda m: m["extra"]["info"].update(max_speed=0.0)),
+        ("'info.max_speed'", lambda m: m["extra"]["info"].update(max_speed="fast")),
+        ("'info.max_speed'", lambda m: m["extra"].update(info=[1])),
+        ("'config' is invalid", lambda m: m["extra"].update(config="abc")),
+        ("'world' must be a JSON object", lambda m: m["extra"].update(world="e1")),
+    ],
+)
+def test_crafted_model_sidecar_fields_are_checked(e1, e1_model, tmp_path, field, edit):
+    """A sidecar whose hash was made to match (not a hand edit) still has its fields checked."""
+    path = e1_model.save(tmp_path / "m.npz")
+    side = tmp_path / "m.json"
+    meta = json.loads(side.read_text())
+    edit(meta)
+    write_signed_sidecar(side, meta)
+    with pytest.raises(FileFormatError, match=re.escape(field)):
         RCHC.load(path, e1)

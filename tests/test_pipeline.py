@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import shutil
 
 import numpy as np
@@ -11,7 +12,7 @@ import pytest
 
 from rcnav.cli import main
 from rcnav.errors import ConfigError
-from rcnav.hierarchy import RCHC, HierarchyConfig
+from rcnav.hierarchy import RCHC, HierarchyConfig, ModuleConfig
 from rcnav.pipeline import ONE_MEMBER_ROUTES, ExperimentConfig
 from rcnav.report import PAPER_RESULTS, markdown_report
 
@@ -300,11 +301,15 @@ def _user_world(tmp_path, text):
 
 
 def test_reproduce_user_world(tmp_path, two_room_text):
-    """A user world file works (kidnapping left out here; see the next test)."""
+    """A user world file works (kidnapping left out here; see the next test). An earlier run's
+    kidnapping figure in the folder, which this report does not show, is removed."""
     out = tmp_path / "out"
+    out.mkdir()
+    (out / "kidnapping.png").write_bytes(b"an earlier run's")
     assert _reproduce(out, _user_world(tmp_path, two_room_text), "--kidnap-runs", "0") == 0
     report = json.loads((out / "report.json").read_text())
     assert "kidnapping" not in report
+    assert not (out / "kidnapping.png").exists()
     report["kidnapping"] = {"runs": QUICK.kidnap_runs, "recovered": 0}  # for _check_report
     _check_report(report, "two")
     _check_outputs(out, report)
@@ -336,6 +341,24 @@ def test_seed_table_lists_every_seed_and_starts_with_the_reported_one(tmp_path, 
     assert "navigation.collisions" in (tmp_path / "out" / "report.md").read_text()
 
 
+def test_output_folder_is_checked_and_an_earlier_report_removed_first(tmp_path, capsys):
+    """Before any work: --out must be a folder one can write in, and an earlier run's report is
+    removed, so that a run that then fails leaves no finished-looking report beside its files."""
+    from rcnav.pipeline import _start_output_dir
+
+    out = tmp_path / "out"
+    out.mkdir()
+    for name in ("report.json", "report.md", "model.npz"):
+        (out / name).write_text("earlier run")
+    _start_output_dir(out)
+    assert sorted(p.name for p in out.iterdir()) == ["model.npz"]
+    (tmp_path / "afile").write_text("")
+    assert _reproduce(tmp_path / "afile") == 2
+    assert "afile: exists and is not a directory" in capsys.readouterr().err
+    assert _reproduce(tmp_path / "afile" / "sub") == 2
+    assert "afile" in capsys.readouterr().err
+
+
 def test_reproduce_bad_world(tmp_path, capsys):
     rc = _reproduce(tmp_path / "out", tmp_path / "missing.toml")
     assert rc == 2
@@ -356,8 +379,11 @@ def _table(md: str) -> dict[str, tuple[str, str]]:
 
 
 def _fake_report(world: str) -> dict:
+    from rcnav.world import BUILTIN_WORLDS, load_world
+
     return {
         "world": world,
+        "world_sha256": load_world(world).sha256 if world in BUILTIN_WORLDS else None,
         "seed": 4,
         "wall_time_s": 12.5,
         "localization": {"current_accuracy": 0.8125, "previous_accuracy": 0.5},
@@ -443,6 +469,21 @@ def test_runs_for(e1, e2, two_room_text):
     assert ExperimentConfig(nav_runs=5).runs_for(e1) == 5
 
 
+def test_a_changed_copy_of_e1_is_not_the_papers_e1(e1):
+    """The paper's figures and run counts belong to the built-in E1, not to every world that a
+    user named "e1": a copy with a door moved gets the other worlds' defaults."""
+    from rcnav.world import builtin_world_path, parse_world
+
+    text = builtin_world_path("e1").read_text()
+    same = parse_world(text, source="copy.toml")
+    assert ExperimentConfig().runs_for(same) == 63
+    moved = parse_world(text.replace("center = [82.5, 45.0]", "center = [80.0, 45.0]"), "copy.toml")
+    assert moved.name == "e1" and moved.sha256 != e1.sha256
+    assert ExperimentConfig().runs_for(moved) == 10 * len(moved.routes) == 60
+    rep = {**_fake_report("e1"), "world_sha256": moved.sha256}
+    assert _table(markdown_report(rep))["Navigation, shortest path"] == ("5 / 10", "-")
+
+
 def test_nav_samples_follow_the_routes(e1, e2, two_room_text):
     from rcnav.datasets import PAPER_SIZES
     from rcnav.world import parse_world
@@ -471,6 +512,37 @@ def test_nav_samples_follow_the_routes(e1, e2, two_room_text):
 def test_sample_counts_reject_nonsense(name, bad):
     with pytest.raises(ConfigError, match=name):
         ExperimentConfig(**{name: bad})
+
+
+@pytest.mark.parametrize(
+    "make, field",
+    [
+        (lambda: ExperimentConfig(seed=-1), "ExperimentConfig.seed"),
+        (lambda: ExperimentConfig(seed=1.5), "ExperimentConfig.seed"),
+        (lambda: ExperimentConfig(robots=True), "ExperimentConfig.robots"),
+        (lambda: ExperimentConfig(nav_samples=True), "ExperimentConfig.nav_samples"),
+        (lambda: HierarchyConfig(seed=-1), "HierarchyConfig.seed"),
+        (lambda: ModuleConfig(n_units=0), "n_units"),
+        (lambda: ModuleConfig(leak_rate=2.0), "leak_rate"),
+    ],
+)
+def test_configs_reject_nonsense_when_made(make, field):
+    """At construction, naming the field, not later inside NumPy or a reservoir."""
+    with pytest.raises(ConfigError, match=re.escape(field)):
+        make()
+    assert ExperimentConfig(seed=np.int64(3)).seed == 3
+
+
+def test_closed_loop_rejects_nonsense_counts(e1_run):
+    from rcnav.evaluation import closed_loop
+    from rcnav.hierarchy import RCHC
+    from rcnav.world import load_world
+
+    out = e1_run[0]
+    model = RCHC.load(out / "model.npz", load_world("e1"))
+    for kw, field in (({"n_runs": 0}, "n_runs"), ({"n_runs": 2, "n_robots": 0}, "n_robots")):
+        with pytest.raises(ConfigError, match=field):
+            closed_loop(model, **kw)
 
 
 @pytest.mark.parametrize("bad", [-1, 2.5, True, "two"])

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from independent import seg_dist, wall_segments
 
-from rcnav.errors import ConfigError
+from rcnav.errors import ConfigError, WorldError
 from rcnav.robot import RobotParams, SensorParams
 from rcnav.simulator import (
     SimParams,
@@ -113,6 +113,10 @@ def cluttered_worlds(draw):
             continue
         segs = np.hstack([arr[:-1], arr[1:]])
         if seg_dist(door, segs).min() < 8.0:
+            continue
+        try:  # (a wall that cuts a pocket off its room makes no valid world)
+            parse_world(box_world_toml(w, h, [*walls, pts], door_y), "cluttered")
+        except WorldError:
             continue
         walls.append(pts)
     return parse_world(box_world_toml(w, h, walls, door_y), "cluttered")

@@ -80,6 +80,42 @@ def drop_last_door(text: str) -> str:
 
 E1_CASES = [
     # (case id, transform of the e1 text, field, message fragment)
+    ("unknown-top-key", lambda t: 'colour = "red"\n' + t, "colour", "unknown key"),
+    (
+        "unknown-room-key",  # a typo that would make room 1 no goal room, silently
+        lambda t: mutate(t, "goal = true", "goals = true"),
+        "rooms[0].goals",
+        "unknown key",
+    ),
+    (
+        "second-door-same-rooms",
+        lambda t: t + "[[doors]]\nrooms = [4, 1]\ncenter = [27.5, 45.0]\n",
+        "doors[3].rooms",
+        "a second door between rooms [4, 1]",
+    ),
+    (
+        "room-id-huge",
+        lambda t: mutate(t, "id = 1\n", "id = 100000000000\n"),
+        "rooms[0].id",
+        "at most",
+    ),
+    ("size-huge", lambda t: mutate(t, "size = [165.0,", "size = [1e7,"), "size", "at most"),
+    (
+        "wall-cuts-a-room-in-two",
+        lambda t: t + "[[walls]]\npoints = [[0.0, 100.0], [55.0, 100.0]]\n",
+        "walls",
+        "walls cut room 1 into 2 parts",
+    ),
+    (
+        "rooms-open-with-no-door",
+        lambda t: mutate(
+            t,
+            "[[110.0, 45.0], [110.0, 100.0], [55.0, 100.0]]",
+            "[[110.0, 100.0], [55.0, 100.0]]",
+        ),
+        "walls",
+        "rooms 2 and 3 open onto each other",
+    ),
     ("bad-toml", lambda t: mutate(t, 'name = "e1"', 'name = "e1'), None, "TOML"),
     ("bad-toml-table", lambda t: mutate(t, "[[rooms]]", "[[rooms]"), None, "TOML"),
     ("missing-name", lambda t: mutate(t, 'name = "e1"\n', ""), "name", "non-empty string"),

@@ -55,14 +55,20 @@ def _dataset_show(args: argparse.Namespace) -> int:
     from rcnav.world import load_world
 
     data = load_dataset(args.dataset)
-    spec = args.world
-    if spec is None:
+    if args.world is not None:
+        world = load_world(args.world)
+    else:
         w = data.meta.get("world")
         if not isinstance(w, dict) or not isinstance(w.get("source"), str):
             raise FileFormatError(f"{args.dataset}: field 'world.source' is missing; pass --world")
-        spec = w["source"]
-    world = load_world(spec)
-    data = load_dataset(args.dataset, world)
+        try:
+            world = load_world(w["source"])
+        except RcnavError as e:
+            raise FileFormatError(
+                f"{args.dataset}: cannot load the world it was recorded in, field 'world.source' "
+                f"({e}); pass --world"
+            ) from None
+    data.check_world(world, args.dataset)
     path = save_figure(dataset_figure(world, data, args.sequences, args.steps), args.out)
     print(f"wrote {path}")
     return 0
@@ -186,20 +192,30 @@ def _drive(args: argparse.Namespace) -> int:
     )
     print(
         f"rooms visited {res['rooms']}; goal {'reached' if res['reached'] else 'NOT reached'} "
-        f"after {res['steps']} steps ({res['steps'] * 0.032:.1f} s), "
+        f"after {res['steps']} steps ({res['seconds']:.1f} s), "
         f"{res['collisions']} collisions; wrote {path}"
     )
     return 0 if res["reached"] else 1
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return v
+FIGURE_OUT_HELP = "figure file, in the format its suffix names (.png, .pdf, .svg; none: .png)"
+
+
+def _int_from(lowest: int, what: str) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            v = lowest - 1
+        if v < lowest:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+        return v
+
+    return parse
+
+
+_positive_int = _int_from(1, "a positive integer")
+_count = _int_from(0, "an integer >= 0")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -211,11 +227,11 @@ def build_parser() -> argparse.ArgumentParser:
         dest="world_command", required=True
     )
     c = world.add_parser("check", help="validate a world and print a summary")
-    c.add_argument("world", help="built-in name (e1, e2) or path to a TOML file")
+    c.add_argument("world", help="built-in name (e1, e2, e2-symmetric) or path to a TOML file")
     c.set_defaults(func=_world_check)
     s = world.add_parser("show", help="draw walls, rooms, doors and a robot with its sensor rays")
-    s.add_argument("world", help="built-in name (e1, e2) or path to a TOML file")
-    s.add_argument("--out", required=True, help="PNG file to write")
+    s.add_argument("world", help="built-in name (e1, e2, e2-symmetric) or path to a TOML file")
+    s.add_argument("--out", required=True, help=FIGURE_OUT_HELP)
     s.set_defaults(func=_world_show)
 
     from rcnav.datasets import PAPER_SIZES
@@ -229,10 +245,14 @@ def build_parser() -> argparse.ArgumentParser:
         default=PAPER_SIZES["loc_train"],
         help="control steps to record in all (default: the paper's 500,000)",
     )
-    g.add_argument("--seed", type=int, default=0, help="seed of the drives (default 0)")
+    g.add_argument("--seed", type=_count, default=0, help="seed of the drives (default 0)")
     g.add_argument("--robots", type=_positive_int, default=32, help="robots recorded at once")
     g.add_argument("--no-perturb", action="store_true", help="no noise-injection bursts")
-    g.add_argument("--out", required=True, help="output .npz (a .json sidecar is written beside)")
+    g.add_argument(
+        "--out",
+        required=True,
+        help="output .npz (.npz appended to any other name; a .json sidecar is written beside)",
+    )
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     g.set_defaults(func=_generate)
 
@@ -241,7 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     d = ds.add_parser("show", help="plot a sample of trajectories on the world, coloured by time")
     d.add_argument("dataset", help="a dataset's .npz (its .json sidecar beside it)")
-    d.add_argument("--out", required=True, help="PNG file to write")
+    d.add_argument("--out", required=True, help=FIGURE_OUT_HELP)
     d.add_argument("--world", default=None, help="world (default: the one the dataset names)")
     d.add_argument(
         "--sequences", type=_positive_int, default=2, help="sequences to draw (default 2)"
@@ -254,7 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
     def add_eval_options(q: argparse.ArgumentParser) -> None:
         q.add_argument(
             "--seed",
-            type=int,
+            type=_count,
             default=0,
             help="default 0; the closed-loop drives use seed + 1 (navigation, oracle) and "
             "seed + 2 (kidnapping); reproduce also draws its datasets and reservoirs from it",
@@ -270,7 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
         q.add_argument(
             "--kidnap-runs",
             dest="kidnap_runs",
-            type=int,
+            type=_count,
             default=None,
             help="scored kidnapping runs (default 12, a noisy figure; 0: none)",
         )
@@ -297,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--dagger-rounds",
         dest="dagger_rounds",
-        type=int,
+        type=_count,
         default=None,
         help="DAgger rounds after the recovery rounds: the controller drives, the supervisor "
         "labels its steps, both modules refitted (default 0; each round evaluated in the report)",
@@ -305,7 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--recovery-rounds",
         dest="recovery_rounds",
-        type=int,
+        type=_count,
         default=None,
         help="rounds of supervisor recoveries from the controller's own drives (default: 2 in "
         "worlds of more than 6 routes between goal rooms, as E2; 1 in the others, as E1)",
@@ -414,14 +434,17 @@ def build_parser() -> argparse.ArgumentParser:
         "--goal", type=int, required=True, help="one of the world's goal rooms, not --start"
     )
     dr.add_argument(
-        "--seed", type=int, default=0, help="seed of the start pose, noise and warm-up (default 0)"
+        "--seed",
+        type=_count,
+        default=0,
+        help="seed of the start pose, noise and warm-up (default 0)",
     )
     dr.add_argument(
         "--no-warmup",
         action="store_true",
         help="start cold (the slow localization reservoir then needs time)",
     )
-    dr.add_argument("--out", required=True, help="PNG file")
+    dr.add_argument("--out", required=True, help=FIGURE_OUT_HELP)
     dr.set_defaults(func=_drive)
 
     for register in _EXTRA_COMMANDS:
@@ -439,6 +462,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except RcnavError as e:
         print(f"rcnav: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:  # an output path that cannot be written (a file, a directory, no space)
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"rcnav: error: {where}{e.strerror or e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("rcnav: interrupted", file=sys.stderr)

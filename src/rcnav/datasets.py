@@ -88,11 +88,19 @@ class Dataset:
         B, T, n_s = self.sensors.shape
         if B == 0 or T == 0:
             raise FileFormatError(f"{source}: sensors: empty dataset (shape {self.sensors.shape})")
-        want_s = (
-            self.meta.get("sensors", {}).get("angles_deg")
-            if isinstance(self.meta.get("sensors"), dict)
-            else None
-        )
+        for key in ("sensors", "robot"):
+            if not isinstance(self.meta.get(key, {}), dict):
+                raise FileFormatError(f"{source}: metadata field '{key}' must be a JSON object")
+        want_s = self.meta.get("sensors", {}).get("angles_deg")
+        if want_s is not None and not isinstance(want_s, list | tuple):
+            raise FileFormatError(
+                f"{source}: metadata field 'sensors.angles_deg' must be a list, got {want_s!r}"
+            )
+        speed = self.meta.get("robot", {}).get("max_speed", 1.0)
+        if not (is_number(speed) and np.isfinite(speed) and speed > 0):
+            raise FileFormatError(
+                f"{source}: metadata field 'robot.max_speed' must be a number > 0, got {speed!r}"
+            )
         if want_s is not None and len(want_s) != n_s:
             raise FileFormatError(
                 f"{source}: sensors: {n_s} readings per step, but 'sensors.angles_deg' in the "
@@ -111,6 +119,41 @@ class Dataset:
             or self.sensors.max() > 1
         ):
             raise FileFormatError(f"{source}: sensors: readings must be finite and in [0, 1]")
+        for name in ("command", "executed", "pose"):
+            if not np.all(np.isfinite(getattr(self, name))):
+                raise FileFormatError(f"{source}: {name}: values must be finite")
+
+    def check_world(self, world: World, source: str = "dataset") -> None:
+        """Check that the data were recorded in `world` (its hash) and name its rooms: room,
+        prev_room (0: none yet) and goal (a goal room)."""
+        w = self.meta.get("world", {})
+        if not isinstance(w, dict):
+            raise FileFormatError(
+                f"{source}: field 'world' must be a JSON object (name, source, sha256), got {w!r}"
+            )
+        if w.get("sha256") != world.sha256:
+            raise FileFormatError(
+                f"{source}: field 'world.sha256' does not match world {world.name!r} "
+                f"({world.source}): the dataset was recorded in {w.get('name')!r}"
+            )
+        ids = np.asarray(world.room_ids)
+        checks = (
+            ("room", self.room, ids),
+            ("prev_room", self.prev_room, np.append(ids, 0)),
+            ("goal", self.goal, np.asarray(world.goal_rooms)),
+        )
+        for name, values, allowed in checks:
+            bad = np.setdiff1d(np.unique(values), allowed)
+            if bad.size:
+                raise FileFormatError(
+                    f"{source}: {name}: {bad[:5].tolist()} not among the allowed ids "
+                    f"{allowed.tolist()} of world {world.name!r}"
+                )
+
+
+def is_number(v: Any) -> bool:
+    """A plain int or float (not a bool)."""
+    return isinstance(v, int | float) and not isinstance(v, bool)
 
 
 def record(
@@ -207,16 +250,11 @@ def save_dataset(path: str | Path, data: Dataset) -> Path:
 
 
 def load_dataset(path: str | Path, world: World | None = None) -> Dataset:
-    """Load and check a dataset (version, shapes, dtypes; the world's hash if `world` is given)."""
+    """Load and check a dataset (version, shapes, dtypes, values; `Dataset.check_world` if `world`
+    is given)."""
     arrays, meta = load_bundle(path, DATASET_KIND, DATASET_VERSION, required=tuple(_FIELDS))
     data = Dataset(**{k: arrays[k] for k in _FIELDS}, meta=meta)
     data.validate(str(path))
     if world is not None:
-        w = meta.get("world", {})
-        if not isinstance(w, dict) or w.get("sha256") != world.sha256:
-            raise FileFormatError(
-                f"{path}: field 'world.sha256' does not match world {world.name!r} "
-                f"({world.source}): "
-                f"the dataset was recorded in {w.get('name') if isinstance(w, dict) else w!r}"
-            )
+        data.check_world(world, str(path))
     return data

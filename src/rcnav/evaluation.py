@@ -33,6 +33,7 @@ from tqdm.auto import tqdm
 from rcnav.datasets import Dataset
 from rcnav.errors import ConfigError
 from rcnav.hierarchy import RCHC, Controller
+from rcnav.resample import downsample
 from rcnav.simulator import Simulator, sample_poses
 from rcnav.supervisor import Supervisor, SupervisorConfig
 from rcnav.threads import one_blas_thread
@@ -188,8 +189,7 @@ def localization_accuracy(model: RCHC, data: Dataset, washout: int | None = None
     washout = model.config.loc.washout if washout is None else washout
     pred = model.predict_rooms(data.sensors)
     n = pred.shape[1]
-    room = data.room[:, d - 1 :: d][:, :n]
-    prev = data.prev_room[:, d - 1 :: d][:, :n]
+    room, prev = (downsample(a, d, axis=1)[:, :n] for a in (data.room, data.prev_room))
     sl = slice(min(washout, n - 1), None)
     pred, room, prev = pred[:, sl], room[:, sl], prev[:, sl]
     cur_ok = pred[..., 0] == room
@@ -209,7 +209,7 @@ def localization_accuracy(model: RCHC, data: Dataset, washout: int | None = None
                 np.abs(idx[np.clip(k, 0, idx.size - 1)] - t),
             )
             near[b] = dist <= 50
-    near_s = near[:, d - 1 :: d][:, :n][:, sl]
+    near_s = downsample(near, d, axis=1)[:, :n][:, sl]
     err = ~cur_ok
     return {
         "current_accuracy": float(cur_ok.mean()),
@@ -265,6 +265,12 @@ def closed_loop(
     """
     if warmup not in WARMUP_DRIVERS:
         raise ConfigError(f"closed_loop warmup: must be one of {WARMUP_DRIVERS}, got {warmup!r}")
+    checks = [("n_runs", n_runs, 1), ("seed", seed, 0)]
+    if n_robots is not None:
+        checks.append(("n_robots", n_robots, 1))
+    for name, v, least in checks:
+        if not (isinstance(v, int | np.integer) and not isinstance(v, bool) and v >= least):
+            raise ConfigError(f"closed_loop {name}: must be an integer >= {least}, got {v!r}")
     world = model.world
     B = int(n_robots or min(n_runs, 16))
     quota = np.full(B, n_runs // B)
@@ -493,6 +499,7 @@ def drive(
         "rooms": rooms,
         "reached": bool(reached),
         "steps": steps,
+        "seconds": steps * sim.params.robot.dt,
         "collisions": int(sim.state.collisions[0]) - c0,
         "shortest": bool(reached and world.is_shortest(rooms)),
     }

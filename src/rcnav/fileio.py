@@ -11,7 +11,9 @@ from typing import Any
 
 import numpy as np
 
-from rcnav.errors import FileFormatError
+from rcnav.errors import ConfigError, FileFormatError
+
+_HEADER = ("kind", "format_version", "npz_sha256", "meta_sha256")
 
 
 def sidecar_path(path: str | Path) -> Path:
@@ -25,6 +27,13 @@ def _sha256(path: Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def _meta_sha256(body: dict[str, Any]) -> str:
+    """SHA-256 of a sidecar's body (all but its header) as canonical JSON."""
+    plain = json.loads(json.dumps(body, default=_json_default))  # as it reads back: str keys
+    text = json.dumps(plain, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def _umask_mode() -> int:
@@ -49,9 +58,9 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 
 
 def npz_path(path: str | Path) -> Path:
-    """`path` with the `.npz` suffix (added or put in place of another one)."""
+    """`path` ending in `.npz` (appended to any other name: `d/e1.seed1` -> `d/e1.seed1.npz`)."""
     path = Path(path)
-    return path if path.suffix == ".npz" else path.with_suffix(".npz")
+    return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
 
 
 def save_bundle(
@@ -59,27 +68,41 @@ def save_bundle(
 ) -> Path:
     """Save `arrays` to `path` (.npz, compressed) and `meta` to its JSON sidecar, atomically.
 
-    The sidecar records `kind`, `format_version` and the SHA-256 of the npz, so a pair that does not
-    belong together (an interrupted write, a copied file) is rejected on load.
+    The sidecar records `kind`, `format_version`, the SHA-256 of the npz and that of its own body
+    (`meta` as canonical JSON), so a pair that does not belong together (an interrupted write, a
+    copied file) or an edited sidecar is rejected on load.
     """
+    if Path(path).is_dir():
+        raise ConfigError(f"{path}: is a directory; give the name of the .npz file to write")
     path = npz_path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp.npz")
     os.close(fd)
+    sidecar_tmp = ""
     try:
         np.savez_compressed(tmp, **{k: np.asarray(v) for k, v in arrays.items()})
-        header = {"kind": kind, "format_version": version, "npz_sha256": _sha256(Path(tmp))}
-        body = {k: v for k, v in meta.items() if k not in header}
+        body = {k: v for k, v in meta.items() if k not in _HEADER}
+        header = {
+            "kind": kind,
+            "format_version": version,
+            "npz_sha256": _sha256(Path(tmp)),
+            "meta_sha256": _meta_sha256(body),
+        }
         text = json.dumps({**header, **body}, indent=2, sort_keys=False, default=_json_default)
         sidecar = sidecar_path(path)
-        sidecar_tmp = sidecar.with_name(f".{sidecar.name}.tmp")
-        sidecar_tmp.write_text(text)
+        fd, sidecar_tmp = tempfile.mkstemp(
+            dir=path.parent, prefix=f".{sidecar.name}.", suffix=".tmp"
+        )
+        os.close(fd)
+        Path(sidecar_tmp).write_text(text)
         os.chmod(tmp, _umask_mode())
+        os.chmod(sidecar_tmp, _umask_mode())
         os.replace(tmp, path)
         os.replace(sidecar_tmp, sidecar)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
-        sidecar_path(path).with_name(f".{sidecar_path(path).name}.tmp").unlink(missing_ok=True)
+        if sidecar_tmp:
+            Path(sidecar_tmp).unlink(missing_ok=True)
         raise
     return path
 
@@ -131,6 +154,14 @@ def load_bundle(
         raise FileFormatError(
             f"{path}: contents do not match 'npz_sha256' in {sidecar.name} "
             "(corrupt or replaced file)"
+        )
+    # (sidecars written before the body had a hash of its own have none to check)
+    if "meta_sha256" in meta and meta["meta_sha256"] != _meta_sha256(
+        {k: v for k, v in meta.items() if k not in _HEADER}
+    ):
+        raise FileFormatError(
+            f"{sidecar}: contents do not match its field 'meta_sha256' (the sidecar was edited "
+            "or damaged; its configuration no longer describes the arrays)"
         )
     try:
         with np.load(path, allow_pickle=False) as z:

@@ -25,14 +25,18 @@ from typing import Any
 
 import numpy as np
 
-from rcnav.datasets import Dataset
+from rcnav.datasets import Dataset, is_number
 from rcnav.errors import ConfigError, FileFormatError
 from rcnav.readout import Readout, RidgeAccumulator, group_argmax, winner_take_all
+from rcnav.resample import downsample
 from rcnav.reservoir import DTYPES, Reservoir, ReservoirConfig, load_modules, save_modules
+from rcnav.robot import RobotParams
 from rcnav.threads import one_blas_thread
 from rcnav.world import World
 
 MODEL_FORMAT = "rc-hc"
+# wheel speed limit of models and datasets saved without one
+DEFAULT_MAX_SPEED = RobotParams().max_speed
 
 
 @dataclass(frozen=True)
@@ -61,6 +65,7 @@ class ModuleConfig:
             raise ConfigError(f"ridge: must be finite and >= 0, got {self.ridge!r}")
         if not (isinstance(self.washout, int) and self.washout >= 0):
             raise ConfigError(f"washout: must be an integer >= 0, got {self.washout!r}")
+        self.reservoir_config(1, 0)  # the reservoir's own fields, checked by ReservoirConfig
 
     def reservoir_config(self, n_inputs: int, seed: int, scaling: Any = None) -> ReservoirConfig:
         """The ReservoirConfig for this module (validates the reservoir fields)."""
@@ -121,7 +126,8 @@ def _memory_default() -> ModuleConfig:
 
 @dataclass(frozen=True)
 class HierarchyConfig:
-    """RC-HC settings: the two modules (Table I defaults) and the navigation input scalings.
+    """RC-HC settings: the two modules (Table I, but for the 1000-unit localization reservoir:
+    see `_loc_default`), the memory reservoir and the navigation input scalings.
 
     `memory` adds a second, slower reservoir to the navigation module (not in the paper): it
     reads the same input u and the navigation readout reads both, y = W_out [x_nav; x_mem] + b,
@@ -162,10 +168,10 @@ class HierarchyConfig:
                 "HierarchyConfig.room_trace_leak: must be in [0, 1] (0: no trace), got "
                 f"{self.room_trace_leak!r}"
             )
-        if not (isinstance(self.nav_draw, int) and self.nav_draw >= 0):
-            raise ConfigError(
-                f"HierarchyConfig.nav_draw: must be an integer >= 0, got {self.nav_draw!r}"
-            )
+        for name in ("nav_draw", "seed"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | np.integer) and not isinstance(v, bool) and v >= 0):
+                raise ConfigError(f"HierarchyConfig.{name}: must be an integer >= 0, got {v!r}")
         if not (isinstance(self.nav_members, int) and self.nav_members >= 1):
             raise ConfigError(
                 f"HierarchyConfig.nav_members: must be an integer >= 1, got {self.nav_members!r}"
@@ -301,7 +307,7 @@ class RCHC:
     def loc_inputs(self, sensors: np.ndarray) -> np.ndarray:
         """Sensors (B, T, 8) -> the localization rate samples (B, T // d_loc, 8)."""
         d = self.config.loc.d_t
-        return sensors[:, d - 1 :: d][:, : sensors.shape[1] // d]
+        return downsample(sensors, d, axis=1)
 
     def loc_outputs(self, sensors: np.ndarray) -> np.ndarray:
         """Raw localization readout outputs (B, T // d_loc, 2R) for full-rate sensors (B, T, 8)."""
@@ -334,9 +340,8 @@ class RCHC:
         for data in datasets:
             states = self.loc.run(self.loc_inputs(data.sensors))
             n = states.shape[1]
-            Y, mask = self.loc_targets(
-                data.room[:, d - 1 :: d][:, :n], data.prev_room[:, d - 1 :: d][:, :n]
-            )
+            room, prev = (downsample(a, d, axis=1)[:, :n] for a in (data.room, data.prev_room))
+            Y, mask = self.loc_targets(room, prev)
             acc.add(states, Y, mask=mask, washout=min(cfg.washout, max(n - 1, 0)))
         self.loc_readout = acc.solve(cfg.ridge)
         return {"samples": int(acc.n_rows)}
@@ -590,7 +595,7 @@ class RCHC:
 
     @staticmethod
     def _max_speed(data: Dataset) -> float:
-        return float(data.meta.get("robot", {}).get("max_speed", 300.0))
+        return float(data.meta.get("robot", {}).get("max_speed", DEFAULT_MAX_SPEED))
 
     def _readout(self, ro: Readout | None, name: str) -> Readout:
         if ro is None:
@@ -638,14 +643,18 @@ class RCHC:
             if name not in modules:
                 raise FileFormatError(f"{path}: module '{name}' is missing")
         w = meta.get("world", {})
-        if not isinstance(w, dict) or w.get("sha256") != world.sha256:
+        if not isinstance(w, dict):
+            raise FileFormatError(
+                f"{path}: field 'world' must be a JSON object (name, source, sha256), got {w!r}"
+            )
+        if w.get("sha256") != world.sha256:
             raise FileFormatError(
                 f"{path}: field 'world.sha256' does not match world {world.name!r}; the model was "
-                f"trained in {w.get('name') if isinstance(w, dict) else w!r}"
+                f"trained in {w.get('name')!r}"
             )
         try:
             config = HierarchyConfig.from_dict(meta["config"])
-        except (KeyError, TypeError, ConfigError) as e:
+        except (KeyError, TypeError, ValueError, ConfigError) as e:
             raise FileFormatError(f"{path}: field 'config' is invalid ({e})") from None
         loc, loc_ro = modules["localization"]
         nav, nav_ro = modules["navigation"]
@@ -671,8 +680,14 @@ class RCHC:
             nav_ro = Readout(
                 np.concatenate([nav_ro.W_out, mem_ro.W_out], axis=1), nav_ro.bias, nav_ro.ridge
             )
-        info = dict(meta.get("info", {}))
-        return cls(world, config, loc, nav, loc_ro, nav_ro, info, mem=mem)
+        info = meta.get("info", {})
+        speed = info.get("max_speed", DEFAULT_MAX_SPEED) if isinstance(info, dict) else None
+        if not (is_number(speed) and np.isfinite(speed) and speed > 0):
+            raise FileFormatError(
+                f"{path}: field 'info.max_speed' must be a number > 0 (the wheel speed the "
+                f"navigation outputs are scaled by), got {speed!r}"
+            )
+        return cls(world, config, loc, nav, loc_ro, nav_ro, dict(info), mem=mem)
 
 
 def _navigation_reservoirs(
@@ -777,7 +792,7 @@ class Controller:
         self.loc_raw = np.zeros((n_robots, 2 * model.world.n_rooms))
         self.command = np.zeros((n_robots, 2))
         self.trace = np.zeros((n_robots, model.trace_inputs))
-        self.max_speed = float(model.info.get("max_speed", 300.0))
+        self.max_speed = float(model.info.get("max_speed", DEFAULT_MAX_SPEED))
         self.t = 0
 
     def reset(self, robots: np.ndarray) -> None:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import os
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -23,7 +25,7 @@ from rcnav.evaluation import (
 )
 from rcnav.fileio import atomic_write_bytes, atomic_write_json
 from rcnav.hierarchy import RCHC, Controller, HierarchyConfig
-from rcnav.report import PAPER_RESULTS, markdown_report, write_figures
+from rcnav.report import FIGURES, REPORT_FILES, markdown_report, paper_results, write_figures
 from rcnav.supervisor import SupervisorConfig
 from rcnav.threads import background_job, job_lines, run_jobs, thread_map
 from rcnav.world import World
@@ -107,7 +109,7 @@ class ExperimentConfig:
     def __post_init__(self) -> None:
         for name in ("nav_samples", "recovery_samples", "later_recovery_samples"):
             v = getattr(self, name)
-            if v is not None and not (isinstance(v, int) and v >= 1):
+            if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
                 raise ConfigError(
                     f"ExperimentConfig.{name}: must be a positive integer or None, got {v!r}"
                 )
@@ -120,7 +122,7 @@ class ExperimentConfig:
         )
         for name in positive:
             v = getattr(self, name)
-            if not (isinstance(v, int) and v >= 1):
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
                 raise ConfigError(f"ExperimentConfig.{name}: must be a positive integer, got {v!r}")
         if self.warmup not in WARMUP_DRIVERS:
             raise ConfigError(
@@ -144,10 +146,11 @@ class ExperimentConfig:
             "kidnap_runs",
             "self_loc_rounds",
             "start_samples",
+            "seed",
         )
         for name in counts:
             v = getattr(self, name)
-            if not (isinstance(v, int) and v >= 0):
+            if not (isinstance(v, int | np.integer) and not isinstance(v, bool) and v >= 0):
                 raise ConfigError(f"ExperimentConfig.{name}: must be an integer >= 0, got {v!r}")
         v = self.recovery_rounds
         if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and v >= 0):
@@ -222,7 +225,7 @@ class ExperimentConfig:
         """Scored navigation runs: the paper's 63 (E1) / 23 (E2), else 10 per route."""
         if self.nav_runs:
             return self.nav_runs
-        return PAPER_RESULTS.get(world.name, {}).get("runs", 10 * len(world.routes))
+        return paper_results(world.name, world.sha256).get("runs", 10 * len(world.routes))
 
     def nav_samples_for(self, world: World) -> int:
         """Navigation samples: as set, else 100 per cm of the routes between goal rooms.
@@ -882,7 +885,7 @@ def reproduce(
             f"known: {', '.join(ABLATIONS)}"
         )
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    _start_output_dir(out)
     t0 = time.perf_counter()
     per_seed = []
     first: dict[str, Any] = {}
@@ -913,6 +916,7 @@ def reproduce(
     report = {
         "world": world.name,
         "world_source": world.source,
+        "world_sha256": world.sha256,
         "seed": cfg.seed,
         **per_seed[0],
         "config": cfg.to_dict(),
@@ -953,9 +957,24 @@ def reproduce(
     report["wall_time_s"] = time.perf_counter() - t0
     if figures:
         report["figures"] = write_figures(out, world, first["train"].model, first["raw"])
+    for name in set(FIGURES) - set(report.get("figures", [])):
+        (out / name).unlink(missing_ok=True)  # an earlier run's, which this report does not show
     atomic_write_json(out / "report.json", report)
     atomic_write_bytes(out / "report.md", markdown_report(report).encode())
     return report
+
+
+def _start_output_dir(out: Path) -> None:
+    """Create `out`, check that files can be written there (before hours of work), and remove an
+    earlier run's report: until this run writes its own (last), the folder holds no finished run."""
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{out}: exists and is not a directory (--out names the output folder)")
+    out.mkdir(parents=True, exist_ok=True)
+    fd, probe = tempfile.mkstemp(dir=out, prefix=".rcnav-write-check.")
+    os.close(fd)
+    os.unlink(probe)
+    for name in REPORT_FILES:
+        (out / name).unlink(missing_ok=True)
 
 
 def _round_eval(model: RCHC, cfg: ExperimentConfig) -> dict[str, Any]:

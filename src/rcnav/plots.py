@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -12,20 +13,38 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 
+from rcnav.errors import ConfigError  # noqa: E402
 from rcnav.fileio import atomic_write_bytes  # noqa: E402
 from rcnav.robot import RobotParams, SensorParams  # noqa: E402
 from rcnav.world import World  # noqa: E402
 
+if TYPE_CHECKING:
+    from rcnav.datasets import Dataset
+    from rcnav.evaluation import ClosedLoopResult
+
 
 def save_figure(fig: plt.Figure, path: str | Path) -> Path:
-    """Write a figure to PNG atomically and close it."""
+    """Write a figure atomically in the format its suffix names (none: `.png` added); close it."""
     import io
 
+    path = Path(path)
+    if path.is_dir():
+        plt.close(fig)
+        raise ConfigError(f"{path}: is a directory; give the name of the figure file to write")
+    if not path.suffix:
+        path = path.with_name(path.name + ".png")
+    fmt = path.suffix[1:].lower()
+    kinds = fig.canvas.get_supported_filetypes()
+    if fmt not in kinds:
+        plt.close(fig)
+        raise ConfigError(
+            f"{path}: figures are written as {', '.join(sorted(kinds))}, not {path.suffix!r}"
+        )
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
+    fig.savefig(buf, format=fmt, dpi=120, bbox_inches="tight")
     plt.close(fig)
     atomic_write_bytes(path, buf.getvalue())
-    return Path(path)
+    return path
 
 
 def draw_world(ax: plt.Axes, world: World, labels: bool = True) -> None:
@@ -134,7 +153,9 @@ def trajectories_figure(
     return fig
 
 
-def dataset_figure(world: World, data, n_sequences: int = 2, n_steps: int = 6000) -> plt.Figure:
+def dataset_figure(
+    world: World, data: Dataset, n_sequences: int = 2, n_steps: int = 6000
+) -> plt.Figure:
     """A sample of recorded trajectories (like the paper's Fig. 4), coloured by time."""
     paths = [data.pose[b, :n_steps] for b in range(min(n_sequences, data.n_sequences))]
     seconds = min(n_steps, data.n_steps) * data.meta.get("robot", {}).get("dt", 0.032)
@@ -172,7 +193,9 @@ def localization_figure(world: World, trace: dict, max_steps: int = 1500) -> plt
     return fig
 
 
-def runs_figure(world: World, result, title: str = "", max_runs: int = 4) -> plt.Figure:
+def runs_figure(
+    world: World, result: ClosedLoopResult, title: str = "", max_runs: int = 4
+) -> plt.Figure:
     """Like Fig. 6/7: a few closed-loop runs (one per start/goal pair where possible)."""
     seen, picked = set(), []
     for r in result.runs:
@@ -187,7 +210,7 @@ def runs_figure(world: World, result, title: str = "", max_runs: int = 4) -> plt
     return trajectories_figure(world, paths, title=f"{title} ({labels})")
 
 
-def kidnap_figure(world: World, result) -> plt.Figure:
+def kidnap_figure(world: World, result: ClosedLoopResult) -> plt.Figure:
     """Like Fig. 6c: a kidnapping run; the jump is drawn dashed."""
     run = next((r for r in result.runs if r.completed), result.runs[0])
     p = result.poses[run.robot, max(0, run.start_step - 300) : run.start_step + run.steps]

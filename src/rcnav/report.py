@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import Any
 
@@ -9,7 +10,7 @@ import numpy as np
 
 from rcnav.evaluation import ClosedLoopResult
 from rcnav.hierarchy import RCHC
-from rcnav.world import World
+from rcnav.world import World, load_world
 
 #: Table II and Section III of the paper, for the report.
 PAPER_RESULTS = {
@@ -32,10 +33,23 @@ PAPER_RESULTS = {
 }
 
 
+def paper_results(name: str, sha256: str | None) -> dict[str, Any]:
+    """The paper's figures for a world, if it is the built-in E1 or E2 (by name and content: a
+    user's copy of e1.toml, changed, keeps the name but is another world); else {}."""
+    if name not in PAPER_RESULTS or sha256 != _builtin_sha256(name):
+        return {}
+    return PAPER_RESULTS[name]
+
+
+@functools.cache
+def _builtin_sha256(name: str) -> str:
+    return load_world(name).sha256
+
+
 def markdown_report(report: dict[str, Any]) -> str:
     """A table of our figures beside the paper's."""
     world = report["world"]
-    paper = PAPER_RESULTS.get(world, {})
+    paper = paper_results(world, report.get("world_sha256"))
     loc, nav = report.get("localization", {}), report["navigation"]
 
     def pct(x: float | None) -> str:
@@ -230,6 +244,11 @@ _PROTOCOL = (
     "the door graph. Kidnapping: 30 steps after a new goal, the robot is moved to a random room "
     "other than its current one and the goal."
 )
+
+
+#: the figures `write_figures` may write, and the files of a finished reproduction's report
+FIGURES = ("localization.png", "trajectories.png", "kidnapping.png")
+REPORT_FILES = ("report.json", "report.md")
 
 
 def write_figures(out: Path, world: World, model: RCHC, raw: dict[str, Any]) -> list[str]:

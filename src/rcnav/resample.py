@@ -5,7 +5,7 @@ The time axis is ``axis=-2`` by default, the layout of ``(T, n)`` and ``(B, T, n
 
 ``downsample(X, d)`` keeps ``T // d`` complete blocks of ``d`` samples and drops an incomplete
 last block. Block ``k`` covers full-rate samples ``k*d ... k*d + d - 1``; ``"decimate"`` keeps the
-last of them (``X[k*d + d - 1]``, the latest input), ``"average"`` their mean.
+last of them (``X[k*d + d - 1]``, the latest input; a view of ``X``), ``"average"`` their mean.
 
 ``upsample(Y, d)`` holds each sample for ``d`` full-rate steps: full-rate sample ``t`` gets
 ``Y[t // d]``. Note for pairing with ``"decimate"``: ``Y[k]`` was computed from data up to full-rate
@@ -53,9 +53,8 @@ def downsample(
     X = np.asarray(X)
     ax = _time_axis(X, axis)
     n_blocks = X.shape[ax] // factor
-    if method == "decimate":
-        idx = np.arange(n_blocks) * factor + (factor - 1)
-        return np.take(X, idx, axis=ax)
+    if method == "decimate":  # a view: samples factor - 1, 2 factor - 1, ... of the blocks
+        return X[(slice(None),) * ax + (slice(factor - 1, n_blocks * factor, factor),)]
     kept = np.take(X, np.arange(n_blocks * factor), axis=ax)
     blocks = kept.reshape(X.shape[:ax] + (n_blocks, factor) + X.shape[ax + 1 :])
     dtype = X.dtype if np.issubdtype(X.dtype, np.inexact) else np.float64

@@ -20,6 +20,20 @@ BUILTIN_WORLDS = ("e1", "e2", "e2-symmetric")
 MIN_DOOR_CLEARANCE = 6.0
 _ON_BOUNDARY_TOL = 0.5
 _GRID_STEP = 1.0
+# the coarser grid of the walls' check (`_validate_walls`), and the smallest part of a room it
+# reports as cut off (cm^2; less than a robot fits in)
+_WALL_GRID_STEP = 2.0
+_MIN_PART_AREA = 100.0
+#: Largest world side (cm) and room id a world file may give (the room lookup table, the grids).
+MAX_SIZE = 10_000.0
+MAX_ROOM_ID = 100_000
+# the keys a world file may hold, at the top and in each table
+_KEYS = {
+    "": {"name", "size", "walls", "rooms", "doors"},
+    "walls": {"points"},
+    "rooms": {"id", "polygon", "goal"},
+    "doors": {"rooms", "center"},
+}
 
 
 @dataclass(frozen=True)
@@ -313,8 +327,10 @@ def parse_world(text: str, source: str = "<string>") -> World:
     if not isinstance(size_raw, list) or len(size_raw) != 2:
         raise r.fail("size", "expected [width, height]")
     size = (r.number(size_raw[0], "size[0]"), r.number(size_raw[1], "size[1]"))
-    if min(size) <= 0:
-        raise r.fail("size", f"width and height must be positive, got {list(size)}")
+    if min(size) <= 0 or max(size) > MAX_SIZE:
+        raise r.fail(
+            "size", f"width and height must be positive and at most {MAX_SIZE:g}, got {list(size)}"
+        )
     w, h = size
 
     def check_inside(pts: np.ndarray, where: str) -> None:
@@ -337,8 +353,11 @@ def parse_world(text: str, source: str = "<string>") -> World:
     seen: set[int] = set()
     for i, room in enumerate(r.table_list(doc, "rooms")):
         rid = room.get("id")
-        if isinstance(rid, bool) or not isinstance(rid, int) or rid <= 0:
-            raise r.fail(f"rooms[{i}].id", f"expected a positive integer, got {rid!r}")
+        if isinstance(rid, bool) or not isinstance(rid, int) or not 0 < rid <= MAX_ROOM_ID:
+            raise r.fail(
+                f"rooms[{i}].id",
+                f"expected a positive integer (at most {MAX_ROOM_ID}), got {rid!r}",
+            )
         if rid in seen:
             raise r.fail(f"rooms[{i}].id", f"duplicate room id {rid}")
         seen.add(rid)
@@ -374,8 +393,20 @@ def parse_world(text: str, source: str = "<string>") -> World:
                 raise r.fail(f"doors[{i}].rooms", f"unknown room id {x}")
         if pair[0] == pair[1]:
             raise r.fail(f"doors[{i}].rooms", f"a door joins two different rooms, got {pair}")
+        if any(set(pair) == set(d.rooms) for d in doors):
+            raise r.fail(f"doors[{i}].rooms", f"a second door between rooms {pair}")
         c = r.points([door.get("center")], f"doors[{i}].center", 1)[0]
         doors.append(Door(rooms=(pair[0], pair[1]), center=(float(c[0]), float(c[1]))))
+
+    for key in sorted(set(doc) - _KEYS[""]):
+        raise r.fail(key, f"unknown key (a world file has {', '.join(sorted(_KEYS['']))})")
+    for table in ("walls", "rooms", "doors"):
+        for i, t in enumerate(r.table_list(doc, table)):
+            for key in sorted(set(t) - _KEYS[table]):
+                raise r.fail(
+                    f"{table}[{i}].{key}",
+                    f"unknown key (a [[{table}]] table has {', '.join(sorted(_KEYS[table]))})",
+                )
 
     world = World(
         name=name,
@@ -445,10 +476,81 @@ def _validate_geometry(world: World, r: _Reader) -> None:
         raise r.fail(
             "doors", f"the door graph is not connected ({n_comp} separate groups of rooms)"
         )
+    _validate_walls(world, r)
+
+
+def _validate_walls(world: World, r: _Reader) -> None:
+    """The walls part the rooms as the doors say: no room cut in two, and no two rooms open onto
+    each other where no door joins them (checked on a grid of cell centres and the straight
+    links between neighbouring cells that no wall crosses)."""
+    w, h = world.size
+    step = max(_WALL_GRID_STEP, max(w, h) / 1000)
+    xs = np.arange(step / 2, w, step) + 0.011
+    ys = np.arange(step / 2, h, step) + 0.019
+    gx, gy = np.meshgrid(xs, ys)
+    room = world.locate(np.stack([gx, gy], axis=-1))
+    ny, nx = room.shape
+    idx = np.arange(ny * nx).reshape(ny, nx)
+    links = np.concatenate(
+        [
+            np.column_stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()]),
+            np.column_stack([idx[:-1].ravel(), idx[1:].ravel()]),
+        ]
+    )
+    pts = np.column_stack([gx.ravel(), gy.ravel()])
+    rid = room.ravel()
+    a, b = links[:, 0], links[:, 1]
+    open_ = (rid[a] > 0) & (rid[b] > 0) & ~_crosses_any(pts[a], pts[b], world.segments)
+    # rooms that open onto each other without a door
+    cross = open_ & (rid[a] != rid[b])
+    if cross.any():
+        pairs = np.unique(np.sort(np.column_stack([rid[a][cross], rid[b][cross]]), axis=1), axis=0)
+        doors = {frozenset(d.rooms) for d in world.doors}
+        for p, q in pairs:
+            if frozenset((int(p), int(q))) not in doors:
+                k = np.flatnonzero(cross & (np.minimum(rid[a], rid[b]) == p))[0]
+                x, y = (pts[a[k]] + pts[b[k]]) / 2
+                raise r.fail(
+                    "walls",
+                    f"rooms {p} and {q} open onto each other near ({x:.1f}, {y:.1f}) with no "
+                    "wall between them, but no door joins them",
+                )
+    # each room one piece
+    inside = open_ & (rid[a] == rid[b])
+    g = csr_matrix((np.ones(int(inside.sum())), (a[inside], b[inside])), shape=(ny * nx,) * 2)
+    _, label = connected_components(g, directed=False)
+    for room_obj in world.rooms:
+        cells = np.flatnonzero(rid == room_obj.id)
+        parts, counts = np.unique(label[cells], return_counts=True)
+        big = parts[counts * step * step >= _MIN_PART_AREA]
+        if len(big) > 1:
+            k = cells[label[cells] == big[np.argmin(counts[np.isin(parts, big)])]][0]
+            raise r.fail(
+                "walls",
+                f"walls cut room {room_obj.id} into {len(big)} parts (one of them near "
+                f"({pts[k, 0]:.1f}, {pts[k, 1]:.1f})); a room must be one open space (robots "
+                "are placed at random in it; a closed obstacle's inside counts as a part)",
+            )
+
+
+def _crosses_any(p: np.ndarray, q: np.ndarray, segs: np.ndarray) -> np.ndarray:
+    """Whether each segment p -> q (N, 2) touches or crosses any of segs (S, 4), (N,) bool."""
+    out = np.zeros(len(p), dtype=bool)
+
+    def orient(ax, ay, bx, by, cx, cy):
+        return np.sign((bx - ax) * (cy - ay) - (by - ay) * (cx - ax))
+
+    for x1, y1, x2, y2 in segs:
+        d1 = orient(x1, y1, x2, y2, p[:, 0], p[:, 1])
+        d2 = orient(x1, y1, x2, y2, q[:, 0], q[:, 1])
+        d3 = orient(p[:, 0], p[:, 1], q[:, 0], q[:, 1], x1, y1)
+        d4 = orient(p[:, 0], p[:, 1], q[:, 0], q[:, 1], x2, y2)
+        out |= (d1 * d2 <= 0) & (d3 * d4 <= 0)
+    return out
 
 
 def builtin_world_path(name: str) -> Path:
-    """Path of a built-in world file by name ("e1", "e2")."""
+    """Path of a built-in world file by name (one of `BUILTIN_WORLDS`)."""
     return Path(str(resources.files("rcnav") / "worlds" / f"{name}.toml"))
 
 
