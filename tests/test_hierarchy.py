@@ -849,3 +849,14 @@ def test_crafted_model_sidecar_fields_are_checked(e1, e1_model, tmp_path, field,
     write_signed_sidecar(side, meta)
     with pytest.raises(FileFormatError, match=re.escape(field)):
         RCHC.load(path, e1)
+
+
+def test_default_memory_reservoir_is_sparse_and_the_papers_modules_dense(e1):
+    """The memory reservoir's W has about 5 % non-zero entries and runs as a sparse matrix; the
+    localization and navigation reservoirs keep Table I's dense W."""
+    m = RCHC.create(e1, HierarchyConfig(seed=2))
+    nz = np.count_nonzero(m.mem.W) / m.mem.W.size
+    assert m.config.memory.connectivity == 0.05 and abs(nz - 0.05) < 0.003
+    assert m.mem._csr is not None
+    for res in (m.loc, m.nav):
+        assert np.count_nonzero(res.W) == res.W.size and res._csr is None

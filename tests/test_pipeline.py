@@ -524,6 +524,7 @@ def test_sample_counts_reject_nonsense(name, bad):
         (lambda: HierarchyConfig(seed=-1), "HierarchyConfig.seed"),
         (lambda: ModuleConfig(n_units=0), "n_units"),
         (lambda: ModuleConfig(leak_rate=2.0), "leak_rate"),
+        (lambda: ModuleConfig(connectivity=0.0), "connectivity"),
     ],
 )
 def test_configs_reject_nonsense_when_made(make, field):

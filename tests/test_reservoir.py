@@ -70,6 +70,9 @@ def direct_run(res, U, x0=None):
         ("dtype", "float16"),
         ("seed", -3),
         ("seed", 1.5),
+        ("connectivity", 0.0),
+        ("connectivity", 1.5),
+        ("connectivity", float("nan")),
     ],
 )
 def test_config_rejects_nonsense_naming_the_field(field, value):
@@ -456,3 +459,76 @@ def test_weights_do_not_depend_on_the_callers_blas_threads():
         with threadpool_limits(limits=n, user_api="blas"):
             weights.append(Reservoir(cfg).W)
     np.testing.assert_array_equal(weights[0], weights[1])
+
+
+# --- sparse reservoirs (connectivity < 1) ---------------------------------------------------------
+
+
+@pytest.mark.parametrize("c", [0.05, 0.1, 0.3])
+def test_connectivity_is_the_fraction_of_nonzero_weights(c):
+    n = 300
+    sparse = small(n_units=n, connectivity=c, spectral_radius=0.9)
+    dense = small(n_units=n, spectral_radius=0.9)
+    nz = sparse.W != 0
+    # binomial(n^2, c): within 5 standard deviations
+    assert abs(nz.mean() - c) < 5 * np.sqrt(c * (1 - c) / n**2)
+    radius = np.max(np.abs(np.linalg.eigvals(sparse.W)))
+    assert radius == pytest.approx(0.9, rel=1e-10)
+    # the kept entries are the dense draw's, rescaled by one factor
+    ratio = sparse.W[nz] / dense.W[nz]
+    np.testing.assert_allclose(ratio, ratio[0], rtol=1e-12)
+
+
+def test_dense_weights_do_not_change_with_the_connectivity_field():
+    """connectivity 1 (the default) draws no mask: W is N(0, 1) from the second child stream,
+    rescaled, as before the field existed."""
+    res = small(n_units=50, spectral_radius=0.98, seed=7)
+    W = np.random.default_rng(7).spawn(3)[1].standard_normal((50, 50))
+    W *= 0.98 / np.max(np.abs(np.linalg.eigvals(W)))
+    np.testing.assert_array_equal(res.W, W)
+    assert res._csr is None
+
+
+@pytest.mark.parametrize("form", ["paper", "standard"])
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_sparse_reservoir_runs_eq_1(form, dtype):
+    res = small(n_units=120, leak_form=form, connectivity=0.05, input_scaling=2.0, dtype=dtype)
+    assert res._csr is not None  # the sparse product is the one being tested
+    U = np.random.default_rng(3).uniform(-1, 1, (3, 40, 3))
+    X = res.run(U)
+    tol = 1e-12 if dtype == "float64" else 2e-5
+    for b in range(3):
+        np.testing.assert_allclose(X[b], direct_run(res, U[b]), rtol=0, atol=tol)
+    # batch, single sequence and step by step agree (to rounding, as the dense products)
+    np.testing.assert_allclose(res.run(U[1]), X[1], rtol=0, atol=tol / 10)
+    x = np.zeros((3, 120), dtype)
+    for t in range(5):
+        x = res.step(x, U[:, t])
+    np.testing.assert_allclose(x, X[:, 4], rtol=0, atol=tol / 10)
+
+
+def test_sparse_members_side_by_side_run_as_alone():
+    """Sparse reservoirs stacked block-diagonally (navigation members) give each member's states
+    bit for bit, as dense ones do."""
+    parts = [small(n_units=60, connectivity=0.05, seed=s) for s in (1, 2)]
+    W = np.zeros((120, 120))
+    for k, r in enumerate(parts):
+        W[60 * k : 60 * (k + 1), 60 * k : 60 * (k + 1)] = r.W
+    side = Reservoir.from_weights(
+        ReservoirConfig(**{**parts[0].config.to_dict(), "n_units": 120}),
+        np.concatenate([r.W_in for r in parts]),
+        W,
+        np.concatenate([r.bias for r in parts]),
+    )
+    assert side._csr is not None
+    U = np.random.default_rng(0).uniform(-1, 1, (4, 30, 3))
+    np.testing.assert_array_equal(side.run(U), np.concatenate([r.run(U) for r in parts], axis=-1))
+
+
+def test_sparse_reservoir_saved_and_loaded_runs_the_same(tmp_path):
+    res = small(n_units=100, connectivity=0.05)
+    ro = Readout(np.zeros((2, 100)), np.zeros(2), 1e-4)
+    back, _, _ = load_esn(save_esn(tmp_path / "s.npz", res, ro))
+    assert back.config.connectivity == 0.05 and back._csr is not None
+    U = np.random.default_rng(1).uniform(-1, 1, (2, 25, 3))
+    np.testing.assert_array_equal(back.run(U), res.run(U))

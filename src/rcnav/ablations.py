@@ -51,6 +51,10 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         "the paper's single navigation reservoir (no slower memory reservoir beside it)",
         lambda c: dataclasses.replace(c, hierarchy=dataclasses.replace(c.hierarchy, memory=None)),
     ),
+    "dense_nav_memory": (
+        "the memory reservoir with a dense W (default: 5 % of its entries non-zero)",
+        lambda c: _abl_hierarchy(c, "memory", connectivity=1.0),
+    ),
     "nav_spectral_radius_0.98": (
         "navigation reservoir at the paper's spectral radius 0.98 (default 0.5)",
         lambda c: _abl_hierarchy(c, "nav", spectral_radius=0.98),

@@ -57,6 +57,9 @@ class ModuleConfig:
     # 1.3-1.7 times as fast, the same localization, navigation within the noise and a little
     # worse (E2 seeds 0-23: 4936 / 4968 closed-loop runs completed against 4943); float64 stays
     dtype: str = "float64"
+    # the fraction of W's entries that are non-zero: 1, dense, the paper's (the memory
+    # reservoir's default is sparse: `_memory_default`)
+    connectivity: float = 1.0
 
     def __post_init__(self) -> None:
         if not (isinstance(self.d_t, int) and self.d_t >= 1):
@@ -80,6 +83,7 @@ class ModuleConfig:
             leak_form=self.leak_form,
             seed=seed,
             dtype=self.dtype,
+            connectivity=self.connectivity,
         )
 
 
@@ -112,7 +116,10 @@ def _nav_default() -> ModuleConfig:
 
 
 def _memory_default() -> ModuleConfig:
-    # seeds 0-5 (supervisor avoid_gain 250): E1 328 / 378 shortest paths against 266 without it
+    # seeds 0-5 (supervisor avoid_gain 250): E1 328 / 378 shortest paths against 266 without it.
+    # connectivity 0.05 (a sparse W, run as a sparse matrix): E2 seeds 0-23, three drives of 69
+    # runs, 4956 / 4968 completed against 4943 dense (+0.54 +- 0.36 a seed), E2's reproduction
+    # about 1.4 times as fast
     return ModuleConfig(
         n_units=800,
         leak_rate=0.1,
@@ -121,6 +128,7 @@ def _memory_default() -> ModuleConfig:
         d_t=5,
         spectral_radius=0.9,
         bias_scaling=0.2,
+        connectivity=0.05,
     )
 
 
@@ -131,7 +139,8 @@ class HierarchyConfig:
 
     `memory` adds a second, slower reservoir to the navigation module (not in the paper): it
     reads the same input u and the navigation readout reads both, y = W_out [x_nav; x_mem] + b,
-    so the controller remembers the last few seconds (a turn begun, the doorway it came through).
+    so the controller remembers the last few seconds (a turn begun, the doorway it came through);
+    by default its W is sparse (`ModuleConfig.connectivity` 0.05), the largest product made cheap.
     Its d_t must be the navigation's; the navigation's ridge and washout apply. None: the
     paper's single navigation reservoir. `room_trace_leak` a > 0 adds R navigation inputs (not in
     the paper), a leaky trace of the previous-room code p, r(n) = (1 - a) r(n - 1) + a p(n) per

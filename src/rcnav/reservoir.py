@@ -21,11 +21,16 @@ dense N(0, 1) rescaled so that its largest absolute eigenvalue (``numpy.linalg.e
 ``spectral_radius``; ``bias`` (n_units,) is uniform in [-1, 1] times ``bias_scaling``. The three
 are drawn in float64 from independent children (``Generator.spawn``) of
 ``numpy.random.default_rng(seed)``, in that order, then cast to ``dtype``; so ``W`` depends only on
-(seed, n_units, spectral_radius), and float32 weights are the float64 ones rounded.
+(seed, n_units, spectral_radius, connectivity), and float32 weights are the float64 ones rounded.
+With ``connectivity`` c < 1 (not in the paper), each N(0, 1) entry is kept with probability c (a
+uniform draw from W's stream after the Gaussian ones) before the rescaling: a sparse W whose
+non-zero entries are the dense draw's, scaled by one factor.
 
 A block-diagonal ``W`` of equal blocks (reservoirs side by side, as ``HierarchyConfig.nav_members``
-builds them) is run block by block, with 1 / K of the products of the dense matrix; the blocks are
-found from the weights, so a saved and loaded reservoir runs the same way.
+builds them) is run block by block, with 1 / K of the products of the dense matrix; a ``W'`` with
+at most 15 % non-zero entries (a sparse W, stacked or not) is run as a compressed sparse row matrix
+(a numba kernel, the sum over each row's non-zeros in column order). Both are found from the
+weights, so a saved and loaded reservoir runs the same way.
 Persistence stores the weight arrays themselves and loads them as they are (no regeneration), so a
 saved model does not depend on numpy's random streams; shapes and dtype are checked against the
 stored config.
@@ -59,6 +64,9 @@ ESN_FORMAT_VERSION = 1
 # `run` splits a batch into halves of >= 8 sequences from this much work (B T N^2) on
 _THREAD_WORK = 50_000_000
 _MIN_HALF = 8
+# W' with at most this fraction of non-zero entries is run as a sparse matrix (`_sparse_product`):
+# 16 states by an 800 x 800 matrix, 5 % non-zero, 4 times as fast as the dense product, 10 % twice
+_SPARSE_BELOW = 0.15
 
 
 @numba.njit(cache=True, nogil=True)
@@ -68,6 +76,28 @@ def _leak_into(x: np.ndarray, h: np.ndarray, a: float, out: np.ndarray) -> None:
     for b in range(B):
         for i in range(N):
             out[b, i] = x[b, i] + a * (h[b, i] - x[b, i])
+
+
+@numba.njit(cache=True, nogil=True)
+def _sparse_product(
+    indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, x: np.ndarray, out: np.ndarray
+) -> None:
+    """out = x @ W'.T for W' (N, N) in CSR form (indptr, indices, data), x and out (B, N)."""
+    B, N = x.shape
+    xt = np.empty((N, B), x.dtype)  # one state per column: the B products of a weight together
+    for j in range(N):
+        for b in range(B):
+            xt[j, b] = x[b, j]
+    acc = np.empty(B, x.dtype)
+    for i in range(N):
+        acc[:] = 0
+        for k in range(indptr[i], indptr[i + 1]):
+            w = data[k]
+            j = indices[k]
+            for b in range(B):
+                acc[b] += w * xt[j, b]
+        for b in range(B):
+            out[b, i] = acc[b]
 
 
 def _is_int(v: Any) -> bool:
@@ -86,7 +116,8 @@ class ReservoirConfig:
     input_density in [0, 1] (default 0.3); input_scaling a number or one per input (a list or
     array becomes a tuple); bias_scaling >= 0 (default 0.2: the paper gives no value, a prototype
     found 0.2 better than 0.5 for navigation); leak_form "paper" or "standard"; seed >= 0;
-    dtype "float64" or "float32".
+    dtype "float64" or "float32"; connectivity in (0, 1], the fraction of non-zero entries of W
+    (default 1: dense, the paper's).
 
     Table I: localization n_inputs 8, n_units 400, leak_rate 0.01, input_density 0.3; navigation
     n_inputs 19, n_units 400, leak_rate 1, input_density 0.5.
@@ -102,6 +133,7 @@ class ReservoirConfig:
     leak_form: str = "paper"
     seed: int = 0
     dtype: str = "float64"
+    connectivity: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("n_inputs", "n_units"):
@@ -109,7 +141,13 @@ class ReservoirConfig:
             if not _is_int(v) or v < 1:
                 raise ConfigError(f"{name} must be an integer >= 1, got {v!r}")
             object.__setattr__(self, name, int(v))
-        for name in ("leak_rate", "spectral_radius", "input_density", "bias_scaling"):
+        for name in (
+            "leak_rate",
+            "spectral_radius",
+            "input_density",
+            "bias_scaling",
+            "connectivity",
+        ):
             v = getattr(self, name)
             if not _is_real(v) or not math.isfinite(v):
                 raise ConfigError(f"{name} must be a finite number, got {v!r}")
@@ -122,6 +160,8 @@ class ReservoirConfig:
             raise ConfigError(f"input_density must be in [0, 1], got {self.input_density!r}")
         if self.bias_scaling < 0:
             raise ConfigError(f"bias_scaling must be >= 0, got {self.bias_scaling!r}")
+        if not 0.0 < self.connectivity <= 1.0:
+            raise ConfigError(f"connectivity must be in (0, 1], got {self.connectivity!r}")
         s = self.input_scaling
         if _is_real(s):
             if not math.isfinite(s):
@@ -233,6 +273,13 @@ class Reservoir:
         self._Wt_blocks = [
             (sl, np.ascontiguousarray(self._Wt[sl, sl])) for sl in _diagonal_blocks(self._Wt)
         ]
+        self._csr = None
+        if np.count_nonzero(self._Wt) <= _SPARSE_BELOW * self._Wt.size:
+            Wp = self._Wt.T  # W' itself: row i holds the weights into unit i
+            rows, cols = np.nonzero(Wp)
+            indptr = np.zeros(Wp.shape[0] + 1, np.int64)
+            np.cumsum(np.bincount(rows, minlength=Wp.shape[0]), out=indptr[1:])
+            self._csr = (indptr, cols.astype(np.int64), np.ascontiguousarray(Wp[rows, cols]))
 
     # config shortcuts
     @property
@@ -336,7 +383,9 @@ class Reservoir:
         a = self._a
         leaky = self.config.leak_form == "standard" and self.config.leak_rate != 1.0
         for xt in Xt:
-            if len(blocks) == 1:
+            if self._csr is not None:
+                _sparse_product(*self._csr, x, buf)
+            elif len(blocks) == 1:
                 np.dot(x, Wt, out=buf)  # gemv for B = 1, gemm otherwise
             else:
                 for sl, Wb in blocks:
@@ -430,6 +479,8 @@ def _generate_weights(c: ReservoirConfig) -> tuple[np.ndarray, np.ndarray, np.nd
     W_in = np.where(r < d / 2, 1.0, np.where(r < d, -1.0, 0.0))
     W_in *= np.asarray(c.input_scaling, dtype=np.float64)
     W = rng_w.standard_normal((c.n_units, c.n_units))
+    if c.connectivity < 1.0:
+        W *= rng_w.random((c.n_units, c.n_units)) < c.connectivity
     radius = float(np.max(np.abs(np.linalg.eigvals(W))))
     W *= c.spectral_radius / radius
     bias = rng_b.uniform(-1.0, 1.0, c.n_units) * c.bias_scaling
