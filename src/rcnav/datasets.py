@@ -17,7 +17,7 @@ from rcnav.robot import RobotParams, SensorParams
 from rcnav.simulator import SimState, Simulator
 from rcnav.supervisor import Supervisor, SupervisorConfig
 from rcnav.threads import single_blas_thread
-from rcnav.world import World
+from rcnav.world import World, check_world_stamp
 
 DATASET_KIND = "rcnav-dataset"
 DATASET_VERSION = 1
@@ -126,16 +126,7 @@ class Dataset:
     def check_world(self, world: World, source: str = "dataset") -> None:
         """Check that the data were recorded in `world` (its hash) and name its rooms: room,
         prev_room (0: none yet) and goal (a goal room)."""
-        w = self.meta.get("world", {})
-        if not isinstance(w, dict):
-            raise FileFormatError(
-                f"{source}: field 'world' must be a JSON object (name, source, sha256), got {w!r}"
-            )
-        if w.get("sha256") != world.sha256:
-            raise FileFormatError(
-                f"{source}: field 'world.sha256' does not match world {world.name!r} "
-                f"({world.source}): the dataset was recorded in {w.get('name')!r}"
-            )
+        check_world_stamp(self.meta.get("world", {}), world, source, "recorded")
         ids = np.asarray(world.room_ids)
         checks = (
             ("room", self.room, ids),

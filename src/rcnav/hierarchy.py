@@ -32,7 +32,7 @@ from rcnav.resample import downsample
 from rcnav.reservoir import DTYPES, Reservoir, ReservoirConfig, load_modules, save_modules
 from rcnav.robot import RobotParams
 from rcnav.threads import one_blas_thread
-from rcnav.world import World
+from rcnav.world import World, check_world_stamp
 
 MODEL_FORMAT = "rc-hc"
 # wheel speed limit of models and datasets saved without one
@@ -651,16 +651,7 @@ class RCHC:
         for name in ("localization", "navigation"):
             if name not in modules:
                 raise FileFormatError(f"{path}: module '{name}' is missing")
-        w = meta.get("world", {})
-        if not isinstance(w, dict):
-            raise FileFormatError(
-                f"{path}: field 'world' must be a JSON object (name, source, sha256), got {w!r}"
-            )
-        if w.get("sha256") != world.sha256:
-            raise FileFormatError(
-                f"{path}: field 'world.sha256' does not match world {world.name!r}; the model was "
-                f"trained in {w.get('name')!r}"
-            )
+        check_world_stamp(meta.get("world", {}), world, str(path), "trained")
         try:
             config = HierarchyConfig.from_dict(meta["config"])
         except (KeyError, TypeError, ValueError, ConfigError) as e:

@@ -13,7 +13,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, shortest_path
 
-from rcnav.errors import WorldError
+from rcnav.errors import FileFormatError, WorldError
 
 BUILTIN_WORLDS = ("e1", "e2", "e2-symmetric")
 #: Smallest distance (cm) from a door centre to any wall: the robot (radius 5 cm) must fit through.
@@ -547,6 +547,20 @@ def _crosses_any(p: np.ndarray, q: np.ndarray, segs: np.ndarray) -> np.ndarray:
         d4 = orient(p[:, 0], p[:, 1], q[:, 0], q[:, 1], x2, y2)
         out |= (d1 * d2 <= 0) & (d3 * d4 <= 0)
     return out
+
+
+def check_world_stamp(stamp: object, world: World, source: str, made: str) -> None:
+    """Check a saved file's field 'world' (name, source, sha256) against `world`: FileFormatError
+    naming `source` and saying where the file was `made` ("recorded", "trained")."""
+    if not isinstance(stamp, dict):
+        raise FileFormatError(
+            f"{source}: field 'world' must be a JSON object (name, source, sha256), got {stamp!r}"
+        )
+    if stamp.get("sha256") != world.sha256:
+        raise FileFormatError(
+            f"{source}: field 'world.sha256' does not match world {world.name!r} "
+            f"({world.source}): it was {made} in {stamp.get('name')!r}"
+        )
 
 
 def builtin_world_path(name: str) -> Path:
