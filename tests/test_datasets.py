@@ -528,3 +528,14 @@ def test_rooms_must_be_the_worlds(small, e1):
     ):
         with pytest.raises(FileFormatError, match=rf"here.npz: {field}: \[(99|-1|4)\] not among"):
             _bad(small, **change).check_world(e1, "here.npz")
+
+
+def test_sidecar_from_before_the_body_hash_still_loads(saved, small):
+    """Files written before sidecars hashed their own body have no 'meta_sha256': they load as
+    they did (nothing to check them against)."""
+    side = saved.with_suffix(".json")
+    meta = json.loads(side.read_text())
+    del meta["meta_sha256"]
+    side.write_text(json.dumps(meta))
+    back = load_dataset(saved)
+    np.testing.assert_array_equal(back.sensors, small.sensors)
