@@ -270,16 +270,19 @@ class Reservoir:
         self._Win_t = np.ascontiguousarray(Win64.T, dtype=dt)
         self._b = b64.astype(dt)
         self._a = dt.type(a)
-        self._Wt_blocks = [
-            (sl, np.ascontiguousarray(self._Wt[sl, sl])) for sl in _diagonal_blocks(self._Wt)
-        ]
+        # the product of a step: W' as a sparse matrix, else block by block (one dense block)
         self._csr = None
+        self._Wt_blocks = []
         if np.count_nonzero(self._Wt) <= _SPARSE_BELOW * self._Wt.size:
             Wp = self._Wt.T  # W' itself: row i holds the weights into unit i
             rows, cols = np.nonzero(Wp)
             indptr = np.zeros(Wp.shape[0] + 1, np.int64)
             np.cumsum(np.bincount(rows, minlength=Wp.shape[0]), out=indptr[1:])
             self._csr = (indptr, cols.astype(np.int64), np.ascontiguousarray(Wp[rows, cols]))
+        else:
+            self._Wt_blocks = [
+                (sl, np.ascontiguousarray(self._Wt[sl, sl])) for sl in _diagonal_blocks(self._Wt)
+            ]
 
     # config shortcuts
     @property
