@@ -1,7 +1,9 @@
 """Closed-loop figures over many random reservoirs, as the README's Results quote them.
 
 argv: world (e1, e2 or a path), first seed, last seed, runs a drive (default: the world's
-`rcnav reproduce` runs, 63 in E1 and 23 in E2; the README's E2 figures use 69).
+`rcnav reproduce` runs, 63 in E1 and 23 in E2; the README's E2 figures use 69), then any
+`FIELD=VALUE` of `ExperimentConfig` to screen a variant (VALUE read as JSON, e.g.
+`memory_units=1600`).
 
 Per seed: the defaults trained as `rcnav reproduce` trains them, then the development drive
 (closed-loop seed = seed + 1, with the oracle-rooms and kidnapping drives, as in the report)
@@ -19,6 +21,7 @@ from functools import partial
 
 import numpy as np
 
+from rcnav.errors import ConfigError
 from rcnav.evaluation import closed_loop
 from rcnav.pipeline import ExperimentConfig, _drive_protocol, evaluate, train
 from rcnav.threads import run_jobs
@@ -31,10 +34,11 @@ def _counts(summary: dict) -> list[int]:
     return [summary["completed"], summary["shortest_path"], summary["collisions"]]
 
 
-def one_seed(world, seed: int, runs: int) -> dict:
-    """Train seed `seed`'s defaults and drive them: the per-seed JSON record."""
+def one_seed(world, seed: int, runs: int, overrides: dict | None = None) -> dict:
+    """Train seed `seed`'s defaults (with `overrides` of their fields) and drive them: the
+    per-seed JSON record."""
     t = time.perf_counter()
-    cfg = dataclasses.replace(ExperimentConfig(), seed=seed, nav_runs=runs)
+    cfg = ExperimentConfig(**{**(overrides or {}), "seed": seed, "nav_runs": runs})
     tr = train(world, cfg)
     train_s = time.perf_counter() - t
     oracle_sets = tr.oracle_sets if cfg.oracle_refit else None  # as `reproduce`
@@ -88,17 +92,40 @@ def totals(rows: list[dict]) -> dict:
     }
 
 
+def parse_overrides(args: list[str]) -> dict:
+    """`FIELD=VALUE` arguments -> ExperimentConfig fields (VALUE as JSON, else the string)."""
+    fields = {f.name for f in dataclasses.fields(ExperimentConfig)} - {"seed", "nav_runs"}
+    out = {}
+    for arg in args:
+        name, sep, text = arg.partition("=")
+        if not sep or name not in fields:
+            sys.exit(f"seeds.py: {arg!r} is not FIELD=VALUE of an ExperimentConfig field")
+        try:
+            out[name] = json.loads(text)
+        except json.JSONDecodeError:
+            out[name] = text
+    try:
+        ExperimentConfig(**out)  # refused here, before any work, if a value is nonsense
+    except (ConfigError, TypeError) as e:
+        sys.exit(f"seeds.py: {e}")
+    return out
+
+
 def main() -> None:
     if len(sys.argv) < 4:
-        sys.exit("usage: seeds.py WORLD FIRST_SEED LAST_SEED [RUNS]")
+        sys.exit("usage: seeds.py WORLD FIRST_SEED LAST_SEED [RUNS] [FIELD=VALUE ...]")
     world = load_world(sys.argv[1])
     first, last = int(sys.argv[2]), int(sys.argv[3])
-    runs = int(sys.argv[4]) if len(sys.argv) > 4 else ExperimentConfig().runs_for(world)
+    rest = sys.argv[4:]
+    runs = int(rest.pop(0)) if rest and "=" not in rest[0] else None
+    overrides = parse_overrides(rest)
+    if runs is None:
+        runs = ExperimentConfig(**overrides).runs_for(world)
     rows = []
     for seed in range(first, last + 1):
-        rows.append(one_seed(world, seed, runs))
+        rows.append(one_seed(world, seed, runs, overrides))
         print(json.dumps(rows[-1]), flush=True)
-    print(json.dumps({"world": world.name, **totals(rows)}))
+    print(json.dumps({"world": world.name, **overrides, **totals(rows)}))
 
 
 if __name__ == "__main__":

@@ -955,6 +955,8 @@ def test_reproduce_size_options_reach_the_config():
         "400000",
         "--nav-members",
         "2",
+        "--memory-units",
+        "1200",
         "--recovery-samples",
         "90000",
         "--later-recovery-samples",
@@ -970,6 +972,7 @@ def test_reproduce_size_options_reach_the_config():
     default = ExperimentConfig()
     assert not cfg.member_nav_data and default.member_nav_data
     assert cfg.nav_members == 2 and default.nav_members is None
+    assert cfg.memory_units == 1200 and default.memory_units is None
     assert cfg.oracle_refit and not default.oracle_refit
     assert cfg.recovery_samples == 90_000 and default.recovery_samples is None
     assert cfg.later_recovery_samples == 70_000 and default.later_recovery_samples is None
@@ -1221,6 +1224,39 @@ def test_navigation_members_reject_what_would_split_localization(kw, e1, e2):
     assert TINY.nav_members_for(e1) == 1 and TINY.hierarchy_for(e1).nav_members == 1
     assert dataclasses.replace(TINY, **kw).nav_members_for(e2) == 1
     assert dataclasses.replace(TINY, nav_members=3).nav_members_for(e1) == 3
+
+
+def test_memory_units_size_the_memory_reservoir_and_keep_its_connections_a_unit(e1, e2):
+    """`memory_units` sets the memory reservoir's size in every world, its sparse W keeping the
+    same expected connections a unit; a dense W stays dense, unset the hierarchy's stands, and
+    without a memory reservoir there is nothing to size."""
+    mem = TINY.hierarchy.memory
+    for world in (e1, e2):
+        assert TINY.hierarchy_for(world).memory == mem
+        for units in (50, 200, 1600):
+            got = dataclasses.replace(TINY, memory_units=units).hierarchy_for(world).memory
+            assert got.n_units == units
+            assert got.connectivity * units == pytest.approx(mem.connectivity * mem.n_units)
+            assert (
+                dataclasses.replace(got, n_units=mem.n_units, connectivity=mem.connectivity) == mem
+            )
+    # the default's 800 units at 5 % become 1600 at 2.5 %, as screened
+    big = ExperimentConfig(memory_units=1600).hierarchy_for(e2).memory
+    assert (big.n_units, big.connectivity) == (1600, 0.025)
+    dense = dataclasses.replace(
+        TINY,
+        hierarchy=dataclasses.replace(
+            TINY.hierarchy, memory=dataclasses.replace(mem, connectivity=1.0)
+        ),
+    )
+    assert dataclasses.replace(dense, memory_units=300).hierarchy_for(e2).memory.connectivity == 1
+    # 5 connections a unit (100 units, 5 %) are all of 4 units' W
+    assert dataclasses.replace(TINY, memory_units=4).hierarchy_for(e1).memory.connectivity == 1
+    none = dataclasses.replace(TINY, hierarchy=dataclasses.replace(TINY.hierarchy, memory=None))
+    assert dataclasses.replace(none, memory_units=300).hierarchy_for(e2).memory is None
+    for bad in (0, -3, 1.5, True):
+        with pytest.raises(ConfigError, match="ExperimentConfig.memory_units"):
+            dataclasses.replace(TINY, memory_units=bad)
 
 
 @pytest.mark.parametrize("members", [0, 1.5, True, "2"])

@@ -52,8 +52,12 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         lambda c: dataclasses.replace(c, hierarchy=dataclasses.replace(c.hierarchy, memory=None)),
     ),
     "dense_nav_memory": (
-        "the memory reservoir with a dense W (default: 5 % of its entries non-zero)",
+        "the memory reservoir with a dense W (default: about 40 connections a unit)",
         lambda c: _abl_hierarchy(c, "memory", connectivity=1.0),
+    ),
+    "large_nav_memory": (
+        "the memory reservoir of 1600 units, about 40 connections a unit (default 800)",
+        lambda c: dataclasses.replace(c, memory_units=1600),
     ),
     "nav_spectral_radius_0.98": (
         "navigation reservoir at the paper's spectral radius 0.98 (default 0.5)",

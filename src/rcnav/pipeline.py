@@ -87,6 +87,11 @@ class ExperimentConfig:
     # fresh starts shared): E2 seeds 0-23 1645 / 1656 shortest paths, 1647 completions against
     # 1610, 1621 with all on the first one (False)
     member_nav_data: bool = True
+    # units of the memory reservoir (`hierarchy.memory.n_units`), a sparse W keeping its
+    # connections a unit (connectivity scaled by n_units / memory_units); None: the hierarchy's
+    # 800. E2 seeds 0-23, three drives of 69 runs: 1600 4965 / 4968 completed against 4956, at
+    # 1.6 times the reproduction's time; 1200 worse (see docs/experiments.md)
+    memory_units: int | None = None
     nav_runs: int = 0
     kidnap_runs: int = 12
     oracle: bool = True
@@ -107,7 +112,7 @@ class ExperimentConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("nav_samples", "recovery_samples", "later_recovery_samples"):
+        for name in ("nav_samples", "recovery_samples", "later_recovery_samples", "memory_units"):
             v = getattr(self, name)
             if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
                 raise ConfigError(
@@ -274,9 +279,17 @@ class ExperimentConfig:
         return 2
 
     def hierarchy_for(self, world: World) -> HierarchyConfig:
-        """`hierarchy` with `nav_members_for(world)` and the navigation ridge scaled to the
-        navigation samples (if enabled)."""
+        """`hierarchy` with `nav_members_for(world)`, `memory_units` (if set) and the navigation
+        ridge scaled to the navigation samples (if enabled)."""
         h = dataclasses.replace(self.hierarchy, nav_members=self.nav_members_for(world))
+        mem, units = h.memory, self.memory_units
+        if mem is not None and units is not None and units != mem.n_units:
+            c = mem.connectivity
+            if c < 1:
+                c = min(1.0, c * (mem.n_units / units))
+            h = dataclasses.replace(
+                h, memory=dataclasses.replace(mem, n_units=units, connectivity=c)
+            )
         if not self.scale_nav_ridge:
             return h
         ridge = h.nav.ridge * self.nav_samples_for(world) / PAPER_SIZES["nav_train"]
