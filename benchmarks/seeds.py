@@ -2,8 +2,8 @@
 
 argv: world (e1, e2 or a path), first seed, last seed, runs a drive (default: the world's
 `rcnav reproduce` runs, 63 in E1 and 23 in E2; the README's E2 figures use 69), then any
-`FIELD=VALUE` of `ExperimentConfig` to screen a variant (VALUE read as JSON, e.g.
-`memory_units=1600`).
+`FIELD=VALUE` of `ExperimentConfig` to screen a variant (VALUE read as JSON; FIELD may be a
+dotted path into the nested configs: `memory_units=1600`, `hierarchy.memory.leak_rate=0.05`).
 
 Per seed: the defaults trained as `rcnav reproduce` trains them, then the development drive
 (closed-loop seed = seed + 1, with the oracle-rooms and kidnapping drives, as in the report)
@@ -34,11 +34,11 @@ def _counts(summary: dict) -> list[int]:
     return [summary["completed"], summary["shortest_path"], summary["collisions"]]
 
 
-def one_seed(world, seed: int, runs: int, overrides: dict | None = None) -> dict:
-    """Train seed `seed`'s defaults (with `overrides` of their fields) and drive them: the
-    per-seed JSON record."""
+def one_seed(world, seed: int, runs: int, base: ExperimentConfig | None = None) -> dict:
+    """Train seed `seed` of `base` (default: the defaults) and drive it: the per-seed JSON
+    record."""
     t = time.perf_counter()
-    cfg = ExperimentConfig(**{**(overrides or {}), "seed": seed, "nav_runs": runs})
+    cfg = dataclasses.replace(base or ExperimentConfig(), seed=seed, nav_runs=runs)
     tr = train(world, cfg)
     train_s = time.perf_counter() - t
     oracle_sets = tr.oracle_sets if cfg.oracle_refit else None  # as `reproduce`
@@ -92,23 +92,39 @@ def totals(rows: list[dict]) -> dict:
     }
 
 
-def parse_overrides(args: list[str]) -> dict:
-    """`FIELD=VALUE` arguments -> ExperimentConfig fields (VALUE as JSON, else the string)."""
-    fields = {f.name for f in dataclasses.fields(ExperimentConfig)} - {"seed", "nav_runs"}
-    out = {}
+def _replaced(obj, path: list[str], value):
+    """The frozen dataclass `obj` with the field at dotted `path` set to `value`."""
+    names = {f.name for f in dataclasses.fields(obj)}
+    if path[0] not in names:
+        raise KeyError(path[0])
+    if len(path) > 1:
+        inner = getattr(obj, path[0])
+        if not dataclasses.is_dataclass(inner):
+            raise KeyError(path[1])
+        value = _replaced(inner, path[1:], value)
+    return dataclasses.replace(obj, **{path[0]: value})
+
+
+def configured(args: list[str]) -> tuple[ExperimentConfig, dict]:
+    """`FIELD=VALUE` arguments (VALUE as JSON, else the string; FIELD a dotted path) -> the
+    defaults with those fields set, and the overrides as a dict."""
+    cfg, out = ExperimentConfig(), {}
     for arg in args:
         name, sep, text = arg.partition("=")
-        if not sep or name not in fields:
+        if not sep or name.split(".")[0] in ("seed", "nav_runs"):
             sys.exit(f"seeds.py: {arg!r} is not FIELD=VALUE of an ExperimentConfig field")
         try:
-            out[name] = json.loads(text)
+            value = json.loads(text)
         except json.JSONDecodeError:
-            out[name] = text
-    try:
-        ExperimentConfig(**out)  # refused here, before any work, if a value is nonsense
-    except (ConfigError, TypeError) as e:
-        sys.exit(f"seeds.py: {e}")
-    return out
+            value = text
+        try:
+            cfg = _replaced(cfg, name.split("."), value)
+        except KeyError as e:
+            sys.exit(f"seeds.py: {arg!r}: no field {e} in ExperimentConfig")
+        except (ConfigError, TypeError) as e:  # refused before any work
+            sys.exit(f"seeds.py: {arg!r}: {e}")
+        out[name] = value
+    return cfg, out
 
 
 def main() -> None:
@@ -118,12 +134,12 @@ def main() -> None:
     first, last = int(sys.argv[2]), int(sys.argv[3])
     rest = sys.argv[4:]
     runs = int(rest.pop(0)) if rest and "=" not in rest[0] else None
-    overrides = parse_overrides(rest)
+    base, overrides = configured(rest)
     if runs is None:
-        runs = ExperimentConfig(**overrides).runs_for(world)
+        runs = base.runs_for(world)
     rows = []
     for seed in range(first, last + 1):
-        rows.append(one_seed(world, seed, runs, overrides))
+        rows.append(one_seed(world, seed, runs, base))
         print(json.dumps(rows[-1]), flush=True)
     print(json.dumps({"world": world.name, **overrides, **totals(rows)}))
 
