@@ -119,7 +119,8 @@ def _memory_default() -> ModuleConfig:
     # seeds 0-5 (supervisor avoid_gain 250): E1 328 / 378 shortest paths against 266 without it.
     # connectivity 0.05 (a sparse W, run as a sparse matrix): E2 seeds 0-23, three drives of 69
     # runs, 4956 / 4968 completed against 4943 dense (+0.54 +- 0.36 a seed), E2's reproduction
-    # about 1.4 times as fast
+    # about 1.4 times as fast. Leak 0.05 or 0.2 instead of 0.1 on the same draws: E2 -1.8 and
+    # -1.2 completions a seed (seeds 0-10 / 0-23), with collisions
     return ModuleConfig(
         n_units=800,
         leak_rate=0.1,
