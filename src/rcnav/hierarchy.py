@@ -110,6 +110,8 @@ def _nav_default() -> ModuleConfig:
         d_t=5,
         spectral_radius=0.5,
         bias_scaling=0.2,
+        # per 100,000 samples (`ExperimentConfig.scale_nav_ridge`); 5 or 20 on the same draws:
+        # E2 -1.3 and -1.5 completions a seed (seeds 0-11)
         ridge=10.0,
         washout=20,
     )
