@@ -97,6 +97,8 @@ def _loc_default() -> ModuleConfig:
         input_scaling=30.0,
         d_t=10,
         bias_scaling=0.2,
+        # ridge 1: E2 -2.5 completions a seed (seeds 0-5); a sparse W (connectivity 0.05, 1.45
+        # times as fast): -1.0 (seeds 0-23)
         ridge=1e-4,
         washout=100,
     )
@@ -108,6 +110,7 @@ def _nav_default() -> ModuleConfig:
         input_density=0.5,
         input_scaling=1.0,
         d_t=5,
+        # 0.3 / 0.7 on the same draws: E2 -0.13 / -0.54 completions a seed (seeds 0-23 / 0-12)
         spectral_radius=0.5,
         bias_scaling=0.2,
         # per 100,000 samples (`ExperimentConfig.scale_nav_ridge`); 5 or 20 on the same draws:
@@ -122,7 +125,8 @@ def _memory_default() -> ModuleConfig:
     # connectivity 0.05 (a sparse W, run as a sparse matrix): E2 seeds 0-23, three drives of 69
     # runs, 4956 / 4968 completed against 4943 dense (+0.54 +- 0.36 a seed), E2's reproduction
     # about 1.4 times as fast. Leak 0.05 or 0.2 instead of 0.1 on the same draws: E2 -1.8 and
-    # -1.2 completions a seed (seeds 0-10 / 0-23), with collisions
+    # -1.2 completions a seed (seeds 0-10 / 0-23), with collisions; spectral radius 0.95:
+    # -0.43 (seeds 0-13)
     return ModuleConfig(
         n_units=800,
         leak_rate=0.1,
@@ -161,10 +165,12 @@ class HierarchyConfig:
     loc: ModuleConfig = field(default_factory=_loc_default)
     nav: ModuleConfig = field(default_factory=_nav_default)
     memory: ModuleConfig | None = field(default_factory=_memory_default)
+    # sensors 4 / 5 on the same draws: E2 +0.17 / -0.42 completions a seed (seeds 0-23 / 0-11)
     sensor_scaling: float = 3.0
     room_scaling: float = 1.0
     goal_scaling: float = 3.0
-    # E2 672 / 828 shortest paths against 526 without it (69 runs a seed, seeds 0-11)
+    # E2 672 / 828 shortest paths against 526 without it (69 runs a seed, seeds 0-11); 0.1 on
+    # the same draws: -0.33 completions a seed (seeds 0-11)
     room_trace_leak: float = 0.05
     seed: int = 0
     nav_draw: int = 0

@@ -1,0 +1,90 @@
+"""Paired comparison of two `benchmarks/seeds.py` logs: a variant against a baseline, seed by seed.
+
+argv: the variant's log, the baseline's log (for example
+`benchmarks/records/e2_defaults_seeds_0-23.jsonl`, `python3 benchmarks/seeds.py e2 0 23 69` of
+the defaults: rerun and replace it whenever a default changes a model). A seed's score is its
+completions over its three drives (development and the two held-out ones); the seeds in both
+logs are compared. One line a seed that differs, then the
+totals as JSON on the last line: completions, shortest paths and runs with a collision of each,
+the mean and standard error of the per-seed differences, better / worse seeds and the two-sided
+sign test's p (ties left out).
+"""
+
+import json
+import math
+import sys
+
+
+def load(path: str) -> dict[int, dict]:
+    """The per-seed records of a seeds.py log, by seed (the totals line and other lines skipped)."""
+    rows = {}
+    with open(path) as f:
+        for line in f:
+            line = line.strip()
+            if not line.startswith("{"):
+                continue
+            d = json.loads(line)
+            if isinstance(d.get("seed"), int) and "dev" in d:
+                rows[d["seed"]] = d
+    return rows
+
+
+def score(r: dict) -> tuple[int, int, int]:
+    """(completed, shortest, runs with a collision) over a record's three drives."""
+    drives = [r["dev"], *r["held_out"]]
+    return tuple(sum(d[i] for d in drives) for i in range(3))
+
+
+def _summed(scores) -> dict:
+    """Sums of (completed, shortest, collisions) triples."""
+    t = [sum(x[i] for x in scores) for i in range(3)]
+    return {"completed": t[0], "shortest": t[1], "collisions": t[2]}
+
+
+def sign_test(better: int, worse: int) -> float:
+    """Two-sided binomial p of `better` against `worse` at probability 1/2."""
+    n, k = better + worse, min(better, worse)
+    if n == 0:
+        return 1.0
+    return min(1.0, 2 * sum(math.comb(n, i) for i in range(k + 1)) / 2**n)
+
+
+def compare(new: dict[int, dict], base: dict[int, dict]) -> dict:
+    """Totals and per-seed statistics over the seeds both logs hold."""
+    seeds = sorted(set(new) & set(base))
+    if not seeds:
+        sys.exit("paired.py: the two logs have no seed in common")
+    a = {s: score(new[s]) for s in seeds}
+    b = {s: score(base[s]) for s in seeds}
+    diffs = [a[s][0] - b[s][0] for s in seeds]
+    n = len(diffs)
+    mean = sum(diffs) / n
+    se = math.sqrt(sum((d - mean) ** 2 for d in diffs) / (n - 1) / n) if n > 1 else float("nan")
+    better, worse = sum(d > 0 for d in diffs), sum(d < 0 for d in diffs)
+    runs = sum(3 * new[s]["runs"] for s in seeds)
+    return {
+        "seeds": seeds,
+        "runs": runs,
+        "new": _summed(a.values()),
+        "base": _summed(b.values()),
+        "per_seed_mean": round(mean, 3),
+        "per_seed_se": round(se, 3),
+        "better": better,
+        "worse": worse,
+        "sign_p": round(sign_test(better, worse), 3),
+        "differing": {s: a[s][0] - b[s][0] for s in seeds if a[s][0] != b[s][0]},
+    }
+
+
+def main() -> None:
+    if len(sys.argv) != 3:
+        sys.exit("usage: paired.py VARIANT.log BASELINE.log")
+    new, base = load(sys.argv[1]), load(sys.argv[2])
+    out = compare(new, base)
+    for s, d in out["differing"].items():
+        print(f"seed {s}: {score(new[s])} against {score(base[s])} ({d:+d} completions)")
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
