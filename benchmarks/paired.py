@@ -2,7 +2,8 @@
 
 argv: the variant's log, the baseline's log (for example
 `benchmarks/records/e2_defaults_seeds_0-23.jsonl`, `python3 benchmarks/seeds.py e2 0 23 69` of
-the defaults: rerun and replace it whenever a default changes a model). A seed's score is its
+the defaults, or `e1_defaults_seeds_0-11.jsonl`, `seeds.py e1 0 11`: rerun and replace them
+whenever a default changes a model). A seed's score is its
 completions over its three drives (development and the two held-out ones); the seeds in both
 logs are compared. One line a seed that differs, then the
 totals as JSON on the last line: completions, shortest paths and runs with a collision of each,

@@ -165,7 +165,8 @@ class HierarchyConfig:
     loc: ModuleConfig = field(default_factory=_loc_default)
     nav: ModuleConfig = field(default_factory=_nav_default)
     memory: ModuleConfig | None = field(default_factory=_memory_default)
-    # sensors 4 / 5 on the same draws: E2 +0.17 / -0.42 completions a seed (seeds 0-23 / 0-11)
+    # sensors 4 / 5 on the same draws: E2 +0.17 / -0.42 completions a seed (seeds 0-23 / 0-11),
+    # E1 the same runs at 4 (seeds 0-11)
     sensor_scaling: float = 3.0
     room_scaling: float = 1.0
     goal_scaling: float = 3.0
