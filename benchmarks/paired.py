@@ -3,12 +3,12 @@
 argv: the variant's log, the baseline's log (for example
 `benchmarks/records/e2_defaults_seeds_0-23.jsonl`, `python3 benchmarks/seeds.py e2 0 23 69` of
 the defaults, or `e1_defaults_seeds_0-11.jsonl`, `seeds.py e1 0 11`: rerun and replace them
-whenever a default changes a model). A seed's score is its
-completions over its three drives (development and the two held-out ones); the seeds in both
-logs are compared. One line a seed that differs, then the
-totals as JSON on the last line: completions, shortest paths and runs with a collision of each,
-the mean and standard error of the per-seed differences, better / worse seeds and the two-sided
-sign test's p (ties left out).
+whenever a default changes a model). A seed's score is its completions over its drives (the
+development drive and the held-out ones); the seeds in both logs are compared, and must have
+been driven with the same runs. One line a seed that differs, then the totals as JSON on the
+last line: completions, shortest paths and runs with a collision of each, the mean and standard
+error of the per-seed differences, better / worse seeds and the two-sided sign test's p (ties
+left out).
 """
 
 import json
@@ -31,7 +31,7 @@ def load(path: str) -> dict[int, dict]:
 
 
 def score(r: dict) -> tuple[int, int, int]:
-    """(completed, shortest, runs with a collision) over a record's three drives."""
+    """(completed, shortest, runs with a collision) over a record's drives."""
     drives = [r["dev"], *r["held_out"]]
     return tuple(sum(d[i] for d in drives) for i in range(3))
 
@@ -55,6 +55,9 @@ def compare(new: dict[int, dict], base: dict[int, dict]) -> dict:
     seeds = sorted(set(new) & set(base))
     if not seeds:
         sys.exit("paired.py: the two logs have no seed in common")
+    for s in seeds:
+        if (new[s]["runs"], len(new[s]["held_out"])) != (base[s]["runs"], len(base[s]["held_out"])):
+            sys.exit(f"paired.py: seed {s}: the logs' drives differ (runs, held-out drives)")
     a = {s: score(new[s]) for s in seeds}
     b = {s: score(base[s]) for s in seeds}
     diffs = [a[s][0] - b[s][0] for s in seeds]
@@ -62,7 +65,7 @@ def compare(new: dict[int, dict], base: dict[int, dict]) -> dict:
     mean = sum(diffs) / n
     se = math.sqrt(sum((d - mean) ** 2 for d in diffs) / (n - 1) / n) if n > 1 else float("nan")
     better, worse = sum(d > 0 for d in diffs), sum(d < 0 for d in diffs)
-    runs = sum(3 * new[s]["runs"] for s in seeds)
+    runs = sum((1 + len(new[s]["held_out"])) * new[s]["runs"] for s in seeds)
     return {
         "seeds": seeds,
         "runs": runs,
