@@ -98,7 +98,7 @@ def _loc_default() -> ModuleConfig:
         d_t=10,
         bias_scaling=0.2,
         # ridge 1: E2 -2.5 completions a seed (seeds 0-5); a sparse W (connectivity 0.05, E2's
-        # reproduction 1.34 times as fast): -1.0 (seeds 0-23)
+        # reproduction 1.34 times as fast): -1.0 (seeds 0-23); 0.12: -0.5 (seeds 0-23)
         ridge=1e-4,
         washout=100,
     )
