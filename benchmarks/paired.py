@@ -8,7 +8,8 @@ development drive and the held-out ones); the seeds in both logs are compared, a
 been driven with the same runs. One line a seed that differs, then the totals as JSON on the
 last line: completions, shortest paths and runs with a collision of each, the mean and standard
 error of the per-seed differences, better / worse seeds and the two-sided sign test's p (ties
-left out).
+left out), and where both logs' totals lines name their configurations, the fields that differ
+("config_changes": dotted field -> [baseline, variant]).
 """
 
 import json
@@ -28,6 +29,28 @@ def load(path: str) -> dict[int, dict]:
             if isinstance(d.get("seed"), int) and "dev" in d:
                 rows[d["seed"]] = d
     return rows
+
+
+def load_config(path: str) -> dict | None:
+    """The configuration on a seeds.py log's totals line (None: a log without one)."""
+    config = None
+    with open(path) as f:
+        for line in f:
+            if line.startswith("{"):
+                config = json.loads(line).get("config", config)
+    return config
+
+
+def config_changes(new: dict, base: dict, prefix: str = "") -> dict[str, list]:
+    """Dotted field -> [base value, new value] for every leaf that differs between two configs."""
+    out = {}
+    for key in sorted(set(new) | set(base)):
+        a, b = base.get(key), new.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            out.update(config_changes(b, a, f"{prefix}{key}."))
+        elif a != b:
+            out[f"{prefix}{key}"] = [a, b]
+    return out
 
 
 def score(r: dict) -> tuple[int, int, int]:
@@ -85,6 +108,9 @@ def main() -> None:
         sys.exit("usage: paired.py VARIANT.log BASELINE.log")
     new, base = load(sys.argv[1]), load(sys.argv[2])
     out = compare(new, base)
+    configs = load_config(sys.argv[1]), load_config(sys.argv[2])
+    if None not in configs:
+        out["config_changes"] = config_changes(*configs)
     for s, d in out["differing"].items():
         print(f"seed {s}: {score(new[s])} against {score(base[s])} ({d:+d} completions)")
     print(json.dumps(out))

@@ -10,7 +10,8 @@ Per seed: the defaults trained as `rcnav reproduce` trains them, then the develo
 and two held-out drives (closed-loop seeds seed + 101 and seed + 202, which no default was
 chosen on). One JSON line a seed: "loc" (test drive current / previous), "dev", "held_out"
 ([completed, shortest, runs with a collision] a drive), "closed_loop_loc", "oracle",
-"kidnapping", "train_s", "total_s". Last line: JSON of the totals over the seeds.
+"kidnapping", "train_s", "total_s". Last line: JSON of the totals over the seeds, with the
+overrides and the whole configuration driven ("config", seed and runs aside).
 """
 
 import dataclasses
@@ -141,7 +142,7 @@ def main() -> None:
     for seed in range(first, last + 1):
         rows.append(one_seed(world, seed, runs, base))
         print(json.dumps(rows[-1]), flush=True)
-    print(json.dumps({"world": world.name, **overrides, **totals(rows)}))
+    print(json.dumps({"world": world.name, **overrides, **totals(rows), "config": base.to_dict()}))
 
 
 if __name__ == "__main__":

@@ -1229,7 +1229,7 @@ def test_navigation_members_reject_what_would_split_localization(kw, e1, e2):
 def test_memory_units_size_the_memory_reservoir_and_keep_its_connections_a_unit(e1, e2):
     """`memory_units` sets the memory reservoir's size in every world, its sparse W keeping the
     same expected connections a unit; a dense W stays dense, unset the hierarchy's stands, and
-    without a memory reservoir there is nothing to size."""
+    without a memory reservoir a size is refused, not ignored."""
     mem = TINY.hierarchy.memory
     for world in (e1, e2):
         assert TINY.hierarchy_for(world).memory == mem
@@ -1253,7 +1253,9 @@ def test_memory_units_size_the_memory_reservoir_and_keep_its_connections_a_unit(
     # 5 connections a unit (100 units, 5 %) are all of 4 units' W
     assert dataclasses.replace(TINY, memory_units=4).hierarchy_for(e1).memory.connectivity == 1
     none = dataclasses.replace(TINY, hierarchy=dataclasses.replace(TINY.hierarchy, memory=None))
-    assert dataclasses.replace(none, memory_units=300).hierarchy_for(e2).memory is None
+    assert none.hierarchy_for(e2).memory is None
+    with pytest.raises(ConfigError, match="memory_units: 300 set, but hierarchy.memory is None"):
+        dataclasses.replace(none, memory_units=300)
     for bad in (0, -3, 1.5, True):
         with pytest.raises(ConfigError, match="ExperimentConfig.memory_units"):
             dataclasses.replace(TINY, memory_units=bad)
@@ -1314,6 +1316,22 @@ def test_warmup_option_reaches_every_closed_loop_drive(e1, monkeypatch):
     pipeline.evaluate(model, cfg, None, seed=0, workers=1)
     assert len(seen) == 3 and all(w == "controller" for w, _ in seen)
     assert all(s == cfg.supervisor for _, s in seen)
+
+
+def test_an_ablation_that_cannot_apply_is_refused_before_any_output(e1, tmp_path):
+    """`large_nav_memory` without a memory reservoir: refused up front, naming the variant;
+    `no_nav_memory` drops a memory size it would otherwise be refused for."""
+    from rcnav.ablations import ABLATIONS
+    from rcnav.pipeline import reproduce
+
+    none = dataclasses.replace(TINY, hierarchy=dataclasses.replace(TINY.hierarchy, memory=None))
+    out = tmp_path / "out"
+    with pytest.raises(ConfigError, match="'large_nav_memory' does not apply.*memory_units"):
+        reproduce(e1, out, none, ablations=("large_nav_memory",))
+    assert not out.exists()
+    sized = dataclasses.replace(TINY, memory_units=300)
+    dropped = ABLATIONS["no_nav_memory"][1](sized)
+    assert dropped.hierarchy.memory is None and dropped.memory_units is None
 
 
 def test_every_ablation_gives_a_valid_config_that_differs_from_the_defaults():

@@ -49,7 +49,9 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
     ),
     "no_nav_memory": (
         "the paper's single navigation reservoir (no slower memory reservoir beside it)",
-        lambda c: dataclasses.replace(c, hierarchy=dataclasses.replace(c.hierarchy, memory=None)),
+        lambda c: dataclasses.replace(
+            c, memory_units=None, hierarchy=dataclasses.replace(c.hierarchy, memory=None)
+        ),
     ),
     "dense_nav_memory": (
         "the memory reservoir with a dense W (default: about 40 connections a unit)",

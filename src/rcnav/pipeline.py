@@ -118,6 +118,11 @@ class ExperimentConfig:
                 raise ConfigError(
                     f"ExperimentConfig.{name}: must be a positive integer or None, got {v!r}"
                 )
+        if self.memory_units is not None and self.hierarchy.memory is None:
+            raise ConfigError(
+                f"ExperimentConfig.memory_units: {self.memory_units} set, but hierarchy.memory is "
+                "None (no memory reservoir to size)"
+            )
         positive = (
             "loc_samples",
             "test_samples",
@@ -897,6 +902,13 @@ def reproduce(
             f"ablations: unknown variant(s) {', '.join(map(repr, unknown))}; "
             f"known: {', '.join(ABLATIONS)}"
         )
+    for name in ablations:  # each variant's configuration refused before any work
+        try:
+            ABLATIONS[name][1](cfg)
+        except ConfigError as e:
+            raise ConfigError(
+                f"ablations: {name!r} does not apply to this configuration: {e}"
+            ) from e
     out = Path(out_dir)
     _start_output_dir(out)
     t0 = time.perf_counter()
