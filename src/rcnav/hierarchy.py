@@ -107,6 +107,7 @@ def _loc_default() -> ModuleConfig:
 def _nav_default() -> ModuleConfig:
     return ModuleConfig(
         leak_rate=1.0,
+        # 1 (every unit reads every input): E2 -1.0 completions a seed (seeds 0-11)
         input_density=0.5,
         input_scaling=1.0,
         d_t=5,
@@ -168,6 +169,8 @@ class HierarchyConfig:
     # sensors 4 / 5 on the same draws: E2 +0.17 / -0.42 completions a seed (seeds 0-23 / 0-11),
     # E1 the same runs at 4 (seeds 0-11)
     sensor_scaling: float = 3.0
+    # rooms 0.75 / 1.5: E2 -0.57 / -3.1 completions a seed (seeds 0-13 / 0-10); goal 4 / 2:
+    # -1.6 / -1.1 (seeds 0-11)
     room_scaling: float = 1.0
     goal_scaling: float = 3.0
     # E2 672 / 828 shortest paths against 526 without it (69 runs a seed, seeds 0-11); 0.1 on
