@@ -113,6 +113,7 @@ def _nav_default() -> ModuleConfig:
         d_t=5,
         # 0.3 / 0.7 on the same draws: E2 -0.13 / -0.54 completions a seed (seeds 0-23 / 0-12)
         spectral_radius=0.5,
+        # 0.1: E2 -0.85 completions a seed (seeds 0-12)
         bias_scaling=0.2,
         # per 100,000 samples (`ExperimentConfig.scale_nav_ridge`); 5 or 20 on the same draws:
         # E2 -1.3 and -1.5 completions a seed (seeds 0-11)
