@@ -150,14 +150,23 @@ def _small(seed: int, **kw) -> HierarchyConfig:
 
 
 def test_nav_input_scalings(e1):
+    """Each input's scaling times the module's own `input_scaling`, in the navigation and the
+    memory reservoir alike."""
     cfg = _small(0, sensor_scaling=3.0, room_scaling=1.5, goal_scaling=2.0)
+    cfg = dataclasses.replace(
+        cfg,
+        nav=dataclasses.replace(cfg.nav, input_scaling=2.0),
+        memory=dataclasses.replace(cfg.memory, n_units=60, input_scaling=0.5),
+    )
     m = RCHC.create(e1, cfg)
-    mags = np.abs(m.nav.W_in)
     want = [3.0] * 8 + [1.5] * 8 + [1.5] * 4 + [2.0] * 3  # the trace is scaled like the rooms
-    for col, w in enumerate(want):
-        nz = mags[:, col][mags[:, col] > 0]
-        assert nz.size > 0
-        np.testing.assert_allclose(nz, w * cfg.nav.input_scaling)
+    for res, module in ((m.nav, cfg.nav), (m.mem, cfg.memory)):
+        mags = np.abs(res.W_in)
+        assert mags.shape[1] == len(want)
+        for col, w in enumerate(want):
+            nz = mags[:, col][mags[:, col] > 0]
+            assert nz.size > 0
+            np.testing.assert_allclose(nz, w * module.input_scaling)
 
 
 def test_create_is_seeded(e1):

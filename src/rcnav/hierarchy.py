@@ -71,7 +71,10 @@ class ModuleConfig:
         self.reservoir_config(1, 0)  # the reservoir's own fields, checked by ReservoirConfig
 
     def reservoir_config(self, n_inputs: int, seed: int, scaling: Any = None) -> ReservoirConfig:
-        """The ReservoirConfig for this module (validates the reservoir fields)."""
+        """The ReservoirConfig for this module (validates the reservoir fields); `scaling`, one
+        factor an input, is multiplied by the module's `input_scaling`."""
+        if scaling is not None:
+            scaling = tuple(s * self.input_scaling for s in scaling)
         return ReservoirConfig(
             n_inputs=n_inputs,
             n_units=self.n_units,
@@ -150,7 +153,8 @@ class HierarchyConfig:
     reads the same input u and the navigation readout reads both, y = W_out [x_nav; x_mem] + b,
     so the controller remembers the last few seconds (a turn begun, the doorway it came through);
     by default its W is sparse (`ModuleConfig.connectivity` 0.05), the largest product made cheap.
-    Its d_t must be the navigation's; the navigation's ridge and washout apply. None: the
+    Its d_t must be the navigation's; the navigation's ridge and washout apply; its
+    `input_scaling` multiplies the same per-input scalings as the navigation's does. None: the
     paper's single navigation reservoir. `room_trace_leak` a > 0 adds R navigation inputs (not in
     the paper), a leaky trace of the previous-room code p, r(n) = (1 - a) r(n - 1) + a p(n) per
     navigation update (scaled like the rooms): on entering a room the previous-room input names
@@ -757,7 +761,6 @@ def _draw_reservoirs(
         + [config.room_scaling] * n_rooms
         + [config.goal_scaling] * G
     )
-    scaling = tuple(s * config.nav.input_scaling for s in scaling)
     nav = Reservoir(config.nav.reservoir_config(n_nav, seed_nav, scaling))
     mem = None
     if config.memory is not None:
