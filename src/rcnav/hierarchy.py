@@ -136,6 +136,7 @@ def _memory_default() -> ModuleConfig:
         n_units=800,
         leak_rate=0.1,
         input_density=0.5,
+        # 0.5 / 2: E2 -0.31 / -2.75 completions a seed (seeds 0-12 / 0-11)
         input_scaling=1.0,
         d_t=5,
         spectral_radius=0.9,
