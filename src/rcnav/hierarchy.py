@@ -140,6 +140,7 @@ def _memory_default() -> ModuleConfig:
         input_scaling=1.0,
         d_t=5,
         spectral_radius=0.9,
+        # 0.4: 33 E2 runs with a collision over seeds 0-6 (the defaults none)
         bias_scaling=0.2,
         connectivity=0.05,
     )
