@@ -173,7 +173,7 @@ class HierarchyConfig:
     loc: ModuleConfig = field(default_factory=_loc_default)
     nav: ModuleConfig = field(default_factory=_nav_default)
     memory: ModuleConfig | None = field(default_factory=_memory_default)
-    # sensors 4 / 5 on the same draws: E2 +0.19 +- 0.19 / -0.42 completions a seed (seeds 0-35 /
+    # sensors 4 / 5 on the same draws: E2 +0.02 +- 0.23 / -0.42 completions a seed (seeds 0-47 /
     # 0-11), E1 the same runs at 4 (seeds 0-11)
     sensor_scaling: float = 3.0
     # rooms 0.75 / 1.5: E2 -0.57 / -3.1 completions a seed (seeds 0-13 / 0-10); goal 4 / 2:
