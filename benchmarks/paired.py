@@ -2,14 +2,16 @@
 
 argv: the variant's log, the baseline's log (for example
 `benchmarks/records/e2_defaults_seeds_0-23.jsonl`, `python3 benchmarks/seeds.py e2 0 23 69` of
-the defaults, or `e1_defaults_seeds_0-11.jsonl`, `seeds.py e1 0 11`: rerun and replace them
-whenever a default changes a model). A seed's score is its completions over its drives (the
-development drive and the held-out ones); the seeds in both logs are compared, and must have
-been driven with the same runs. One line a seed that differs, then the totals as JSON on the
-last line: completions, shortest paths and runs with a collision of each, the mean and standard
-error of the per-seed differences, better / worse seeds and the two-sided sign test's p (ties
-left out), and where both logs' totals lines name their configurations, the fields that differ
-("config_changes": dotted field -> [baseline, variant]).
+the defaults; `e2_defaults_seeds_24-35.jsonl` and `_36-47.jsonl` likewise; or
+`e1_defaults_seeds_0-11.jsonl`, `seeds.py e1 0 11`: rerun and replace them whenever a default
+changes a model, which `tests/test_records.py` catches for a changed configuration). A seed's
+score is its completions over its drives (the development drive and the held-out ones); the
+seeds in both logs are compared, and must have been driven with the same runs. One line a seed
+that differs, then the totals as JSON on the last line: completions, shortest paths and runs
+with a collision of each, the mean and standard error of the per-seed differences, better /
+worse seeds and the two-sided sign test's p (ties left out), and where both logs' totals lines
+name their configurations, the fields that differ ("config_changes": dotted field -> [baseline,
+variant]).
 """
 
 import json
@@ -17,27 +19,27 @@ import math
 import sys
 
 
-def load(path: str) -> dict[int, dict]:
-    """The per-seed records of a seeds.py log, by seed (the totals line and other lines skipped)."""
-    rows = {}
+def _json_lines(path: str):
+    """The JSON objects of a seeds.py log, one a line (other lines skipped)."""
     with open(path) as f:
         for line in f:
             line = line.strip()
-            if not line.startswith("{"):
-                continue
-            d = json.loads(line)
-            if isinstance(d.get("seed"), int) and "dev" in d:
-                rows[d["seed"]] = d
-    return rows
+            if line.startswith("{"):
+                yield json.loads(line)
+
+
+def load(path: str) -> dict[int, dict]:
+    """The per-seed records of a seeds.py log, by seed (the totals line skipped)."""
+    return {
+        d["seed"]: d for d in _json_lines(path) if isinstance(d.get("seed"), int) and "dev" in d
+    }
 
 
 def load_config(path: str) -> dict | None:
     """The configuration on a seeds.py log's totals line (None: a log without one)."""
     config = None
-    with open(path) as f:
-        for line in f:
-            if line.startswith("{"):
-                config = json.loads(line).get("config", config)
+    for d in _json_lines(path):
+        config = d.get("config", config)
     return config
 
 
