@@ -726,6 +726,17 @@ def test_memory_d_t_must_match_navigation():
         HierarchyConfig(memory=dataclasses.replace(base.memory, d_t=10))
 
 
+@pytest.mark.parametrize("field, value", [("ridge", 1.0), ("washout", 50)])
+def test_memory_ridge_and_washout_are_refused_not_ignored(field, value):
+    """The joint readout uses the navigation's ridge and washout: the memory's own are refused."""
+    base = HierarchyConfig()
+    with pytest.raises(ConfigError, match=f"memory.{field}: not used.*nav.{field}"):
+        HierarchyConfig(memory=dataclasses.replace(base.memory, **{field: value}))
+    # the navigation's own are free, and the saved form of the defaults loads
+    dataclasses.replace(base, nav=dataclasses.replace(base.nav, **{field: value}))
+    assert HierarchyConfig.from_dict(base.to_dict()) == base
+
+
 def test_room_trace_is_a_leaky_integral_of_the_previous_room(e1_model):
     """nav_rooms appends r(n) = (1 - a) r(n - 1) + a p(n), checked against scipy's lfilter."""
     from scipy.signal import lfilter

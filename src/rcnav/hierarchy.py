@@ -155,7 +155,8 @@ class HierarchyConfig:
     reads the same input u and the navigation readout reads both, y = W_out [x_nav; x_mem] + b,
     so the controller remembers the last few seconds (a turn begun, the doorway it came through);
     by default its W is sparse (`ModuleConfig.connectivity` 0.05), the largest product made cheap.
-    Its d_t must be the navigation's; the navigation's ridge and washout apply; its
+    Its d_t must be the navigation's; the navigation's ridge and washout apply (its own must
+    stay at ModuleConfig's defaults, unused, or the configuration is refused); its
     `input_scaling` multiplies the same per-input scalings as the navigation's does. None: the
     paper's single navigation reservoir. `room_trace_leak` a > 0 adds R navigation inputs (not in
     the paper), a leaky trace of the previous-room code p, r(n) = (1 - a) r(n - 1) + a p(n) per
@@ -210,6 +211,15 @@ class HierarchyConfig:
                 f"HierarchyConfig.memory.d_t: must equal nav.d_t ({self.nav.d_t}), "
                 f"got {self.memory.d_t}"
             )
+        if self.memory is not None:
+            unused = ModuleConfig()
+            for name in ("ridge", "washout"):
+                if getattr(self.memory, name) != getattr(unused, name):
+                    raise ConfigError(
+                        f"HierarchyConfig.memory.{name}: not used (the navigation's {name} "
+                        f"applies to the joint readout: set nav.{name}); leave it at "
+                        f"{getattr(unused, name)!r}, got {getattr(self.memory, name)!r}"
+                    )
 
     def with_dtype(self, dtype: str) -> HierarchyConfig:
         """Every reservoir (localization, navigation, memory) in `dtype` ("float64", "float32")."""
