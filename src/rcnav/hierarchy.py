@@ -55,7 +55,8 @@ class ModuleConfig:
     washout: int = 20
     # float32 (`HierarchyConfig.with_dtype`, `rcnav reproduce --dtype float32`): E2's reproduction
     # 1.3-1.7 times as fast, the same localization, navigation within the noise and a little
-    # worse (E2 seeds 0-23: 4936 / 4968 closed-loop runs completed against 4943); float64 stays
+    # worse (E2 seeds 0-23, three drives of 69 runs: 4951 / 4968 completed against 4956, -0.21
+    # +- 0.21 a seed, 4 runs with a collision against none); float64 stays
     dtype: str = "float64"
     # the fraction of W's entries that are non-zero: 1, dense, the paper's (the memory
     # reservoir's default is sparse: `_memory_default`)
@@ -96,9 +97,13 @@ def _loc_default() -> ModuleConfig:
     return ModuleConfig(
         n_units=1000,
         leak_rate=0.01,
+        # 0.6 / 0.15: E2 -6.0 / -0.5 completions a seed (seeds 0-5 / 0-11)
         input_density=0.3,
         input_scaling=30.0,
         d_t=10,
+        # 0.9: E2 -0.06 +- 0.19 completions a seed (seeds 0-35); 0.8 / 1.05: -0.08 / -0.75
+        # (seeds 0-11 / 0-7)
+        spectral_radius=0.98,
         bias_scaling=0.2,
         # ridge 1: E2 -2.5 completions a seed (seeds 0-5); a sparse W (connectivity 0.05, E2's
         # reproduction 1.34 times as fast): -1.0 (seeds 0-23); 0.12: -0.5 (seeds 0-23)
