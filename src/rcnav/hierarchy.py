@@ -104,6 +104,7 @@ def _loc_default() -> ModuleConfig:
         # 0.9: E2 -0.06 +- 0.19 completions a seed (seeds 0-35); 0.8 / 1.05: -0.08 / -0.75
         # (seeds 0-11 / 0-7)
         spectral_radius=0.98,
+        # 0.4 / 0.1: E2 -1.7 / -0.9 completions a seed (seeds 0-5 / 0-7)
         bias_scaling=0.2,
         # ridge 1: E2 -2.5 completions a seed (seeds 0-5); a sparse W (connectivity 0.05, E2's
         # reproduction 1.34 times as fast): -1.0 (seeds 0-23); 0.12: -0.5 (seeds 0-23)
