@@ -3,7 +3,9 @@
 argv: world (e1, e2 or a path), first seed, last seed, runs a drive (default: the world's
 `rcnav reproduce` runs, 63 in E1 and 23 in E2; the README's E2 figures use 69), then any
 `FIELD=VALUE` of `ExperimentConfig` to screen a variant (VALUE read as JSON; FIELD may be a
-dotted path into the nested configs: `memory_units=1600`, `hierarchy.memory.leak_rate=0.05`).
+dotted path into the nested configs: `memory_units=1600`, `hierarchy.memory.leak_rate=0.05`,
+`loc_supervisor.goal_set=all`, which starts the unset localization supervisor from
+`SupervisorConfig()`).
 
 Per seed: the defaults trained as `rcnav reproduce` trains them, then the development drive
 (closed-loop seed = seed + 1, with the oracle-rooms and kidnapping drives, as in the report)
@@ -18,6 +20,7 @@ import dataclasses
 import json
 import sys
 import time
+import typing
 from functools import partial
 
 import numpy as np
@@ -94,12 +97,20 @@ def totals(rows: list[dict]) -> dict:
 
 
 def _replaced(obj, path: list[str], value):
-    """The frozen dataclass `obj` with the field at dotted `path` set to `value`."""
-    names = {f.name for f in dataclasses.fields(obj)}
-    if path[0] not in names:
+    """The frozen dataclass `obj` with the field at dotted `path` set to `value`; a path through
+    a field that is None but may hold a dataclass (`loc_supervisor.goal_set`) starts from the
+    field's default factory, else from that dataclass's defaults."""
+    fields = {f.name: f for f in dataclasses.fields(obj)}
+    if path[0] not in fields:
         raise KeyError(path[0])
     if len(path) > 1:
         inner = getattr(obj, path[0])
+        if inner is None:
+            factory = fields[path[0]].default_factory
+            kinds = typing.get_args(typing.get_type_hints(type(obj))[path[0]])
+            makers = [factory] if factory is not dataclasses.MISSING else []
+            makers += [k for k in kinds if dataclasses.is_dataclass(k)]
+            inner = makers[0]() if makers else None
         if not dataclasses.is_dataclass(inner):
             raise KeyError(path[1])
         value = _replaced(inner, path[1:], value)
