@@ -106,11 +106,11 @@ def _replaced(obj, path: list[str], value):
     if len(path) > 1:
         inner = getattr(obj, path[0])
         if inner is None:
-            factory = fields[path[0]].default_factory
-            kinds = typing.get_args(typing.get_type_hints(type(obj))[path[0]])
-            makers = [factory] if factory is not dataclasses.MISSING else []
-            makers += [k for k in kinds if dataclasses.is_dataclass(k)]
-            inner = makers[0]() if makers else None
+            make = fields[path[0]].default_factory
+            if make is dataclasses.MISSING:
+                kinds = typing.get_args(typing.get_type_hints(type(obj))[path[0]])
+                make = next((k for k in kinds if dataclasses.is_dataclass(k)), None)
+            inner = make() if make else None
         if not dataclasses.is_dataclass(inner):
             raise KeyError(path[1])
         value = _replaced(inner, path[1:], value)
