@@ -13,8 +13,8 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from rcnav.datasets import record  # noqa: E402
-from rcnav.world import load_world  # noqa: E402
+from rcnav.env.world import load_world  # noqa: E402
+from rcnav.teacher.recording import record  # noqa: E402
 
 
 def main(samples: int = 500_000, repeats: int = 3) -> None:

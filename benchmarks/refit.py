@@ -15,9 +15,10 @@ import time
 
 import numpy as np
 
-from rcnav.datasets import record
-from rcnav.pipeline import HANDOVER_WARMUP, ExperimentConfig, _ControllerDriver, train
-from rcnav.world import load_world
+from rcnav.env.world import load_world
+from rcnav.experiment.config import HANDOVER_WARMUP, ExperimentConfig
+from rcnav.experiment.training import ControllerDriver, train
+from rcnav.teacher.recording import record
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from reproduce import machine  # noqa: E402
@@ -34,7 +35,7 @@ def main() -> None:
     base = train(world, cfg)
     machine_before = machine()
     model = base.model
-    driver = _ControllerDriver(model, robots, tuple(cfg.recovery_steps), 1, keep_features=True)
+    driver = ControllerDriver(model, robots, tuple(cfg.recovery_steps), 1, keep_features=True)
     t = time.perf_counter()
     data = record(
         world,

@@ -17,9 +17,10 @@ import time
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from rcnav.datasets import record
-from rcnav.pipeline import ExperimentConfig, reproduce
-from rcnav.world import load_world
+from rcnav.env.world import load_world
+from rcnav.experiment.config import ExperimentConfig
+from rcnav.experiment.reproduce import reproduce
+from rcnav.teacher.recording import record
 
 
 def reference() -> float:

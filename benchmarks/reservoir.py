@@ -27,7 +27,7 @@ from collections.abc import Callable  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from rcnav.reservoir import Reservoir, ReservoirConfig  # noqa: E402
+from rcnav.esn.reservoir import Reservoir, ReservoirConfig  # noqa: E402
 
 N_UNITS, N_INPUTS, LEAK = 400, 8, 0.3
 

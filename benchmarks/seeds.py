@@ -25,11 +25,13 @@ from functools import partial
 
 import numpy as np
 
+from rcnav.env.world import load_world
 from rcnav.errors import ConfigError
-from rcnav.evaluation import closed_loop
-from rcnav.pipeline import ExperimentConfig, _drive_protocol, evaluate, train
-from rcnav.threads import run_jobs
-from rcnav.world import load_world
+from rcnav.experiment.closed_loop import closed_loop
+from rcnav.experiment.config import ExperimentConfig
+from rcnav.experiment.evaluation import drive_protocol, evaluate
+from rcnav.experiment.training import train
+from rcnav.parallel import run_jobs
 
 HELD_OUT = (101, 202)
 
@@ -49,8 +51,7 @@ def one_seed(world, seed: int, runs: int, base: ExperimentConfig | None = None) 
     rep, _ = evaluate(tr.model, cfg, tr.test_set, seed=seed, oracle_sets=oracle_sets)
     nav = rep["navigation"]
     drives = [
-        partial(closed_loop, tr.model, runs, seed=seed + k, **_drive_protocol(cfg))
-        for k in HELD_OUT
+        partial(closed_loop, tr.model, runs, seed=seed + k, **drive_protocol(cfg)) for k in HELD_OUT
     ]
     held = [_counts(r.summary()) for r in run_jobs(drives)]
     loc = rep["localization"]

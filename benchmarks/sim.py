@@ -13,8 +13,8 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from rcnav.simulator import Simulator  # noqa: E402
-from rcnav.world import load_world  # noqa: E402
+from rcnav.env.simulator import Simulator  # noqa: E402
+from rcnav.env.world import load_world  # noqa: E402
 
 # Braitenberg avoidance on [0, 1] readings (ps0..ps7 right to left): near obstacles on the right
 # slow the left wheel and speed the right one, and vice versa.

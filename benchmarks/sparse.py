@@ -22,15 +22,15 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from rcnav.hierarchy import _stacked  # noqa: E402
-from rcnav.reservoir import Reservoir, ReservoirConfig  # noqa: E402
+from rcnav.esn.reservoir import Reservoir, ReservoirConfig  # noqa: E402
+from rcnav.rchc.model import stacked_reservoirs  # noqa: E402
 
 UNITS, MEMBERS, ROBOTS, INPUTS = 800, 2, 16, 38
 
 
 def memory(connectivity: float) -> Reservoir:
     """Two 800-unit memory members side by side, as E2's default model holds them."""
-    return _stacked(
+    return stacked_reservoirs(
         [
             Reservoir(
                 ReservoirConfig(

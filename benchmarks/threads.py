@@ -15,10 +15,10 @@ import time
 
 import numpy as np
 
-import rcnav.threads as threads
-from rcnav.readout import RidgeAccumulator
-from rcnav.reservoir import Reservoir
-from rcnav.threads import available_cores, single_blas_thread
+import rcnav.parallel as threads
+from rcnav.esn.readout import RidgeAccumulator
+from rcnav.esn.reservoir import Reservoir
+from rcnav.parallel import available_cores, single_blas_thread
 
 
 def main() -> None:

@@ -13,9 +13,11 @@ import statistics
 import sys
 import time
 
-from rcnav.pipeline import ExperimentConfig, evaluate, train
-from rcnav.threads import available_cores
-from rcnav.world import load_world
+from rcnav.env.world import load_world
+from rcnav.experiment.config import ExperimentConfig
+from rcnav.experiment.evaluation import evaluate
+from rcnav.experiment.training import train
+from rcnav.parallel import available_cores
 
 
 def main() -> None:

@@ -11,7 +11,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import pytest  # noqa: E402
 from hypothesis import HealthCheck, settings  # noqa: E402
 
-from rcnav.world import builtin_world_path, load_world  # noqa: E402
+from rcnav.env.world import builtin_world_path, load_world  # noqa: E402
 
 settings.register_profile(
     "rcnav",

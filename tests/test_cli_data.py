@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from rcnav.cli import main
-from rcnav.datasets import DATASET_KIND, DATASET_VERSION, load_dataset
 from rcnav.fileio import save_bundle
+from rcnav.teacher.recording import DATASET_KIND, DATASET_VERSION, load_dataset
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

@@ -9,7 +9,7 @@ import sys
 import pytest
 
 from rcnav.cli import main
-from rcnav.world import builtin_world_path
+from rcnav.env.world import builtin_world_path
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

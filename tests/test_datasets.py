@@ -12,7 +12,9 @@ import pytest
 from matplotlib.path import Path as MplPath
 
 from rcnav import fileio
-from rcnav.datasets import (
+from rcnav.errors import ConfigError, FileFormatError
+from rcnav.fileio import save_bundle
+from rcnav.teacher.recording import (
     DATASET_KIND,
     DATASET_VERSION,
     Dataset,
@@ -20,8 +22,6 @@ from rcnav.datasets import (
     record,
     save_dataset,
 )
-from rcnav.errors import ConfigError, FileFormatError
-from rcnav.fileio import save_bundle
 
 N_ROBOTS, N_STEPS = 8, 4000
 
@@ -65,7 +65,7 @@ def rewrite_sidecar(npz: Path, **changes) -> None:
 
 def fix_hash(npz: Path) -> None:
     """Make the sidecar's npz_sha256 agree with the (damaged) npz, to reach the npz reader."""
-    rewrite_sidecar(npz, npz_sha256=fileio._sha256(npz))
+    rewrite_sidecar(npz, npz_sha256=fileio.file_sha256(npz))
 
 
 @pytest.fixture(scope="module")

@@ -5,11 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rcnav import evaluation
-from rcnav.datasets import record
+from rcnav.env.simulator import Simulator
 from rcnav.errors import ConfigError
-from rcnav.hierarchy import RCHC, Controller, HierarchyConfig
-from rcnav.simulator import Simulator
+from rcnav.experiment import closed_loop as evaluation
+from rcnav.rchc.config import HierarchyConfig
+from rcnav.rchc.controller import Controller
+from rcnav.rchc.model import RCHC
+from rcnav.teacher.recording import record
 
 
 @pytest.fixture(scope="module")

@@ -16,12 +16,14 @@ import numpy as np
 import pytest
 from independent import write_signed_sidecar
 
-from rcnav.datasets import Dataset, record
+from rcnav.env.simulator import SimParams, read_sensors, sample_poses
+from rcnav.env.world import parse_world
 from rcnav.errors import ConfigError, FileFormatError
-from rcnav.evaluation import localization_accuracy
-from rcnav.hierarchy import RCHC, Controller, HierarchyConfig, one_hot_pm
-from rcnav.simulator import SimParams, read_sensors, sample_poses
-from rcnav.world import parse_world
+from rcnav.experiment.closed_loop import localization_accuracy
+from rcnav.rchc.config import HierarchyConfig
+from rcnav.rchc.controller import Controller
+from rcnav.rchc.model import RCHC, one_hot_pm
+from rcnav.teacher.recording import Dataset, record
 
 #: Like conftest's TWO_ROOM_TOML, but with rooms of different sizes (40 x 50 and 80 x 50).
 #: TWO_ROOM_TOML itself is point-symmetric about its centre with the rooms swapped, so no

@@ -12,9 +12,11 @@ import pytest
 
 from rcnav.cli import main
 from rcnav.errors import ConfigError
-from rcnav.hierarchy import RCHC, HierarchyConfig, ModuleConfig
-from rcnav.pipeline import ONE_MEMBER_ROUTES, ExperimentConfig
-from rcnav.report import PAPER_RESULTS, markdown_report
+from rcnav.experiment.config import ONE_MEMBER_ROUTES, ExperimentConfig
+from rcnav.experiment.paper import PAPER_RESULTS
+from rcnav.experiment.report import markdown_report
+from rcnav.rchc.config import HierarchyConfig, ModuleConfig
+from rcnav.rchc.model import RCHC
 
 PNG = b"\x89PNG\r\n\x1a\n"
 QUICK = ExperimentConfig.quick()
@@ -326,8 +328,8 @@ def test_reproduce_user_world_with_kidnapping(tmp_path, two_room_text):
 
 
 def test_seed_table_lists_every_seed_and_starts_with_the_reported_one(tmp_path, two_room_text):
-    from rcnav.pipeline import reproduce
-    from rcnav.world import parse_world
+    from rcnav.env.world import parse_world
+    from rcnav.experiment.reproduce import reproduce
 
     world = parse_world(two_room_text, "two.toml")
     rep = reproduce(world, tmp_path / "out", TINY, n_seeds=2, figures=False)
@@ -344,13 +346,13 @@ def test_seed_table_lists_every_seed_and_starts_with_the_reported_one(tmp_path, 
 def test_output_folder_is_checked_and_an_earlier_report_removed_first(tmp_path, capsys):
     """Before any work: --out must be a folder one can write in, and an earlier run's report is
     removed, so that a run that then fails leaves no finished-looking report beside its files."""
-    from rcnav.pipeline import _start_output_dir
+    from rcnav.experiment.reproduce import start_output_dir
 
     out = tmp_path / "out"
     out.mkdir()
     for name in ("report.json", "report.md", "model.npz"):
         (out / name).write_text("earlier run")
-    _start_output_dir(out)
+    start_output_dir(out)
     assert sorted(p.name for p in out.iterdir()) == ["model.npz"]
     (tmp_path / "afile").write_text("")
     assert _reproduce(tmp_path / "afile") == 2
@@ -379,7 +381,7 @@ def _table(md: str) -> dict[str, tuple[str, str]]:
 
 
 def _fake_report(world: str) -> dict:
-    from rcnav.world import BUILTIN_WORLDS, load_world
+    from rcnav.env.world import BUILTIN_WORLDS, load_world
 
     return {
         "world": world,
@@ -460,7 +462,7 @@ def test_markdown_report_e2_and_unknown_world():
 
 
 def test_runs_for(e1, e2, two_room_text):
-    from rcnav.world import parse_world
+    from rcnav.env.world import parse_world
 
     cfg = ExperimentConfig()
     assert cfg.runs_for(e1) == PAPER_RESULTS["e1"]["runs"] == 63
@@ -472,7 +474,7 @@ def test_runs_for(e1, e2, two_room_text):
 def test_a_changed_copy_of_e1_is_not_the_papers_e1(e1):
     """The paper's figures and run counts belong to the built-in E1, not to every world that a
     user named "e1": a copy with a door moved gets the other worlds' defaults."""
-    from rcnav.world import builtin_world_path, parse_world
+    from rcnav.env.world import builtin_world_path, parse_world
 
     text = builtin_world_path("e1").read_text()
     same = parse_world(text, source="copy.toml")
@@ -485,8 +487,8 @@ def test_a_changed_copy_of_e1_is_not_the_papers_e1(e1):
 
 
 def test_nav_samples_follow_the_routes(e1, e2, two_room_text):
-    from rcnav.datasets import PAPER_SIZES
-    from rcnav.world import parse_world
+    from rcnav.env.world import parse_world
+    from rcnav.teacher.recording import PAPER_SIZES
 
     cfg = ExperimentConfig()
     assert cfg.nav_samples_for(e1) == PAPER_SIZES["nav_train"]  # the paper's E1 data
@@ -535,9 +537,9 @@ def test_configs_reject_nonsense_when_made(make, field):
 
 
 def test_closed_loop_rejects_nonsense_counts(e1_run):
-    from rcnav.evaluation import closed_loop
-    from rcnav.hierarchy import RCHC
-    from rcnav.world import load_world
+    from rcnav.env.world import load_world
+    from rcnav.experiment.closed_loop import closed_loop
+    from rcnav.rchc.model import RCHC
 
     out = e1_run[0]
     model = RCHC.load(out / "model.npz", load_world("e1"))
@@ -553,8 +555,8 @@ def test_recovery_rounds_reject_nonsense(bad):
 
 
 def test_recovery_rounds_follow_the_routes(e1, e2, two_room_text):
-    from rcnav.pipeline import ONE_MEMBER_ROUTES
-    from rcnav.world import parse_world
+    from rcnav.env.world import parse_world
+    from rcnav.experiment.config import ONE_MEMBER_ROUTES
 
     cfg = ExperimentConfig()
     assert cfg.recovery_rounds is None
@@ -570,8 +572,8 @@ def test_recovery_rounds_follow_the_routes(e1, e2, two_room_text):
 
 
 def test_recovery_samples_follow_the_routes(e1, e2, two_room_text):
-    from rcnav.pipeline import RECOVERY_SAMPLES_PER_ROUTE
-    from rcnav.world import parse_world
+    from rcnav.env.world import parse_world
+    from rcnav.experiment.config import RECOVERY_SAMPLES_PER_ROUTE
 
     cfg = ExperimentConfig()
     two = parse_world(two_room_text)
@@ -598,13 +600,14 @@ def test_recovery_samples_follow_the_routes(e1, e2, two_room_text):
 
 
 def test_training_records_the_recovery_round_sized_by_the_routes(two_room_text, monkeypatch):
-    from rcnav import pipeline
-    from rcnav.world import parse_world
+    from rcnav.env.world import parse_world
+    from rcnav.experiment import config as experiment_config
+    from rcnav.experiment import training
 
-    monkeypatch.setattr(pipeline, "RECOVERY_SAMPLES_PER_ROUTE", 2_100)
+    monkeypatch.setattr(experiment_config, "RECOVERY_SAMPLES_PER_ROUTE", 2_100)
     world = parse_world(two_room_text)
     cfg = ExperimentConfig.quick(recovery_samples=None, recovery_robots=1, start_samples=0)
-    tr = pipeline.train(world, cfg)
+    tr = training.train(world, cfg)
     assert [d.meta["driver"] for d in tr.nav_sets] == ["supervisor", "rc-hc+supervisor"]
     assert tr.nav_sets[1].n_samples == 2 * 2_100
 
@@ -612,10 +615,11 @@ def test_training_records_the_recovery_round_sized_by_the_routes(two_room_text, 
 def test_training_records_a_second_recovery_round_of_the_first_ones_size(
     two_room_text, monkeypatch
 ):
-    from rcnav import pipeline
-    from rcnav.world import parse_world
+    from rcnav.env.world import parse_world
+    from rcnav.experiment import config as experiment_config
+    from rcnav.experiment import training
 
-    monkeypatch.setattr(pipeline, "RECOVERY_SAMPLES_PER_ROUTE", 2_100)
+    monkeypatch.setattr(experiment_config, "RECOVERY_SAMPLES_PER_ROUTE", 2_100)
     world = parse_world(two_room_text)
     cfg = ExperimentConfig.quick(
         recovery_rounds=2,
@@ -624,7 +628,7 @@ def test_training_records_a_second_recovery_round_of_the_first_ones_size(
         recovery_robots=1,
         start_samples=0,
     )
-    tr = pipeline.train(world, cfg)
+    tr = training.train(world, cfg)
     rounds = tr.nav_sets[1:]
     assert [d.meta["driver"] for d in rounds] == ["rc-hc+supervisor"] * 2
     assert [d.n_samples for d in rounds] == [2 * 2_100, 2 * 2_100]
@@ -634,7 +638,7 @@ def test_training_records_a_second_recovery_round_of_the_first_ones_size(
 
 
 def test_trained_model_records_the_scaled_ridge(e1):
-    from rcnav.pipeline import train
+    from rcnav.experiment.training import train
 
     cfg = ExperimentConfig.quick(loc_samples=8_000, nav_samples=4_000)
     model = train(e1, cfg).model
@@ -648,7 +652,7 @@ def test_runs_for_e2_matches_paper(e2):
 
 def test_own_drive_localization_round_adds_controller_data(e1):
     """self_loc_rounds records the controller's own drives and trains localization on them."""
-    from rcnav.pipeline import train
+    from rcnav.experiment.training import train
 
     cfg = ExperimentConfig.quick(
         self_loc_rounds=1, dagger_samples=4_000, start_samples=0, recovery_rounds=0
@@ -662,7 +666,7 @@ def test_own_drive_localization_round_adds_controller_data(e1):
 
 
 def test_recovery_round_masks_the_controller_and_keeps_the_supervisors_recoveries(e1):
-    from rcnav.pipeline import _ControllerDriver, train
+    from rcnav.experiment.training import ControllerDriver, train
 
     cfg = ExperimentConfig.quick(
         recovery_rounds=1,
@@ -684,7 +688,7 @@ def test_recovery_round_masks_the_controller_and_keeps_the_supervisors_recoverie
     sup = ~rec.perturbed
     np.testing.assert_array_equal(rec.executed[sup], rec.command[sup])
     # and the driver alone alternates as documented
-    drv = _ControllerDriver(tr.model, 2, (5, 5, 7, 7), seed=0)
+    drv = ControllerDriver(tr.model, 2, (5, 5, 7, 7), seed=0)
     rows = [drv(np.zeros((2, 8)), e1.goal_rooms[:2], None) for _ in range(2500)]
     driving = ~np.isnan(np.array(rows)[:, :, 0])
     start = np.argmax(driving, axis=0)
@@ -697,8 +701,8 @@ def test_recovery_round_masks_the_controller_and_keeps_the_supervisors_recoverie
 def test_recovery_round_refit_takes_the_controllers_states(e1, monkeypatch):
     """The refit after a recovery round runs no reservoir over the round's drive: it takes the
     states the controller computed on it, and gets the readout of a refit from scratch."""
-    from rcnav.hierarchy import RCHC
-    from rcnav.pipeline import train
+    from rcnav.experiment.training import train
+    from rcnav.rchc.model import RCHC
 
     batches = []
     nav_states = RCHC.nav_states
@@ -719,7 +723,7 @@ def test_recovery_round_refit_takes_the_controllers_states(e1, monkeypatch):
 
 
 def test_recovery_round_too_short_for_the_warm_up_is_rejected():
-    from rcnav.pipeline import HANDOVER_WARMUP
+    from rcnav.experiment.config import HANDOVER_WARMUP
 
     # 60,000 samples over 32 robots: 1,875 steps each, all of them the supervisor's warm-up
     with pytest.raises(ConfigError, match="recovery_samples / recovery_robots.*never drive"):
@@ -742,7 +746,7 @@ def test_recovery_round_too_short_for_the_warm_up_is_rejected():
 
 
 def test_fresh_start_drives_join_the_navigation_data(e1):
-    from rcnav.pipeline import train
+    from rcnav.experiment.training import train
 
     cfg = dataclasses.replace(TINY, start_samples=3_000)
     tr = train(e1, cfg)
@@ -774,9 +778,9 @@ def test_recovery_steps_reject_nonsense(steps):
 
 def test_localization_supervisor_records_the_localization_and_test_drives(e1):
     """loc_supervisor drives the localization and test data; navigation keeps `supervisor`."""
-    from rcnav.evaluation import GOAL_DWELL
-    from rcnav.pipeline import train
-    from rcnav.supervisor import SupervisorConfig
+    from rcnav.experiment.closed_loop import GOAL_DWELL
+    from rcnav.experiment.training import train
+    from rcnav.teacher.supervisor import SupervisorConfig
 
     # by default one supervisor drives everything; it switches goals as the evaluation does
     default = ExperimentConfig()
@@ -800,8 +804,8 @@ def test_localization_supervisor_records_the_localization_and_test_drives(e1):
 
 
 def test_supervisor_ablations_change_the_supervisors_they_name():
-    from rcnav.ablations import ABLATIONS
-    from rcnav.supervisor import SupervisorConfig
+    from rcnav.experiment.ablations import ABLATIONS
+    from rcnav.teacher.supervisor import SupervisorConfig
 
     base = ExperimentConfig()
     c = ABLATIONS["interior_goal_switch"][1](base)
@@ -821,8 +825,9 @@ def test_supervisor_ablations_change_the_supervisors_they_name():
 
 def test_ablations_run_every_seed_and_compare_seed_by_seed(e1):
     """Per-seed rows match a direct train + evaluate of that seed; totals and changes add up."""
-    from rcnav.ablations import ABLATIONS, run_ablations
-    from rcnav.pipeline import evaluate, train
+    from rcnav.experiment.ablations import ABLATIONS, run_ablations
+    from rcnav.experiment.evaluation import evaluate
+    from rcnav.experiment.training import train
 
     baseline = [{"shortest_path": 1}, {"shortest_path": 0}]
     (row,) = run_ablations(e1, TINY, ["float32_reservoirs"], n_seeds=2, baseline=baseline)
@@ -907,7 +912,7 @@ def test_sign_test_p_matches_the_binomial_distribution():
     """Two-sided exact sign test against a sum over every split as likely or less."""
     from math import comb
 
-    from rcnav.ablations import sign_test_p
+    from rcnav.experiment.ablations import sign_test_p
 
     for n in range(0, 21):
         pmf = [comb(n, i) / 2**n for i in range(n + 1)]
@@ -921,7 +926,7 @@ def test_sign_test_p_matches_the_binomial_distribution():
 def test_ablation_changes_are_paired_seed_by_seed():
     import statistics
 
-    from rcnav.ablations import ablation_changes
+    from rcnav.experiment.ablations import ablation_changes
 
     variant = [{"shortest_path": v, "completed": v + 1} for v in (60, 69, 66, 69)]
     base = [{"shortest_path": b, "completed": b + 2} for b in (62, 67, 66, 65)]
@@ -939,7 +944,7 @@ def test_ablation_changes_are_paired_seed_by_seed():
 
 
 def test_reproduce_size_options_reach_the_config():
-    from rcnav.cli import _experiment_config, build_parser
+    from rcnav.cli import build_parser, experiment_config
 
     argv = [
         "reproduce",
@@ -968,7 +973,7 @@ def test_reproduce_size_options_reach_the_config():
         "--dtype",
         "float32",
     ]
-    cfg = _experiment_config(build_parser().parse_args(argv))
+    cfg = experiment_config(build_parser().parse_args(argv))
     default = ExperimentConfig()
     assert not cfg.member_nav_data and default.member_nav_data
     assert cfg.nav_members == 2 and default.nav_members is None
@@ -984,7 +989,7 @@ def test_reproduce_size_options_reach_the_config():
     assert [m.dtype for m in (h.loc, h.nav, h.memory)] == ["float32"] * 3
     assert [m.dtype for m in (d.loc, d.nav, d.memory)] == ["float64"] * 3
     assert h.nav == dataclasses.replace(d.nav, dtype="float32")
-    base = _experiment_config(build_parser().parse_args(argv[:5]))
+    base = experiment_config(build_parser().parse_args(argv[:5]))
     assert base == default
 
 
@@ -1000,7 +1005,8 @@ def test_blas_runs_on_one_thread_inside_the_pipeline(e1):
     """Controller-driven recordings, fits and closed loops pin BLAS to one thread."""
     from threadpoolctl import threadpool_info, threadpool_limits
 
-    from rcnav import datasets, evaluation
+    from rcnav.experiment import closed_loop as evaluation
+    from rcnav.teacher import recording as datasets
 
     seen = []
 
@@ -1032,8 +1038,8 @@ def test_closed_loop_does_not_depend_on_the_callers_thread_count(e1):
     """The same seed gives bit-identical closed-loop poses with 1 or 2 BLAS threads outside."""
     from threadpoolctl import threadpool_limits
 
-    from rcnav.evaluation import closed_loop
-    from rcnav.pipeline import train
+    from rcnav.experiment.closed_loop import closed_loop
+    from rcnav.experiment.training import train
 
     # the full-sized reservoirs: products large enough for a threaded BLAS to split
     model = train(e1, dataclasses.replace(TINY, hierarchy=HierarchyConfig())).model
@@ -1047,7 +1053,8 @@ def test_closed_loop_does_not_depend_on_the_callers_thread_count(e1):
 
 def test_evaluation_does_not_depend_on_the_worker_count(e1):
     """Recordings on 1 or 2 processes, drives on 1, 2 or 3: the same data, report and poses."""
-    from rcnav.pipeline import evaluate, train
+    from rcnav.experiment.evaluation import evaluate
+    from rcnav.experiment.training import train
 
     cfg = dataclasses.replace(TINY, oracle=True, kidnap_runs=2)
     tr = train(e1, cfg, workers=2)
@@ -1082,7 +1089,8 @@ def test_oracle_sums_from_the_training_worker_give_the_same_evaluation(e1, membe
     adds only the round, and every figure equals that of training on 1 process (no such sums).
     Navigation members sum their own data in their lanes (on 1 process too); the refit only
     solves, and gives the figures of a refit from scratch."""
-    from rcnav.pipeline import evaluate, train
+    from rcnav.experiment.evaluation import evaluate
+    from rcnav.experiment.training import train
 
     cfg = dataclasses.replace(
         TINY,
@@ -1127,8 +1135,8 @@ def test_navigation_members_are_the_models_trained_alone_side_by_side(e1):
     """With nav_members, train gives the mean of the models it gives with each nav_draw alone
     (each with its recovery round), bit for bit, and keeps every member's navigation data; the
     oracle refit of each member on its own data is that of the models alone, side by side."""
-    from rcnav.hierarchy import RCHC
-    from rcnav.pipeline import train
+    from rcnav.experiment.training import train
+    from rcnav.rchc.model import RCHC
 
     cfg = dataclasses.replace(
         TINY, oracle=False, recovery_rounds=1, nav_members=2, member_nav_data=False
@@ -1170,8 +1178,8 @@ def test_navigation_members_train_on_recordings_of_their_own(e1):
     """By default member 1 is trained on a navigation recording of its own (the fresh starts
     shared) and its recovery round: the joined readout is that of member 0 trained alone and
     member 1 fitted here on its datasets, bit for bit, also for the oracle refit."""
-    from rcnav.hierarchy import RCHC
-    from rcnav.pipeline import member_nav_seed, train
+    from rcnav.experiment.training import member_nav_seed, train
+    from rcnav.rchc.model import RCHC
 
     cfg = dataclasses.replace(TINY, oracle=False, recovery_rounds=1, nav_members=2)
     assert cfg.member_nav_data
@@ -1271,7 +1279,8 @@ def test_nav_members_must_be_a_positive_integer(members):
 
 
 def test_redraw_navigation_keeps_localization_and_is_deterministic(e1):
-    from rcnav.hierarchy import RCHC, HierarchyConfig
+    from rcnav.rchc.config import HierarchyConfig
+    from rcnav.rchc.model import RCHC
 
     m = RCHC.create(e1, HierarchyConfig(seed=3))
     a, b = m.redraw_navigation(2), m.redraw_navigation(2)
@@ -1294,13 +1303,13 @@ def test_round_options_reject_nonsense(kw):
 
 def test_warmup_option_reaches_every_closed_loop_drive(e1, monkeypatch):
     """`ExperimentConfig.warmup` (and `--warmup`) is what the evaluation's drives are given."""
-    from rcnav import pipeline
-    from rcnav.cli import _experiment_config, build_parser
-    from rcnav.evaluation import ClosedLoopResult
-    from rcnav.hierarchy import HierarchyConfig
+    from rcnav.cli import build_parser, experiment_config
+    from rcnav.experiment import evaluation
+    from rcnav.experiment.closed_loop import ClosedLoopResult
+    from rcnav.rchc.config import HierarchyConfig
 
     argv = ["reproduce", "--world", "e1", "--out", "x", "--warmup", "controller"]
-    cfg = _experiment_config(build_parser().parse_args(argv))
+    cfg = experiment_config(build_parser().parse_args(argv))
     assert cfg.warmup == "controller" and ExperimentConfig().warmup == "supervisor"
     with pytest.raises(ConfigError, match="warmup"):
         ExperimentConfig(warmup="robot")
@@ -1310,10 +1319,10 @@ def test_warmup_option_reaches_every_closed_loop_drive(e1, monkeypatch):
         seen.append((kw.get("warmup"), kw.get("supervisor")))
         return ClosedLoopResult(runs=[])
 
-    monkeypatch.setattr(pipeline, "closed_loop", spy)
+    monkeypatch.setattr(evaluation, "closed_loop", spy)
     model = RCHC.create(e1, HierarchyConfig(seed=1))
     cfg = dataclasses.replace(cfg, kidnap_runs=2, oracle=True)
-    pipeline.evaluate(model, cfg, None, seed=0, workers=1)
+    evaluation.evaluate(model, cfg, None, seed=0, workers=1)
     assert len(seen) == 3 and all(w == "controller" for w, _ in seen)
     assert all(s == cfg.supervisor for _, s in seen)
 
@@ -1321,8 +1330,8 @@ def test_warmup_option_reaches_every_closed_loop_drive(e1, monkeypatch):
 def test_an_ablation_that_cannot_apply_is_refused_before_any_output(e1, tmp_path):
     """`large_nav_memory` without a memory reservoir: refused up front, naming the variant;
     `no_nav_memory` drops a memory size it would otherwise be refused for."""
-    from rcnav.ablations import ABLATIONS
-    from rcnav.pipeline import reproduce
+    from rcnav.experiment.ablations import ABLATIONS
+    from rcnav.experiment.reproduce import reproduce
 
     none = dataclasses.replace(TINY, hierarchy=dataclasses.replace(TINY.hierarchy, memory=None))
     out = tmp_path / "out"
@@ -1335,7 +1344,7 @@ def test_an_ablation_that_cannot_apply_is_refused_before_any_output(e1, tmp_path
 
 
 def test_every_ablation_gives_a_valid_config_that_differs_from_the_defaults():
-    from rcnav.ablations import ABLATIONS
+    from rcnav.experiment.ablations import ABLATIONS
 
     base = ExperimentConfig()
     for name, (text, fn) in ABLATIONS.items():
@@ -1348,21 +1357,21 @@ def test_every_ablation_gives_a_valid_config_that_differs_from_the_defaults():
 
 def test_reproduce_refits_the_oracle_readout_only_when_asked(tmp_path, two_room_text, monkeypatch):
     """`oracle_refit` decides whether `reproduce` hands the oracle drive the training data."""
-    from rcnav import pipeline
-    from rcnav.world import parse_world
+    from rcnav.env.world import parse_world
+    from rcnav.experiment import evaluation, reproduce
 
     world = parse_world(two_room_text, "two.toml")
     seen = []
-    real = pipeline._oracle_drive
+    real = evaluation.oracle_drive
 
     def spy(model, oracle_sets, *args, **kw):
         seen.append(oracle_sets)
         return real(model, oracle_sets, *args, **kw)
 
-    monkeypatch.setattr(pipeline, "_oracle_drive", spy)
+    monkeypatch.setattr(evaluation, "oracle_drive", spy)
     for refit in (False, True):
         cfg = dataclasses.replace(TINY, oracle=True, oracle_refit=refit)
-        rep = pipeline.reproduce(world, tmp_path / str(refit), cfg, figures=False, workers=1)
+        rep = reproduce.reproduce(world, tmp_path / str(refit), cfg, figures=False, workers=1)
         assert rep["navigation_oracle_rooms"]["refit"] is refit
         text = (tmp_path / str(refit) / "report.md").read_text()
         assert ("readout refitted on them" in text) is refit

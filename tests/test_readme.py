@@ -10,8 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from rcnav.hierarchy import RCHC, Controller
-from rcnav.world import load_world
+from rcnav.env.world import load_world
+from rcnav.rchc.controller import Controller
+from rcnav.rchc.model import RCHC
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 

@@ -7,14 +7,8 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from rcnav.errors import ConfigError, FileFormatError
-from rcnav.readout import (
-    Readout,
-    RidgeAccumulator,
-    fit_readout,
-    group_argmax,
-    winner_take_all,
-)
-from rcnav.resample import downsample, upsample
+from rcnav.esn.readout import Readout, RidgeAccumulator, fit_readout, group_argmax, winner_take_all
+from rcnav.esn.resample import downsample, upsample
 
 
 def lstsq_ref(X, Y):
@@ -124,8 +118,8 @@ def test_per_output_mask_gives_each_output_its_samples():
 def test_chunk_sums_on_threads_are_the_same_sums(monkeypatch):
     """The chunks' products are computed on threads and added in chunk order: bit-identical
     sums with any thread count, for shared, per-output and weighted masks."""
-    import rcnav.readout as readout
-    import rcnav.threads as threads
+    import rcnav.esn.readout as readout
+    import rcnav.parallel as threads
 
     X, Y = data(B=4, T=300, n=40, m=3, seed=5)
     rng = np.random.default_rng(6)
@@ -351,7 +345,7 @@ def test_upsample_to_length():
 def test_chunk_rows_cross_sequences_as_the_flattened_states(monkeypatch):
     """Chunks read straight from (B, T, n) states, across sequence ends and after a washout,
     hold the rows of the flattened states: the same sums as M^T M of the whole M, per mask."""
-    import rcnav.readout as readout
+    import rcnav.esn.readout as readout
 
     rng = np.random.default_rng(8)
     X = rng.standard_normal((3, 50, 6)).astype(np.float32)
@@ -359,7 +353,7 @@ def test_chunk_rows_cross_sequences_as_the_flattened_states(monkeypatch):
     mask = np.ones((3, 50, 2), bool)
     mask[..., 1] = rng.random((3, 50)) > 0.4
     out = np.empty((31, 6), np.float32)
-    readout._rows_into(X[:, 5:], slice(40, 71), out)
+    readout.rows_into(X[:, 5:], slice(40, 71), out)
     np.testing.assert_array_equal(out, X[:, 5:].reshape(-1, 6)[40:71])
     monkeypatch.setattr(readout, "_CHUNK_ROWS", 32)  # chunks end inside sequences
     acc = RidgeAccumulator(6, 2)

@@ -8,9 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rcnav.errors import ConfigError, FileFormatError
-from rcnav.fileio import save_bundle, sidecar_path
-from rcnav.readout import Readout
-from rcnav.reservoir import (
+from rcnav.esn.readout import Readout
+from rcnav.esn.reservoir import (
     ESN_FORMAT_VERSION,
     ESN_KIND,
     Reservoir,
@@ -20,6 +19,7 @@ from rcnav.reservoir import (
     save_esn,
     save_modules,
 )
+from rcnav.fileio import save_bundle, sidecar_path
 
 
 def small(**kw):
@@ -274,8 +274,8 @@ def test_batch_equals_per_sequence_and_step(form):
 def test_large_batch_runs_as_halves_on_any_thread_count(monkeypatch, form):
     """A large batch runs as two halves (on threads where there are cores): the states are those
     of the halves run on their own, bit for bit, with 1, 2 or 3 threads."""
-    import rcnav.reservoir as reservoir
-    import rcnav.threads as threads
+    import rcnav.esn.reservoir as reservoir
+    import rcnav.parallel as threads
 
     res = Reservoir(n_inputs=3, n_units=300, leak_rate=0.3, leak_form=form, seed=2)
     rng = np.random.default_rng(4)

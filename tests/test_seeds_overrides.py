@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from rcnav.hierarchy import HierarchyConfig
-from rcnav.pipeline import ExperimentConfig
-from rcnav.supervisor import SupervisorConfig
+from rcnav.experiment.config import ExperimentConfig
+from rcnav.rchc.config import HierarchyConfig
+from rcnav.teacher.supervisor import SupervisorConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import seeds  # noqa: E402

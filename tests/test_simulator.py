@@ -10,9 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from independent import seg_dist, wall_segments
 
-from rcnav.errors import ConfigError, WorldError
-from rcnav.robot import RobotParams, SensorParams
-from rcnav.simulator import (
+from rcnav.env.robot import RobotParams, SensorParams
+from rcnav.env.simulator import (
     SimParams,
     Simulator,
     initial_state,
@@ -21,7 +20,8 @@ from rcnav.simulator import (
     step,
     step_inplace,
 )
-from rcnav.world import load_world, parse_world
+from rcnav.env.world import load_world, parse_world
+from rcnav.errors import ConfigError, WorldError
 
 ROBOT = RobotParams()
 QUIET = SensorParams(noise=False)

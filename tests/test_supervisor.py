@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from independent import bfs_hops, door_graph
 
+from rcnav.env.simulator import Simulator
 from rcnav.errors import ConfigError
-from rcnav.simulator import Simulator
-from rcnav.supervisor import Supervisor, SupervisorConfig
+from rcnav.teacher.supervisor import Supervisor, SupervisorConfig
 
 MAX_SPEED = 300.0
 STARTS_PER_ROUTE = 3
@@ -265,7 +265,7 @@ def test_goals_given_or_drawn(e2):
 
 def test_goal_set_all_visits_non_goal_rooms(e2):
     """goal_set="all" draws goals among every room, and the robots drive into them."""
-    from rcnav.datasets import record
+    from rcnav.teacher.recording import record
 
     data = record(e2, 40_000, n_robots=8, seed=5, supervisor=SupervisorConfig(goal_set="all"))
     goals = set(np.unique(data.goal).tolist())

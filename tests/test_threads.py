@@ -4,7 +4,7 @@ import os
 
 import pytest
 
-from rcnav.threads import background_job, run_jobs
+from rcnav.parallel import background_job, run_jobs
 
 
 def _pid_and(x):
@@ -42,7 +42,7 @@ def test_run_jobs_raises_the_jobs_error():
 def test_thread_map_keeps_order_and_holds_blas_to_one_thread():
     from threadpoolctl import threadpool_info
 
-    from rcnav.threads import thread_map
+    from rcnav.parallel import thread_map
 
     def blas_threads(x):
         info = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
@@ -57,14 +57,14 @@ def test_thread_map_keeps_order_and_holds_blas_to_one_thread():
 def test_thread_map_with_one_thread_runs_here():
     import threading
 
-    from rcnav.threads import thread_map
+    from rcnav.parallel import thread_map
 
     me = threading.get_ident()
     assert thread_map(lambda x: (threading.get_ident(), x), [1, 2], threads=1) == [(me, 1), (me, 2)]
 
 
 def test_thread_count_is_one_inside_a_run_jobs_worker():
-    from rcnav.threads import available_cores, thread_count
+    from rcnav.parallel import available_cores, thread_count
 
     assert thread_count() == available_cores()
     inner, _ = run_jobs([thread_count, thread_count], workers=2)
@@ -72,7 +72,7 @@ def test_thread_count_is_one_inside_a_run_jobs_worker():
 
 
 def test_background_job_runs_on_another_process():
-    from rcnav.threads import available_cores, thread_count
+    from rcnav.parallel import available_cores, thread_count
 
     get = background_job(_pid_and(7), workers=2)
     assert get is not None
@@ -105,7 +105,7 @@ def test_background_job_raises_the_jobs_error_and_frees_the_process():
 # switch returns (1 / 0)
 _ADVICE_CHILD = """
 import rcnav
-print(int(rcnav._huge_page_switch()(True)))
+print(int(rcnav.huge_page_switch()(True)))
 """
 
 
@@ -123,9 +123,9 @@ def _advice_in_fresh_process(value: str | None) -> str:
 
 
 def test_importing_rcnav_turns_numpy_huge_page_advice_off_unless_the_user_chose():
-    from rcnav import _huge_page_switch
+    from rcnav import huge_page_switch
 
-    if _huge_page_switch() is None:
+    if huge_page_switch() is None:
         pytest.skip("this NumPy has no huge-page switch")
     assert _advice_in_fresh_process(None) == "0"
     # the user's choice, either way, is kept
@@ -134,9 +134,9 @@ def test_importing_rcnav_turns_numpy_huge_page_advice_off_unless_the_user_chose(
 
 
 def test_forked_workers_inherit_the_huge_page_setting():
-    from rcnav import _huge_page_switch
+    from rcnav import huge_page_switch
 
-    switch = _huge_page_switch()
+    switch = huge_page_switch()
     if switch is None:
         pytest.skip("this NumPy has no huge-page switch")
     old = switch(False)

@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 from independent import bfs_hops, door_graph, seg_dist, wall_segments
 from matplotlib.path import Path as MplPath
 
+from rcnav.env.world import load_world, parse_world
 from rcnav.errors import WorldError
-from rcnav.world import load_world, parse_world
 
 SRC = "broken/world.toml"
 

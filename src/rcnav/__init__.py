@@ -14,7 +14,7 @@ from collections.abc import Callable
 __version__ = "0.1.0"
 
 
-def _huge_page_switch() -> Callable[[bool], bool] | None:
+def huge_page_switch() -> Callable[[bool], bool] | None:
     """NumPy's switch of its huge-page advice (returns the old setting), None if it has none."""
     try:
         from numpy._core.multiarray import _set_madvise_hugepage
@@ -28,7 +28,7 @@ def _huge_page_switch() -> Callable[[bool], bool] | None:
 
 def _no_huge_page_advice() -> None:
     """Turn NumPy's huge-page advice off, unless NUMPY_MADVISE_HUGEPAGE is set."""
-    switch = _huge_page_switch()
+    switch = huge_page_switch()
     if switch is not None and "NUMPY_MADVISE_HUGEPAGE" not in os.environ:
         switch(False)
 

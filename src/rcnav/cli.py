@@ -11,15 +11,15 @@ from rcnav.errors import FileFormatError, RcnavError
 
 
 def _world_check(args: argparse.Namespace) -> int:
-    from rcnav.world import load_world
+    from rcnav.env.world import load_world
 
     print(load_world(args.world).summary())
     return 0
 
 
 def _world_show(args: argparse.Namespace) -> int:
-    from rcnav.plots import save_figure, world_figure
-    from rcnav.world import load_world
+    from rcnav.env.world import load_world
+    from rcnav.experiment.plots import save_figure, world_figure
 
     world = load_world(args.world)
     path = save_figure(world_figure(world), args.out)
@@ -28,8 +28,8 @@ def _world_show(args: argparse.Namespace) -> int:
 
 
 def _generate(args: argparse.Namespace) -> int:
-    from rcnav.datasets import record, save_dataset
-    from rcnav.world import load_world
+    from rcnav.env.world import load_world
+    from rcnav.teacher.recording import record, save_dataset
 
     world = load_world(args.world)
     data = record(
@@ -50,9 +50,9 @@ def _generate(args: argparse.Namespace) -> int:
 
 
 def _dataset_show(args: argparse.Namespace) -> int:
-    from rcnav.datasets import load_dataset
-    from rcnav.plots import dataset_figure, save_figure
-    from rcnav.world import load_world
+    from rcnav.env.world import load_world
+    from rcnav.experiment.plots import dataset_figure, save_figure
+    from rcnav.teacher.recording import load_dataset
 
     data = load_dataset(args.dataset)
     if args.world is not None:
@@ -74,8 +74,8 @@ def _dataset_show(args: argparse.Namespace) -> int:
     return 0
 
 
-def _experiment_config(args: argparse.Namespace):
-    from rcnav.pipeline import ExperimentConfig
+def experiment_config(args: argparse.Namespace):
+    from rcnav.experiment.config import ExperimentConfig
 
     kw = {}
     for name in (
@@ -112,7 +112,7 @@ def _experiment_config(args: argparse.Namespace):
 
 def _ablation_names(text: str) -> list[str]:
     """`--ablations` value -> variant names ('all': every one)."""
-    from rcnav.ablations import ABLATIONS
+    from rcnav.experiment.ablations import ABLATIONS
 
     if text == "all":
         return list(ABLATIONS)
@@ -120,11 +120,11 @@ def _ablation_names(text: str) -> list[str]:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from rcnav.pipeline import reproduce
-    from rcnav.world import load_world
+    from rcnav.env.world import load_world
+    from rcnav.experiment.reproduce import reproduce
 
     world = load_world(args.world)
-    cfg = _experiment_config(args)
+    cfg = experiment_config(args)
     rep = reproduce(
         world,
         args.out,
@@ -147,8 +147,8 @@ def _reproduce(args: argparse.Namespace) -> int:
 def _load_model(args: argparse.Namespace):
     from pathlib import Path
 
-    from rcnav.hierarchy import RCHC
-    from rcnav.world import load_world
+    from rcnav.env.world import load_world
+    from rcnav.rchc.model import RCHC
 
     world = load_world(args.world)
     path = Path(args.model)
@@ -160,10 +160,10 @@ def _load_model(args: argparse.Namespace):
 def _evaluate(args: argparse.Namespace) -> int:
     import json
 
-    from rcnav.pipeline import evaluate
+    from rcnav.experiment.evaluation import evaluate
 
     model, world = _load_model(args)
-    cfg = _experiment_config(args)
+    cfg = experiment_config(args)
     rep, _ = evaluate(
         model, cfg, None, progress=not args.quiet, seed=args.seed, workers=args.workers
     )
@@ -175,8 +175,8 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _drive(args: argparse.Namespace) -> int:
-    from rcnav.evaluation import drive
-    from rcnav.plots import save_figure, trajectories_figure
+    from rcnav.experiment.closed_loop import drive
+    from rcnav.experiment.plots import save_figure, trajectories_figure
 
     model, world = _load_model(args)
     res = drive(model, args.start, args.goal, seed=args.seed, warmup=not args.no_warmup)
@@ -235,8 +235,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help=FIGURE_OUT_HELP)
     s.set_defaults(func=_world_show)
 
-    from rcnav.datasets import PAPER_SIZES
-    from rcnav.evaluation import WARMUP_DRIVERS
+    from rcnav.experiment.closed_loop import WARMUP_DRIVERS
+    from rcnav.teacher.recording import PAPER_SIZES
 
     g = sub.add_parser("generate", help="record supervisor drives into a dataset (.npz + .json)")
     g.add_argument("--world", required=True, help="built-in name or TOML path")

@@ -21,7 +21,7 @@ def sidecar_path(path: str | Path) -> Path:
     return Path(path).with_suffix(".json")
 
 
-def _sha256(path: Path) -> str:
+def file_sha256(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
@@ -85,7 +85,7 @@ def save_bundle(
         header = {
             "kind": kind,
             "format_version": version,
-            "npz_sha256": _sha256(Path(tmp)),
+            "npz_sha256": file_sha256(Path(tmp)),
             "meta_sha256": _meta_sha256(body),
         }
         text = json.dumps({**header, **body}, indent=2, sort_keys=False, default=_json_default)
@@ -150,7 +150,7 @@ def load_bundle(
             f"{sidecar}: field 'format_version' is {meta.get('format_version')!r}, "
             f"this rcnav reads version {version}"
         )
-    if meta.get("npz_sha256") != _sha256(path):
+    if meta.get("npz_sha256") != file_sha256(path):
         raise FileFormatError(
             f"{path}: contents do not match 'npz_sha256' in {sidecar.name} "
             "(corrupt or replaced file)"

@@ -13,16 +13,16 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from rcnav.errors import ConfigError
-from rcnav.geometry import (
+from rcnav.env.geometry import (
     closest_on_segment,
     locate_point,
     min_distance_to_segments,
     ray_distance,
     segments_within,
 )
-from rcnav.robot import RobotParams, SensorParams
-from rcnav.world import World
+from rcnav.env.robot import RobotParams, SensorParams
+from rcnav.env.world import World
+from rcnav.errors import ConfigError
 
 _PUSH_ITERS = 4
 _NOISE_BLOCK = 256

@@ -119,7 +119,7 @@ class World:
 
     def locate(self, xy: np.ndarray) -> np.ndarray:
         """Room id of each point, (..., 2) -> (...,) int64; 0 outside every room."""
-        from rcnav.geometry import locate_points
+        from rcnav.env.geometry import locate_points
 
         verts, offsets = self.polygon_arrays
         pts = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
@@ -448,7 +448,7 @@ def _validate_geometry(world: World, r: _Reader) -> None:
     ys = np.arange(_GRID_STEP / 2, h, _GRID_STEP) + 0.017
     gx, gy = np.meshgrid(xs[xs < w], ys[ys < h])
     pts = np.column_stack([gx.ravel(), gy.ravel()])
-    from rcnav.geometry import count_containing, min_distance_to_segments
+    from rcnav.env.geometry import count_containing, min_distance_to_segments
 
     verts, offsets = world.polygon_arrays
     edges = np.concatenate([_polygon_edges(room.polygon) for room in world.rooms])
@@ -565,7 +565,7 @@ def check_world_stamp(stamp: object, world: World, source: str, made: str) -> No
 
 def builtin_world_path(name: str) -> Path:
     """Path of a built-in world file by name (one of `BUILTIN_WORLDS`)."""
-    return Path(str(resources.files("rcnav") / "worlds" / f"{name}.toml"))
+    return Path(str(resources.files("rcnav.env") / "worlds" / f"{name}.toml"))
 
 
 def load_world(spec: str | Path) -> World:

@@ -22,8 +22,8 @@ import scipy.linalg
 from numpy.typing import ArrayLike
 
 from rcnav.errors import ConfigError, FileFormatError
-from rcnav.resample import downsample, upsample
-from rcnav.threads import thread_map
+from rcnav.esn.resample import downsample, upsample
+from rcnav.parallel import thread_map
 
 __all__ = [
     "Readout",
@@ -269,7 +269,7 @@ def _chunk_matrix(scratch: threading.local, shape: tuple[int, int], dtype: Any) 
     return buf[:size].reshape(shape)
 
 
-def _rows_into(X: np.ndarray, sl: slice, out: np.ndarray, keep: np.ndarray | None = None) -> None:
+def rows_into(X: np.ndarray, sl: slice, out: np.ndarray, keep: np.ndarray | None = None) -> None:
     """Rows sl of X (B, T, n) flattened to (B * T, n), those where keep (rows of sl,) is True if
     given, written in order into out (rows, n); in blocks of `_BLOCK_ROWS` rows, so that no
     temporary array is large."""
@@ -320,7 +320,7 @@ def _chunk_sums(
                 wc = None
         rows = N if keep is None else int(keep.sum())
         M = _chunk_matrix(scratch, (rows, n + 1), dtype)
-        _rows_into(X, sl, M[:, :n], keep)
+        rows_into(X, sl, M[:, :n], keep)
         M[:, n] = 1.0
         Yk = Yc[:, cols].astype(dtype)
         if wc is not None:

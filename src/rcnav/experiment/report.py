@@ -2,48 +2,15 @@
 
 from __future__ import annotations
 
-import functools
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from rcnav.evaluation import ClosedLoopResult
-from rcnav.hierarchy import RCHC
-from rcnav.world import World, load_world
-
-#: Table II and Section III of the paper, for the report.
-PAPER_RESULTS = {
-    "e1": {
-        "current_accuracy": 0.975,
-        "previous_accuracy": 0.978,
-        "runs": 63,
-        "shortest_path": 63,
-        "completed": 63,
-        "collisions": 0,
-    },
-    "e2": {
-        "current_accuracy": 0.9633,
-        "previous_accuracy": 0.9363,
-        "runs": 23,
-        "shortest_path": 15,
-        "completed": 23,
-        "collisions": None,
-    },
-}
-
-
-def paper_results(name: str, sha256: str | None) -> dict[str, Any]:
-    """The paper's figures for a world, if it is the built-in E1 or E2 (by name and content: a
-    user's copy of e1.toml, changed, keeps the name but is another world); else {}."""
-    if name not in PAPER_RESULTS or sha256 != _builtin_sha256(name):
-        return {}
-    return PAPER_RESULTS[name]
-
-
-@functools.cache
-def _builtin_sha256(name: str) -> str:
-    return load_world(name).sha256
+from rcnav.env.world import World
+from rcnav.experiment.closed_loop import ClosedLoopResult
+from rcnav.experiment.paper import paper_results
+from rcnav.rchc.model import RCHC
 
 
 def markdown_report(report: dict[str, Any]) -> str:
@@ -253,7 +220,7 @@ REPORT_FILES = ("report.json", "report.md")
 
 def write_figures(out: Path, world: World, model: RCHC, raw: dict[str, Any]) -> list[str]:
     """Fig. 5 (localization trace), Fig. 6/7 (trajectories), Fig. 6c (kidnapping)."""
-    from rcnav import plots
+    from rcnav.experiment import plots
 
     names = []
     if "loc_trace" in raw:

@@ -51,9 +51,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rcnav.errors import ConfigError, FileFormatError
+from rcnav.esn.readout import Readout
 from rcnav.fileio import load_bundle, save_bundle
-from rcnav.readout import Readout
-from rcnav.threads import one_blas_thread, thread_map
+from rcnav.parallel import one_blas_thread, thread_map
 
 LEAK_FORMS = ("paper", "standard")
 DTYPES = {"float64": np.float64, "float32": np.float32}

@@ -23,10 +23,10 @@ from scipy.ndimage import gaussian_filter
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from rcnav.env.geometry import min_distance_to_segments
+from rcnav.env.simulator import SimParams, SimState
+from rcnav.env.world import World
 from rcnav.errors import ConfigError
-from rcnav.geometry import min_distance_to_segments
-from rcnav.simulator import SimParams, SimState
-from rcnav.world import World
 
 GOAL_SETS = ("goal", "all")
 

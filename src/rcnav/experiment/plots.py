@@ -13,14 +13,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 
+from rcnav.env.robot import RobotParams, SensorParams  # noqa: E402
+from rcnav.env.world import World  # noqa: E402
 from rcnav.errors import ConfigError  # noqa: E402
 from rcnav.fileio import atomic_write_bytes  # noqa: E402
-from rcnav.robot import RobotParams, SensorParams  # noqa: E402
-from rcnav.world import World  # noqa: E402
 
 if TYPE_CHECKING:
-    from rcnav.datasets import Dataset
-    from rcnav.evaluation import ClosedLoopResult
+    from rcnav.experiment.closed_loop import ClosedLoopResult
+    from rcnav.teacher.recording import Dataset
 
 
 def save_figure(fig: plt.Figure, path: str | Path) -> Path:
@@ -79,7 +79,7 @@ def draw_world(ax: plt.Axes, world: World, labels: bool = True) -> None:
 
 def _label_point(poly: np.ndarray) -> tuple[float, float]:
     """The grid point inside the polygon farthest from its edges (where a label reads best)."""
-    from rcnav.geometry import locate_points, min_distance_to_segments
+    from rcnav.env.geometry import locate_points, min_distance_to_segments
 
     verts = np.ascontiguousarray(poly, dtype=np.float64)
     offs = np.array([0, len(poly)], dtype=np.int64)
@@ -100,7 +100,7 @@ def draw_robot(
     sensors: SensorParams | None = None,
 ) -> None:
     """The robot body at pose (3,) with its sensor rays out to the first wall (or full range)."""
-    from rcnav.simulator import SimParams, read_sensors
+    from rcnav.env.simulator import SimParams, read_sensors
 
     robot = robot or RobotParams()
     sensors = sensors or SensorParams()
@@ -123,7 +123,7 @@ def world_figure(world: World, pose: np.ndarray | None = None) -> plt.Figure:
     fig, ax = plt.subplots(figsize=(6, 6 * world.size[1] / world.size[0] + 0.3))
     draw_world(ax, world)
     if pose is None:
-        from rcnav.simulator import SimParams, sample_poses
+        from rcnav.env.simulator import SimParams, sample_poses
 
         pose = sample_poses(SimParams(world), world.goal_rooms[:1], np.random.default_rng(0))[0]
     draw_robot(ax, world, pose)

@@ -30,14 +30,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm.auto import tqdm
 
-from rcnav.datasets import Dataset
+from rcnav.env.simulator import Simulator, sample_poses
+from rcnav.env.world import World
 from rcnav.errors import ConfigError
-from rcnav.hierarchy import RCHC, Controller
-from rcnav.resample import downsample
-from rcnav.simulator import Simulator, sample_poses
-from rcnav.supervisor import Supervisor, SupervisorConfig
-from rcnav.threads import one_blas_thread
-from rcnav.world import World
+from rcnav.esn.resample import downsample
+from rcnav.parallel import one_blas_thread
+from rcnav.rchc.controller import Controller
+from rcnav.rchc.model import RCHC
+from rcnav.teacher.recording import Dataset
+from rcnav.teacher.supervisor import Supervisor, SupervisorConfig
 
 #: steps a robot keeps its goal after entering the goal room before it gets the next one
 GOAL_DWELL = 150
@@ -449,7 +450,7 @@ def drive(
     take-over, the rooms visited, whether the goal was reached, steps and collisions.
     ConfigError if `start` is no room of the world, `goal` no goal room, or they are the same.
     """
-    from rcnav.supervisor import Supervisor
+    from rcnav.teacher.supervisor import Supervisor
 
     world = model.world
     if start not in world.room_ids:

@@ -10,9 +10,11 @@ from typing import Any
 
 import numpy as np
 
-from rcnav.datasets import PAPER_SIZES
-from rcnav.pipeline import ExperimentConfig, evaluate, train
-from rcnav.world import World
+from rcnav.env.world import World
+from rcnav.experiment.config import ExperimentConfig
+from rcnav.experiment.evaluation import evaluate
+from rcnav.experiment.training import train
+from rcnav.teacher.recording import PAPER_SIZES
 
 
 def _abl_hierarchy(cfg: ExperimentConfig, part: str, **kw: Any) -> ExperimentConfig:

@@ -11,13 +11,13 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
+from rcnav.env.robot import RobotParams, SensorParams
+from rcnav.env.simulator import SimState, Simulator
+from rcnav.env.world import World, check_world_stamp
 from rcnav.errors import ConfigError, FileFormatError
 from rcnav.fileio import load_bundle, save_bundle
-from rcnav.robot import RobotParams, SensorParams
-from rcnav.simulator import SimState, Simulator
-from rcnav.supervisor import Supervisor, SupervisorConfig
-from rcnav.threads import single_blas_thread
-from rcnav.world import World, check_world_stamp
+from rcnav.parallel import single_blas_thread
+from rcnav.teacher.supervisor import Supervisor, SupervisorConfig
 
 DATASET_KIND = "rcnav-dataset"
 DATASET_VERSION = 1

@@ -1,0 +1,1 @@
+"""The environment: worlds, geometry, the robot, the batched simulator."""

@@ -1,0 +1,1 @@
+"""Echo state networks: leaky tanh reservoirs, streamed least-squares readouts, resampling."""

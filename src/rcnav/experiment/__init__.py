@@ -1,0 +1,1 @@
+"""Experiments: configuration, training stages, evaluation, ablations, reports, figures."""

@@ -1,0 +1,150 @@
+"""A trained model's evaluation: localization, closed-loop drives, oracle rooms, kidnapping."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Sequence
+from functools import partial
+from typing import Any
+
+from rcnav.env.world import World
+from rcnav.experiment.closed_loop import (
+    ClosedLoopResult,
+    closed_loop,
+    localization_accuracy,
+    wrong_doorways,
+)
+from rcnav.experiment.config import ExperimentConfig
+from rcnav.parallel import job_lines, run_jobs, thread_map
+from rcnav.rchc.model import RCHC
+from rcnav.teacher.recording import Dataset
+
+
+def drive_protocol(cfg: ExperimentConfig) -> dict[str, Any]:
+    """The `closed_loop` arguments that `cfg` sets for every drive: who warms up, and how."""
+    return {"warmup": cfg.warmup, "supervisor": cfg.supervisor}
+
+
+def _timed(fn: Callable[..., Any], **kw: Any) -> tuple[Any, float]:
+    """(fn(**kw), seconds it took)."""
+    t = time.perf_counter()
+    return fn(**kw), time.perf_counter() - t
+
+
+def oracle_drive(
+    model: RCHC,
+    oracle_sets: Sequence[Sequence[Dataset]] | None,
+    n_runs: int,
+    seed: int,
+    **kw: Any,
+) -> ClosedLoopResult:
+    """The oracle ablation's drive: the true rooms as input, the readout refitted on them first."""
+    if oracle_sets:
+        model = model.copy()
+        model.fit_navigation_members(oracle_sets, oracle=True)
+    return closed_loop(model, n_runs, seed=seed, oracle=True, desc="eval: oracle rooms", **kw)
+
+
+def _drive_summary(res: ClosedLoopResult, world: World) -> dict[str, Any]:
+    """A drive's counts for the report, with the doorways by which its runs went wrong."""
+    return {**res.summary(), "wrong_doorways": wrong_doorways(world, res.runs)}
+
+
+def evaluate(
+    model: RCHC,
+    cfg: ExperimentConfig,
+    test_set: Dataset | None = None,
+    progress: bool = False,
+    seed: int = 0,
+    oracle_sets: Sequence[Sequence[Dataset]] | None = None,
+    perturbed_test_set: Dataset | None = None,
+    workers: int | None = None,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Localization accuracy, closed-loop navigation, oracle ablation and kidnapping.
+
+    The three closed-loop evaluations run on up to `workers` processes at once (default: one
+    per available core); the results do not depend on the number.
+
+    Localization is scored on `test_set` and, if given, also on `perturbed_test_set` (a drive
+    with perturbation bursts, reported as `localization_perturbed`).
+
+    The oracle ablation drives with the true rooms as input; given `oracle_sets` (each
+    navigation member's datasets, `TrainResult.oracle_sets`), its navigation readout is retrained
+    on the true rooms first, each member on its own data (otherwise the model's own readout is
+    used).
+
+    Returns (report dict, raw results for figures).
+    """
+    world = model.world
+    out: dict[str, Any] = {}
+    raw: dict[str, Any] = {}
+    timings: dict[str, float] = {}
+    if test_set is not None:
+        t = time.perf_counter()
+        sets = [test_set] if perturbed_test_set is None else [test_set, perturbed_test_set]
+        acc, *acc_p = thread_map(partial(localization_accuracy, model), sets)
+        raw["loc_trace"] = acc.pop("trace")
+        out["localization"] = acc
+        if acc_p:
+            acc_p[0].pop("trace")
+            out["localization_perturbed"] = acc_p[0]
+        timings["eval_localization"] = time.perf_counter() - t
+    # the drives are independent (own seeds, own copy of the model in a worker): any number of
+    # workers gives the same results
+    n_runs = cfg.runs_for(world)
+    drives: dict[str, Callable[..., ClosedLoopResult]] = {}
+    if cfg.kidnap_runs:
+        # first: its runs are the longest (a goal reached, the kidnap, another goal), so the
+        # others can share the second worker meanwhile
+        drives["kidnapping"] = partial(
+            closed_loop,
+            model,
+            cfg.kidnap_runs,
+            seed=seed + 2,
+            kidnap=True,
+            desc="eval: kidnapping",
+            **drive_protocol(cfg),
+        )
+    drives["navigation"] = partial(
+        closed_loop,
+        model,
+        n_runs,
+        seed=seed + 1,
+        desc="eval: navigation",
+        **drive_protocol(cfg),
+    )
+    if cfg.oracle:
+        drives["oracle"] = partial(
+            oracle_drive,
+            model,
+            oracle_sets,
+            n_runs,
+            seed + 1,
+            **drive_protocol(cfg),
+        )
+    t = time.perf_counter()
+    jobs = [
+        partial(_timed, fn, progress=progress, bar_position=line)
+        for fn, line in zip(drives.values(), job_lines(len(drives), workers), strict=True)
+    ]
+    results = dict(zip(drives, run_jobs(jobs, workers), strict=True))
+    timings["eval_drives_wall"] = time.perf_counter() - t
+    nav, timings["eval_navigation"] = results["navigation"]
+    out["navigation"] = _drive_summary(nav, model.world)
+    out["navigation"]["runs_detail"] = [dataclasses.asdict(r) for r in nav.runs]
+    raw["navigation"] = nav
+    if "oracle" in results:
+        orc, timings["eval_oracle"] = results["oracle"]
+        out["navigation_oracle_rooms"] = _drive_summary(orc, model.world)
+        out["navigation_oracle_rooms"]["refit"] = bool(oracle_sets)
+        del out["navigation_oracle_rooms"]["closed_loop_localization"]
+    if "kidnapping" in results:
+        kid, timings["eval_kidnapping"] = results["kidnapping"]
+        out["kidnapping"] = {
+            **kid.kidnapping_summary(),
+            "runs_detail": [dataclasses.asdict(r) for r in kid.runs],
+        }
+        raw["kidnapping"] = kid
+    out["timings"] = timings
+    return out, raw

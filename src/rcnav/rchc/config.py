@@ -1,0 +1,230 @@
+"""RC-HC settings: one reservoir module (Table I) and the hierarchy of modules."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rcnav.errors import ConfigError
+from rcnav.esn.reservoir import DTYPES, ReservoirConfig
+
+
+@dataclass(frozen=True)
+class ModuleConfig:
+    """One reservoir module (Table I); `n_inputs` follows from the world."""
+
+    n_units: int = 400
+    leak_rate: float = 1.0
+    spectral_radius: float = 0.98
+    input_density: float = 0.5
+    input_scaling: float = 1.0
+    bias_scaling: float = 0.2
+    leak_form: str = "paper"
+    d_t: int = 5
+    ridge: float = 1e-4
+    washout: int = 20
+    # float32 (`HierarchyConfig.with_dtype`, `rcnav reproduce --dtype float32`): E2's reproduction
+    # 1.3-1.7 times as fast, the same localization, navigation within the noise and a little
+    # worse (E2 seeds 0-23, three drives of 69 runs: 4951 / 4968 completed against 4956, -0.21
+    # +- 0.21 a seed, 4 runs with a collision against none); float64 stays
+    dtype: str = "float64"
+    # the fraction of W's entries that are non-zero: 1, dense, the paper's (the memory
+    # reservoir's default is sparse: `_memory_default`)
+    connectivity: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.d_t, int) and self.d_t >= 1):
+            raise ConfigError(f"d_t: must be an integer >= 1, got {self.d_t!r}")
+        if not (self.ridge >= 0 and np.isfinite(self.ridge)):
+            raise ConfigError(f"ridge: must be finite and >= 0, got {self.ridge!r}")
+        if not (isinstance(self.washout, int) and self.washout >= 0):
+            raise ConfigError(f"washout: must be an integer >= 0, got {self.washout!r}")
+        self.reservoir_config(1, 0)  # the reservoir's own fields, checked by ReservoirConfig
+
+    def reservoir_config(self, n_inputs: int, seed: int, scaling: Any = None) -> ReservoirConfig:
+        """The ReservoirConfig for this module (validates the reservoir fields); `scaling`, one
+        factor an input, is multiplied by the module's `input_scaling`."""
+        if scaling is not None:
+            scaling = tuple(s * self.input_scaling for s in scaling)
+        return ReservoirConfig(
+            n_inputs=n_inputs,
+            n_units=self.n_units,
+            leak_rate=self.leak_rate,
+            spectral_radius=self.spectral_radius,
+            input_density=self.input_density,
+            input_scaling=self.input_scaling if scaling is None else scaling,
+            bias_scaling=self.bias_scaling,
+            leak_form=self.leak_form,
+            seed=seed,
+            dtype=self.dtype,
+            connectivity=self.connectivity,
+        )
+
+
+def _loc_default() -> ModuleConfig:
+    # 1000 units (Table I: 400), trained on 1,000,000 samples (`ExperimentConfig.loc_samples`):
+    # E2 732 / 828 shortest paths over seeds 0-11 against 672, E1 747 / 756 against 745
+    return ModuleConfig(
+        n_units=1000,
+        leak_rate=0.01,
+        # 0.6 / 0.15: E2 -6.0 / -0.5 completions a seed (seeds 0-5 / 0-11)
+        input_density=0.3,
+        input_scaling=30.0,
+        d_t=10,
+        # 0.9: E2 -0.06 +- 0.19 completions a seed (seeds 0-35); 0.8 / 1.05: -0.08 / -0.75
+        # (seeds 0-11 / 0-7)
+        spectral_radius=0.98,
+        # 0.4 / 0.1: E2 -1.7 / -0.9 completions a seed (seeds 0-5 / 0-7)
+        bias_scaling=0.2,
+        # ridge 1: E2 -2.5 completions a seed (seeds 0-5); a sparse W (connectivity 0.05, E2's
+        # reproduction 1.34 times as fast): -1.0 (seeds 0-23); 0.12: -0.5 (seeds 0-23)
+        ridge=1e-4,
+        washout=100,
+    )
+
+
+def _nav_default() -> ModuleConfig:
+    return ModuleConfig(
+        leak_rate=1.0,
+        # 1 (every unit reads every input): E2 -1.0 completions a seed (seeds 0-11)
+        input_density=0.5,
+        input_scaling=1.0,
+        d_t=5,
+        # 0.3 / 0.7 on the same draws: E2 -0.13 / -0.54 completions a seed (seeds 0-23 / 0-12)
+        spectral_radius=0.5,
+        # 0.1: E2 -0.85 completions a seed (seeds 0-12)
+        bias_scaling=0.2,
+        # per 100,000 samples (`ExperimentConfig.scale_nav_ridge`); 5 or 20 on the same draws:
+        # E2 -1.3 and -1.5 completions a seed (seeds 0-11)
+        ridge=10.0,
+        washout=20,
+    )
+
+
+def _memory_default() -> ModuleConfig:
+    # seeds 0-5 (supervisor avoid_gain 250): E1 328 / 378 shortest paths against 266 without it.
+    # connectivity 0.05 (a sparse W, run as a sparse matrix): E2 seeds 0-23, three drives of 69
+    # runs, 4956 / 4968 completed against 4943 dense (+0.54 +- 0.36 a seed), E2's reproduction
+    # about 1.4 times as fast. Leak 0.05 or 0.2 instead of 0.1 on the same draws: E2 -1.8 and
+    # -1.2 completions a seed (seeds 0-10 / 0-23), with collisions; spectral radius 0.95:
+    # -0.43 (seeds 0-13)
+    return ModuleConfig(
+        n_units=800,
+        leak_rate=0.1,
+        input_density=0.5,
+        # 0.5 / 2: E2 -0.31 / -2.75 completions a seed (seeds 0-12 / 0-11)
+        input_scaling=1.0,
+        d_t=5,
+        spectral_radius=0.9,
+        # 0.4: 33 E2 runs with a collision over seeds 0-6 (the defaults none)
+        bias_scaling=0.2,
+        connectivity=0.05,
+    )
+
+
+@dataclass(frozen=True)
+class HierarchyConfig:
+    """RC-HC settings: the two modules (Table I, but for the 1000-unit localization reservoir:
+    see `_loc_default`), the memory reservoir and the navigation input scalings.
+
+    `memory` adds a second, slower reservoir to the navigation module (not in the paper): it
+    reads the same input u and the navigation readout reads both, y = W_out [x_nav; x_mem] + b,
+    so the controller remembers the last few seconds (a turn begun, the doorway it came through);
+    by default its W is sparse (`ModuleConfig.connectivity` 0.05), the largest product made cheap.
+    Its d_t must be the navigation's; the navigation's ridge and washout apply (its own must
+    stay at ModuleConfig's defaults, unused, or the configuration is refused); its
+    `input_scaling` multiplies the same per-input scalings as the navigation's does. None: the
+    paper's single navigation reservoir. `room_trace_leak` a > 0 adds R navigation inputs (not in
+    the paper), a leaky trace of the previous-room code p, r(n) = (1 - a) r(n - 1) + a p(n) per
+    navigation update (scaled like the rooms): on entering a room the previous-room input names
+    the room just left, and the trace still holds the one before it for about 1 / a updates, so
+    the module knows which way it came through the room before. 0: the paper's input.
+    `nav_draw` picks another random draw of the navigation and memory reservoirs for the same
+    seed (0: the seed's own; the localization draw is kept). `nav_members` K > 1 makes the
+    navigation module the mean of K draws (`nav_draw`, ..., `nav_draw` + K - 1; not in the
+    paper): their navigation reservoirs run side by side as one reservoir of K blocks (W
+    block-diagonal, W_in and b stacked), their memory reservoirs likewise, each draw's readout
+    W_k reads only its own blocks' states x_k, and y = (1 / K) sum_k (W_k x_k + b_k).
+    """
+
+    loc: ModuleConfig = field(default_factory=_loc_default)
+    nav: ModuleConfig = field(default_factory=_nav_default)
+    memory: ModuleConfig | None = field(default_factory=_memory_default)
+    # sensors 4 / 5 on the same draws: E2 +0.02 +- 0.23 / -0.42 completions a seed (seeds 0-47 /
+    # 0-11), E1 the same runs at 4 (seeds 0-11)
+    sensor_scaling: float = 3.0
+    # rooms 0.75 / 1.5: E2 -0.57 / -3.1 completions a seed (seeds 0-13 / 0-10); goal 4 / 2:
+    # -1.6 / -1.1 (seeds 0-11)
+    room_scaling: float = 1.0
+    goal_scaling: float = 3.0
+    # E2 672 / 828 shortest paths against 526 without it (69 runs a seed, seeds 0-11); 0.1 on
+    # the same draws: -0.33 completions a seed (seeds 0-11)
+    room_trace_leak: float = 0.05
+    seed: int = 0
+    nav_draw: int = 0
+    nav_members: int = 1
+
+    def __post_init__(self) -> None:
+        for name in ("sensor_scaling", "room_scaling", "goal_scaling"):
+            v = getattr(self, name)
+            if not np.isfinite(v):
+                raise ConfigError(f"HierarchyConfig.{name}: must be finite, got {v!r}")
+        if not (np.isfinite(self.room_trace_leak) and 0 <= self.room_trace_leak <= 1):
+            raise ConfigError(
+                "HierarchyConfig.room_trace_leak: must be in [0, 1] (0: no trace), got "
+                f"{self.room_trace_leak!r}"
+            )
+        for name in ("nav_draw", "seed"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | np.integer) and not isinstance(v, bool) and v >= 0):
+                raise ConfigError(f"HierarchyConfig.{name}: must be an integer >= 0, got {v!r}")
+        if not (isinstance(self.nav_members, int) and self.nav_members >= 1):
+            raise ConfigError(
+                f"HierarchyConfig.nav_members: must be an integer >= 1, got {self.nav_members!r}"
+            )
+        if self.memory is not None and self.memory.d_t != self.nav.d_t:
+            raise ConfigError(
+                f"HierarchyConfig.memory.d_t: must equal nav.d_t ({self.nav.d_t}), "
+                f"got {self.memory.d_t}"
+            )
+        if self.memory is not None:
+            unused = ModuleConfig()
+            for name in ("ridge", "washout"):
+                if getattr(self.memory, name) != getattr(unused, name):
+                    raise ConfigError(
+                        f"HierarchyConfig.memory.{name}: not used (the navigation's {name} "
+                        f"applies to the joint readout: set nav.{name}); leave it at "
+                        f"{getattr(unused, name)!r}, got {getattr(self.memory, name)!r}"
+                    )
+
+    def with_dtype(self, dtype: str) -> HierarchyConfig:
+        """Every reservoir (localization, navigation, memory) in `dtype` ("float64", "float32")."""
+        if dtype not in DTYPES:
+            raise ConfigError(f"dtype: must be one of {tuple(DTYPES)}, got {dtype!r}")
+        memory = None if self.memory is None else dataclasses.replace(self.memory, dtype=dtype)
+        return dataclasses.replace(
+            self,
+            loc=dataclasses.replace(self.loc, dtype=dtype),
+            nav=dataclasses.replace(self.nav, dtype=dtype),
+            memory=memory,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able dict."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> HierarchyConfig:
+        """Inverse of to_dict."""
+        d = dict(d)
+        memory = d.pop("memory", None)
+        d.setdefault("room_trace_leak", 0.0)  # saved before the trace existed
+        return cls(
+            loc=ModuleConfig(**d.pop("loc")),
+            nav=ModuleConfig(**d.pop("nav")),
+            memory=None if memory is None else ModuleConfig(**memory),
+            **d,
+        )

@@ -1,0 +1,1 @@
+"""The teacher: the supervisor that demonstrates the routes, and its recordings."""
