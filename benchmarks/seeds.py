@@ -2,10 +2,10 @@
 
 argv: world (e1, e2 or a path), first seed, last seed, runs a drive (default: the world's
 `rcnav reproduce` runs, 63 in E1 and 23 in E2; the README's E2 figures use 69), then any
-`FIELD=VALUE` of `ExperimentConfig` to screen a variant (VALUE read as JSON; FIELD may be a
-dotted path into the nested configs: `memory_units=1600`, `hierarchy.memory.leak_rate=0.05`,
-`loc_supervisor.goal_set=all`, which starts the unset localization supervisor from
-`SupervisorConfig()`).
+`PATH=VALUE` to screen a variant, read as `rcnav reproduce --set` reads it (PATH a dotted path
+into the configuration: `memory_units=1600`, `hierarchy.memory.leak_rate=0.05`,
+`loc_supervisor.goal_set=all`, which starts the unset localization supervisor from the
+defaults).
 
 Per seed: the defaults trained as `rcnav reproduce` trains them, then the development drive
 (closed-loop seed = seed + 1, with the oracle-rooms and kidnapping drives, as in the report)
@@ -20,11 +20,11 @@ import dataclasses
 import json
 import sys
 import time
-import typing
 from functools import partial
 
 import numpy as np
 
+from rcnav.configio import parse_assignment, set_path
 from rcnav.env.world import load_world
 from rcnav.errors import ConfigError
 from rcnav.experiment.closed_loop import closed_loop
@@ -47,8 +47,7 @@ def one_seed(world, seed: int, runs: int, base: ExperimentConfig | None = None) 
     cfg = dataclasses.replace(base or ExperimentConfig(), seed=seed, nav_runs=runs)
     tr = train(world, cfg)
     train_s = time.perf_counter() - t
-    oracle_sets = tr.oracle_sets if cfg.oracle_refit else None  # as `reproduce`
-    rep, _ = evaluate(tr.model, cfg, tr.test_set, seed=seed, oracle_sets=oracle_sets)
+    rep, _ = evaluate(tr.model, cfg, tr.test_set, seed=seed)
     nav = rep["navigation"]
     drives = [
         partial(closed_loop, tr.model, runs, seed=seed + k, **drive_protocol(cfg)) for k in HELD_OUT
@@ -97,46 +96,22 @@ def totals(rows: list[dict]) -> dict:
     }
 
 
-def _replaced(obj, path: list[str], value):
-    """The frozen dataclass `obj` with the field at dotted `path` set to `value`; a path through
-    a field that is None but may hold a dataclass (`loc_supervisor.goal_set`) starts from the
-    field's default factory, else from that dataclass's defaults."""
-    fields = {f.name: f for f in dataclasses.fields(obj)}
-    if path[0] not in fields:
-        raise KeyError(path[0])
-    if len(path) > 1:
-        inner = getattr(obj, path[0])
-        if inner is None:
-            make = fields[path[0]].default_factory
-            if make is dataclasses.MISSING:
-                kinds = typing.get_args(typing.get_type_hints(type(obj))[path[0]])
-                make = next((k for k in kinds if dataclasses.is_dataclass(k)), None)
-            inner = make() if make else None
-        if not dataclasses.is_dataclass(inner):
-            raise KeyError(path[1])
-        value = _replaced(inner, path[1:], value)
-    return dataclasses.replace(obj, **{path[0]: value})
-
-
 def configured(args: list[str]) -> tuple[ExperimentConfig, dict]:
-    """`FIELD=VALUE` arguments (VALUE as JSON, else the string; FIELD a dotted path) -> the
-    defaults with those fields set, and the overrides as a dict."""
+    """`PATH=VALUE` arguments, parsed as `rcnav reproduce --set` parses them -> the defaults
+    with those fields set, and the overrides as a dict of their texts."""
     cfg, out = ExperimentConfig(), {}
     for arg in args:
-        name, sep, text = arg.partition("=")
-        if not sep or name.split(".")[0] in ("seed", "nav_runs"):
-            sys.exit(f"seeds.py: {arg!r} is not FIELD=VALUE of an ExperimentConfig field")
         try:
-            value = json.loads(text)
-        except json.JSONDecodeError:
-            value = text
-        try:
-            cfg = _replaced(cfg, name.split("."), value)
-        except KeyError as e:
-            sys.exit(f"seeds.py: {arg!r}: no field {e} in ExperimentConfig")
-        except (ConfigError, TypeError) as e:  # refused before any work
+            name, text = parse_assignment(arg)
+            if name.split(".")[0] in ("seed", "nav_runs"):
+                raise ConfigError(f"{name}: set by the script's arguments")
+            cfg = set_path(cfg, name, text, source="seeds.py")
+        except ConfigError as e:  # refused before any work
             sys.exit(f"seeds.py: {arg!r}: {e}")
-        out[name] = value
+        try:
+            out[name] = json.loads(text)
+        except json.JSONDecodeError:
+            out[name] = text
     return cfg, out
 
 
@@ -149,7 +124,7 @@ def main() -> None:
     runs = int(rest.pop(0)) if rest and "=" not in rest[0] else None
     base, overrides = configured(rest)
     if runs is None:
-        runs = base.runs_for(world)
+        runs = base.resolve(world).nav_runs
     rows = []
     for seed in range(first, last + 1):
         rows.append(one_seed(world, seed, runs, base))

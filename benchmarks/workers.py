@@ -34,7 +34,7 @@ def main() -> None:
         for w in (1, n):
             data_s[w].append(train(world, cfg, workers=w).timings["datasets"])
             t = time.perf_counter()
-            rep, _ = evaluate(tr.model, cfg, None, seed=0, oracle_sets=tr.oracle_sets, workers=w)
+            rep, _ = evaluate(tr.model, cfg, None, seed=0, workers=w)
             eval_s[w].append(time.perf_counter() - t)
             rep.pop("timings")
             reports[w] = json.dumps(rep, sort_keys=True)

@@ -13,6 +13,7 @@ ROOT = SRC.parent.parent
 LAYERS = {
     "errors": 0,
     "fileio": 1,
+    "configio": 1,
     "parallel": 1,
     "env": 2,
     "teacher": 3,

@@ -167,9 +167,11 @@ def test_reproduce_e2_quick_averages_two_navigation_members(tmp_path, capsys, e2
     # (2 runs: the quick model's E2 runs mostly time out, and E2's limits are long)
     assert _reproduce(out, "e2", "--kidnap-runs", "0", "--nav-runs", "2") == 0
     report = json.loads((out / "report.json").read_text())
-    assert report["nav_members"] == 2 and report["config"]["nav_members"] is None
+    # the report stores the resolved configuration: what was run
+    assert report["config"]["nav_members"] == 2 and ExperimentConfig().nav_members is None
+    assert report["config"]["hierarchy"]["nav_members"] == 2
     # and two recovery rounds for each member (the quick run's second set smaller)
-    assert report["recovery_rounds"] == 2 and report["config"]["recovery_rounds"] is None
+    assert report["config"]["recovery_rounds"] == 2 and ExperimentConfig().recovery_rounds is None
     model = RCHC.load(out / "model.npz", e2)
     rounds = [
         d["samples"]
@@ -465,10 +467,10 @@ def test_runs_for(e1, e2, two_room_text):
     from rcnav.env.world import parse_world
 
     cfg = ExperimentConfig()
-    assert cfg.runs_for(e1) == PAPER_RESULTS["e1"]["runs"] == 63
+    assert cfg.resolve(e1).nav_runs == PAPER_RESULTS["e1"]["runs"] == 63
     two = parse_world(two_room_text)
-    assert cfg.runs_for(two) == 10 * len(two.routes) == 20
-    assert ExperimentConfig(nav_runs=5).runs_for(e1) == 5
+    assert cfg.resolve(two).nav_runs == 10 * len(two.routes) == 20
+    assert ExperimentConfig(nav_runs=5).resolve(e1).nav_runs == 5
 
 
 def test_a_changed_copy_of_e1_is_not_the_papers_e1(e1):
@@ -478,10 +480,10 @@ def test_a_changed_copy_of_e1_is_not_the_papers_e1(e1):
 
     text = builtin_world_path("e1").read_text()
     same = parse_world(text, source="copy.toml")
-    assert ExperimentConfig().runs_for(same) == 63
+    assert ExperimentConfig().resolve(same).nav_runs == 63
     moved = parse_world(text.replace("center = [82.5, 45.0]", "center = [80.0, 45.0]"), "copy.toml")
     assert moved.name == "e1" and moved.sha256 != e1.sha256
-    assert ExperimentConfig().runs_for(moved) == 10 * len(moved.routes) == 60
+    assert ExperimentConfig().resolve(moved).nav_runs == 10 * len(moved.routes) == 60
     rep = {**_fake_report("e1"), "world_sha256": moved.sha256}
     assert _table(markdown_report(rep))["Navigation, shortest path"] == ("5 / 10", "-")
 
@@ -491,22 +493,22 @@ def test_nav_samples_follow_the_routes(e1, e2, two_room_text):
     from rcnav.teacher.recording import PAPER_SIZES
 
     cfg = ExperimentConfig()
-    assert cfg.nav_samples_for(e1) == PAPER_SIZES["nav_train"]  # the paper's E1 data
-    assert cfg.nav_samples_for(parse_world(two_room_text)) == PAPER_SIZES["nav_train"]  # floor
-    n2 = cfg.nav_samples_for(e2)
+    assert cfg.resolve(e1).nav_samples == PAPER_SIZES["nav_train"]  # the paper's E1 data
+    assert cfg.resolve(parse_world(two_room_text)).nav_samples == PAPER_SIZES["nav_train"]
+    n2 = cfg.resolve(e2).nav_samples
     length = sum(e2.path_length(e2.route(a, b)) for a, b in e2.routes)
     assert n2 % 20_000 == 0 and abs(n2 - 100 * length) <= 10_000
     assert n2 > 3 * PAPER_SIZES["nav_train"]  # E2's routes are much longer than E1's
-    assert ExperimentConfig(nav_samples=5_000).nav_samples_for(e2) == 5_000
+    assert ExperimentConfig(nav_samples=5_000).resolve(e2).nav_samples == 5_000
     # the navigation ridge is per 100,000 samples
     base = cfg.hierarchy.nav.ridge
-    assert cfg.hierarchy_for(e1).nav.ridge == base
-    assert cfg.hierarchy_for(e2).nav.ridge == pytest.approx(base * n2 / 100_000)
-    assert ExperimentConfig(nav_samples=50_000).hierarchy_for(e2).nav.ridge == base / 2
+    assert cfg.resolve(e1).hierarchy.nav.ridge == base
+    assert cfg.resolve(e2).hierarchy.nav.ridge == pytest.approx(base * n2 / 100_000)
+    assert ExperimentConfig(nav_samples=50_000).resolve(e2).hierarchy.nav.ridge == base / 2
     off = ExperimentConfig(scale_nav_ridge=False)
-    assert off.hierarchy_for(e1) == off.hierarchy
-    assert off.hierarchy_for(e2) == dataclasses.replace(off.hierarchy, nav_members=2)
-    assert cfg.hierarchy_for(e2).loc == cfg.hierarchy.loc
+    assert off.resolve(e1).hierarchy == off.hierarchy
+    assert off.resolve(e2).hierarchy == dataclasses.replace(off.hierarchy, nav_members=2)
+    assert cfg.resolve(e2).hierarchy.loc == cfg.hierarchy.loc
 
 
 @pytest.mark.parametrize("bad", [0, -5, 2.5, "many"])
@@ -556,19 +558,18 @@ def test_recovery_rounds_reject_nonsense(bad):
 
 def test_recovery_rounds_follow_the_routes(e1, e2, two_room_text):
     from rcnav.env.world import parse_world
-    from rcnav.experiment.config import ONE_MEMBER_ROUTES
 
     cfg = ExperimentConfig()
     assert cfg.recovery_rounds is None
     for world in (e1, e2, parse_world(two_room_text)):
         many = len(world.routes) > ONE_MEMBER_ROUTES
-        assert cfg.recovery_rounds_for(world) == (2 if many else 1)
+        assert cfg.resolve(world).recovery_rounds == (2 if many else 1)
         # the same rule as the navigation members'
-        assert cfg.recovery_rounds_for(world) == cfg.nav_members_for(world)
-    assert cfg.recovery_rounds_for(e2) == 2 and cfg.recovery_rounds_for(e1) == 1  # README
+        assert cfg.resolve(world).recovery_rounds == cfg.resolve(world).nav_members
+    assert cfg.resolve(e2).recovery_rounds == 2 and cfg.resolve(e1).recovery_rounds == 1  # README
     for n in (0, 1, 3):
-        assert ExperimentConfig(recovery_rounds=n).recovery_rounds_for(e2) == n
-        assert ExperimentConfig(recovery_rounds=n).recovery_rounds_for(e1) == n
+        assert ExperimentConfig(recovery_rounds=n).resolve(e2).recovery_rounds == n
+        assert ExperimentConfig(recovery_rounds=n).resolve(e1).recovery_rounds == n
 
 
 def test_recovery_samples_follow_the_routes(e1, e2, two_room_text):
@@ -579,24 +580,25 @@ def test_recovery_samples_follow_the_routes(e1, e2, two_room_text):
     two = parse_world(two_room_text)
     for world, routes in ((e1, 6), (e2, 12), (two, 2)):
         assert len(world.routes) == routes
-        assert cfg.recovery_samples_for(world) == routes * RECOVERY_SAMPLES_PER_ROUTE
-    assert cfg.recovery_samples_for(e1) == 180_000  # the size measured for E1 (README)
-    assert ExperimentConfig(recovery_samples=70_000).recovery_samples_for(e2) == 70_000
+        assert cfg.resolve(world).recovery_samples == routes * RECOVERY_SAMPLES_PER_ROUTE
+    assert cfg.resolve(e1).recovery_samples == 180_000  # the size measured for E1 (README)
+    assert ExperimentConfig(recovery_samples=70_000).resolve(e2).recovery_samples == 70_000
     # every later round: as many as the first, unless set
     for world in (e1, e2):
-        for r in (1, 2):
-            assert cfg.recovery_samples_for(world, r) == cfg.recovery_samples_for(world, 0)
-    assert cfg.recovery_samples_for(e2, 1) == 360_000  # the size measured for E2 (README)
-    set_first = ExperimentConfig(recovery_samples=70_000)
-    assert [set_first.recovery_samples_for(e2, r) for r in range(3)] == [70_000] * 3
+        r = cfg.resolve(world)
+        assert r.later_recovery_samples == r.recovery_samples
+    assert cfg.resolve(e2).later_recovery_samples == 360_000
+    set_first = ExperimentConfig(recovery_samples=70_000).resolve(e2)
+    assert (set_first.recovery_samples, set_first.later_recovery_samples) == (70_000, 70_000)
     set_later = ExperimentConfig(recovery_samples=70_000, later_recovery_samples=50_000)
-    assert [set_later.recovery_samples_for(e2, r) for r in range(3)] == [70_000, 50_000, 50_000]
+    r = set_later.resolve(e2)
+    assert (r.recovery_samples, r.later_recovery_samples) == (70_000, 50_000)
     # the sized round is checked against the warm-up too, once the world is known
     many = ExperimentConfig(recovery_robots=64)
-    assert many.recovery_samples_for(e2) == 360_000  # 5,625 steps a robot
+    assert many.resolve(e2).recovery_samples == 360_000  # 5,625 steps a robot
     with pytest.raises(ConfigError, match="recovery_samples / recovery_robots.*never drive"):
-        many.recovery_samples_for(two)  # 938 steps a robot
-    assert ExperimentConfig(recovery_rounds=0, recovery_robots=64).recovery_samples_for(two)
+        many.resolve(two)  # 938 steps a robot
+    assert ExperimentConfig(recovery_rounds=0, recovery_robots=64).resolve(two).recovery_samples
 
 
 def test_training_records_the_recovery_round_sized_by_the_routes(two_room_text, monkeypatch):
@@ -647,22 +649,7 @@ def test_trained_model_records_the_scaled_ridge(e1):
 
 
 def test_runs_for_e2_matches_paper(e2):
-    assert ExperimentConfig().runs_for(e2) == PAPER_RESULTS["e2"]["runs"]
-
-
-def test_own_drive_localization_round_adds_controller_data(e1):
-    """self_loc_rounds records the controller's own drives and trains localization on them."""
-    from rcnav.experiment.training import train
-
-    cfg = ExperimentConfig.quick(
-        self_loc_rounds=1, dagger_samples=4_000, start_samples=0, recovery_rounds=0
-    )
-    tr = train(e1, cfg)
-    assert len(tr.loc_sets) == 2 and len(tr.nav_sets) == 1
-    assert tr.loc_sets[1].meta["driver"] == "rc-hc"
-    assert tr.loc_sets[0].meta["driver"] == "supervisor"
-    # the controller, not the supervisor, moved the robots: executed differs from the labels
-    assert not np.allclose(tr.loc_sets[1].executed, tr.loc_sets[1].command)
+    assert ExperimentConfig().resolve(e2).nav_runs == PAPER_RESULTS["e2"]["runs"]
 
 
 def test_recovery_round_masks_the_controller_and_keeps_the_supervisors_recoveries(e1):
@@ -968,7 +955,6 @@ def test_reproduce_size_options_reach_the_config():
         "70000",
         "--recovery-rounds",
         "3",
-        "--oracle-refit",
         "--shared-nav-data",
         "--dtype",
         "float32",
@@ -978,7 +964,6 @@ def test_reproduce_size_options_reach_the_config():
     assert not cfg.member_nav_data and default.member_nav_data
     assert cfg.nav_members == 2 and default.nav_members is None
     assert cfg.memory_units == 1200 and default.memory_units is None
-    assert cfg.oracle_refit and not default.oracle_refit
     assert cfg.recovery_samples == 90_000 and default.recovery_samples is None
     assert cfg.later_recovery_samples == 70_000 and default.later_recovery_samples is None
     assert cfg.recovery_rounds == 3 and default.recovery_rounds is None
@@ -1070,9 +1055,7 @@ def test_evaluation_does_not_depend_on_the_worker_count(e1):
     np.testing.assert_array_equal(tr.model.nav_readout.W_out, tr1.model.nav_readout.W_out)
     reps, poses = [], []
     for workers in (1, 2, 3):
-        rep, raw = evaluate(
-            tr.model, cfg, tr.test_set, seed=0, oracle_sets=tr.oracle_sets, workers=workers
-        )
+        rep, raw = evaluate(tr.model, cfg, tr.test_set, seed=0, workers=workers)
         assert {"eval_navigation", "eval_oracle", "eval_kidnapping"} <= set(rep["timings"])
         reps.append(_strip_timings(rep))
         poses.append(raw["navigation"].poses)
@@ -1080,55 +1063,6 @@ def test_evaluation_does_not_depend_on_the_worker_count(e1):
     assert reps[1] == reps[0] and reps[2] == reps[0]
     np.testing.assert_array_equal(poses[1], poses[0])
     np.testing.assert_array_equal(poses[2], poses[0])
-
-
-@pytest.mark.parametrize("members", [1, 2])
-def test_oracle_sums_from_the_training_worker_give_the_same_evaluation(e1, members):
-    """With a recovery round, training on 2 processes computes the oracle ablation's sums of the
-    first navigation data on a worker while it records the round; the oracle drive's refit then
-    adds only the round, and every figure equals that of training on 1 process (no such sums).
-    Navigation members sum their own data in their lanes (on 1 process too); the refit only
-    solves, and gives the figures of a refit from scratch."""
-    from rcnav.experiment.evaluation import evaluate
-    from rcnav.experiment.training import train
-
-    cfg = dataclasses.replace(
-        TINY,
-        oracle=True,
-        oracle_refit=True,
-        recovery_rounds=1,
-        recovery_samples=8_000,
-        recovery_robots=2,
-        nav_members=members,
-    )
-    tr = train(e1, cfg, workers=2)
-    tr1 = train(e1, cfg, workers=1)
-    assert len(tr.oracle_sets) == members
-    kept = [len(refs) for refs, _ in tr.model._nav_sums[True][1]]
-    if members == 1:
-        assert True not in tr1.model._nav_sums
-        assert kept == [len(tr.nav_sets) - 1]  # all but the round
-    else:
-        # each member's: all but the other's recording and round
-        assert kept == [len(sets) for sets in tr.oracle_sets] == [len(tr.nav_sets) - 2] * 2
-    np.testing.assert_array_equal(tr.model.nav_readout.W_out, tr1.model.nav_readout.W_out)
-    unkept = dataclasses.replace(tr.model, info=dict(tr.model.info))  # no kept sums
-    assert not unkept._nav_sums
-    reps = [
-        _strip_timings(evaluate(m, cfg, None, seed=0, oracle_sets=tr.oracle_sets, workers=1)[0])
-        for m in (tr.model, unkept, tr1.model)
-    ]
-    rep1 = evaluate(tr1.model, cfg, None, seed=0, oracle_sets=tr1.oracle_sets, workers=1)[0]
-    assert reps[0]["navigation_oracle_rooms"]["runs"] == 4
-    assert reps[0]["navigation_oracle_rooms"]["refit"]
-    assert reps[0] == reps[1] == reps[2] == _strip_timings(rep1)
-    # without the refit (the default) training computes no oracle sums and trains the same model
-    plain = train(e1, dataclasses.replace(cfg, oracle_refit=False), workers=2)
-    assert True not in plain.model._nav_sums
-    np.testing.assert_array_equal(plain.model.nav_readout.W_out, tr.model.nav_readout.W_out)
-    rep = evaluate(plain.model, cfg, None, seed=0, workers=1)[0]
-    assert not rep["navigation_oracle_rooms"]["refit"]
-    assert _strip_timings(rep)["navigation"] == reps[0]["navigation"]
 
 
 def test_navigation_members_are_the_models_trained_alone_side_by_side(e1):
@@ -1160,14 +1094,14 @@ def test_navigation_members_are_the_models_trained_alone_side_by_side(e1):
     assert [d.meta["seed"] for d in tr.nav_sets[-2:]] == [d.meta["seed"] for d in rec]
     np.testing.assert_array_equal(tr.nav_sets[-1].command, rec[1].command)
     assert len(tr.nav_sets) == len(alone[0].nav_sets) + 1
-    assert [[d.meta["seed"] for d in sets] for sets in tr.oracle_sets] == [
+    assert [[d.meta["seed"] for d in sets] for sets in (tr.member_nav_sets or [tr.nav_sets])] == [
         [d.meta["seed"] for d in a.nav_sets] for a in alone
     ]
     oracles = [a.model.copy() for a in alone]
     for o, a in zip(oracles, alone, strict=True):
         o.fit_navigation(a.nav_sets, oracle=True)
     orc = tr.model.copy()
-    orc.fit_navigation_members(tr.oracle_sets, oracle=True)
+    orc.fit_navigation_members((tr.member_nav_sets or [tr.nav_sets]), oracle=True)
     expect = RCHC.side_by_side(oracles).nav_readout
     np.testing.assert_array_equal(orc.nav_readout.W_out, expect.W_out)
     np.testing.assert_array_equal(orc.nav_readout.bias, expect.bias)
@@ -1210,7 +1144,7 @@ def test_navigation_members_train_on_recordings_of_their_own(e1):
     for o, sets in zip(oracles, [alone.nav_sets, own], strict=True):
         o.fit_navigation(sets, oracle=True)
     orc = tr.model.copy()
-    orc.fit_navigation_members(tr.oracle_sets, oracle=True)
+    orc.fit_navigation_members((tr.member_nav_sets or [tr.nav_sets]), oracle=True)
     np.testing.assert_array_equal(
         orc.nav_readout.W_out, RCHC.side_by_side(oracles).nav_readout.W_out
     )
@@ -1219,37 +1153,22 @@ def test_navigation_members_train_on_recordings_of_their_own(e1):
     assert not np.array_equal(shared.model.nav_readout.W_out, tr.model.nav_readout.W_out)
 
 
-@pytest.mark.parametrize(
-    "kw", [{"self_loc_rounds": 1}, {"dagger_rounds": 1}, {"recovery_localization": True}]
-)
-def test_navigation_members_reject_what_would_split_localization(kw, e1, e2):
-    """Set explicitly, two members refuse the options that need one; by default a world of
-    many routes gets two members unless such an option is set."""
-    with pytest.raises(ConfigError, match="nav_members > 1"):
-        dataclasses.replace(TINY, nav_members=2, **kw)
-    assert len(e2.routes) > ONE_MEMBER_ROUTES >= len(e1.routes)
-    assert TINY.nav_members_for(e2) == 2 and TINY.hierarchy_for(e2).nav_members == 2
-    assert TINY.nav_members_for(e1) == 1 and TINY.hierarchy_for(e1).nav_members == 1
-    assert dataclasses.replace(TINY, **kw).nav_members_for(e2) == 1
-    assert dataclasses.replace(TINY, nav_members=3).nav_members_for(e1) == 3
-
-
 def test_memory_units_size_the_memory_reservoir_and_keep_its_connections_a_unit(e1, e2):
     """`memory_units` sets the memory reservoir's size in every world, its sparse W keeping the
     same expected connections a unit; a dense W stays dense, unset the hierarchy's stands, and
     without a memory reservoir a size is refused, not ignored."""
     mem = TINY.hierarchy.memory
     for world in (e1, e2):
-        assert TINY.hierarchy_for(world).memory == mem
+        assert TINY.resolve(world).hierarchy.memory == mem
         for units in (50, 200, 1600):
-            got = dataclasses.replace(TINY, memory_units=units).hierarchy_for(world).memory
+            got = dataclasses.replace(TINY, memory_units=units).resolve(world).hierarchy.memory
             assert got.n_units == units
             assert got.connectivity * units == pytest.approx(mem.connectivity * mem.n_units)
             assert (
                 dataclasses.replace(got, n_units=mem.n_units, connectivity=mem.connectivity) == mem
             )
     # the default's 800 units at 5 % become 1600 at 2.5 %, as screened
-    big = ExperimentConfig(memory_units=1600).hierarchy_for(e2).memory
+    big = ExperimentConfig(memory_units=1600).resolve(e2).hierarchy.memory
     assert (big.n_units, big.connectivity) == (1600, 0.025)
     dense = dataclasses.replace(
         TINY,
@@ -1257,11 +1176,13 @@ def test_memory_units_size_the_memory_reservoir_and_keep_its_connections_a_unit(
             TINY.hierarchy, memory=dataclasses.replace(mem, connectivity=1.0)
         ),
     )
-    assert dataclasses.replace(dense, memory_units=300).hierarchy_for(e2).memory.connectivity == 1
+    assert (
+        dataclasses.replace(dense, memory_units=300).resolve(e2).hierarchy.memory.connectivity == 1
+    )
     # 5 connections a unit (100 units, 5 %) are all of 4 units' W
-    assert dataclasses.replace(TINY, memory_units=4).hierarchy_for(e1).memory.connectivity == 1
+    assert dataclasses.replace(TINY, memory_units=4).resolve(e1).hierarchy.memory.connectivity == 1
     none = dataclasses.replace(TINY, hierarchy=dataclasses.replace(TINY.hierarchy, memory=None))
-    assert none.hierarchy_for(e2).memory is None
+    assert none.resolve(e2).hierarchy.memory is None
     with pytest.raises(ConfigError, match="memory_units: 300 set, but hierarchy.memory is None"):
         dataclasses.replace(none, memory_units=300)
     for bad in (0, -3, 1.5, True):
@@ -1291,14 +1212,6 @@ def test_redraw_navigation_keeps_localization_and_is_deterministic(e1):
     direct = RCHC.create(e1, HierarchyConfig(seed=3, nav_draw=2))
     np.testing.assert_array_equal(direct.mem.W_in, a.mem.W_in)
     np.testing.assert_array_equal(direct.loc.W_in, m.loc.W_in)
-
-
-@pytest.mark.parametrize("kw", [{"self_loc_rounds": -1}, {"dagger_samples": 0}])
-def test_round_options_reject_nonsense(kw):
-    from rcnav.errors import ConfigError
-
-    with pytest.raises(ConfigError, match=next(iter(kw))):
-        ExperimentConfig(**kw)
 
 
 def test_warmup_option_reaches_every_closed_loop_drive(e1, monkeypatch):
@@ -1351,28 +1264,4 @@ def test_every_ablation_gives_a_valid_config_that_differs_from_the_defaults():
         c = fn(base)
         assert isinstance(c, ExperimentConfig) and text, name
         assert c != base, name
-    assert ABLATIONS["recovery_60k"][1](base).recovery_samples == 60_000 != base.recovery_samples
     assert ABLATIONS["one_recovery_round"][1](base).recovery_rounds == 1 != base.recovery_rounds
-
-
-def test_reproduce_refits_the_oracle_readout_only_when_asked(tmp_path, two_room_text, monkeypatch):
-    """`oracle_refit` decides whether `reproduce` hands the oracle drive the training data."""
-    from rcnav.env.world import parse_world
-    from rcnav.experiment import evaluation, reproduce
-
-    world = parse_world(two_room_text, "two.toml")
-    seen = []
-    real = evaluation.oracle_drive
-
-    def spy(model, oracle_sets, *args, **kw):
-        seen.append(oracle_sets)
-        return real(model, oracle_sets, *args, **kw)
-
-    monkeypatch.setattr(evaluation, "oracle_drive", spy)
-    for refit in (False, True):
-        cfg = dataclasses.replace(TINY, oracle=True, oracle_refit=refit)
-        rep = reproduce.reproduce(world, tmp_path / str(refit), cfg, figures=False, workers=1)
-        assert rep["navigation_oracle_rooms"]["refit"] is refit
-        text = (tmp_path / str(refit) / "report.md").read_text()
-        assert ("readout refitted on them" in text) is refit
-    assert seen[0] is None and len(seen[1]) == 1 and seen[1][0]

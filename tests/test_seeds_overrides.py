@@ -15,7 +15,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import seeds  # noqa: E402
 
 
-def test_dotted_overrides_set_nested_fields_and_read_json():
+def test_dotted_overrides_set_nested_fields_as_the_cli_parses_them():
     cfg, out = seeds.configured(["memory_units=1600", "hierarchy.loc.spectral_radius=0.9"])
     assert cfg.memory_units == 1600 and cfg.hierarchy.loc.spectral_radius == 0.9
     assert cfg.hierarchy.nav == HierarchyConfig().nav  # the rest left as it was
@@ -35,9 +35,10 @@ def test_a_path_through_an_unset_dataclass_field_starts_from_its_defaults():
 @pytest.mark.parametrize(
     "arg, message",
     [
-        ("nonsense=1", "no field 'nonsense'"),
-        ("memory_units.n=3", "no field 'n'"),
-        ("seed=3", "is not FIELD=VALUE"),
+        ("nonsense=1", "nonsense: unknown field"),
+        ("memory_units.n=3", "memory_units: expected an integer"),
+        ("seed=3", "set by the script"),
+        ("novalue", "expected PATH=VALUE"),
         ("hierarchy.memory.ridge=1", "memory.ridge: not used"),
     ],
 )

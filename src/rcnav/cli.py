@@ -6,8 +6,11 @@ import argparse
 import dataclasses
 import sys
 from collections.abc import Callable, Sequence
+from typing import Any
 
+from rcnav.configio import parse_assignment
 from rcnav.errors import FileFormatError, RcnavError
+from rcnav.experiment.closed_loop import WARMUP_DRIVERS
 
 
 def _world_check(args: argparse.Namespace) -> int:
@@ -74,40 +77,51 @@ def _dataset_show(args: argparse.Namespace) -> int:
     return 0
 
 
+class _SetAction(argparse.Action):
+    """`--set PATH=VALUE` and its short aliases: (path, value) pairs in command-line order."""
+
+    def __init__(self, *args: Any, path: str | None = None, **kw: Any) -> None:
+        self.path = path
+        super().__init__(*args, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        sets = list(getattr(namespace, "sets", None) or [])
+        if self.path is None:
+            sets.append(parse_assignment(values))
+        else:
+            sets.append((self.path, self.const if self.nargs == 0 else values))
+        namespace.sets = sets
+
+
 def experiment_config(args: argparse.Namespace):
+    """The configuration the options name: the defaults (or `--quick`'s), `--config FILE`, then
+    each `--set` and short alias in command-line order."""
+    from rcnav.configio import load_toml, set_path
     from rcnav.experiment.config import ExperimentConfig
 
-    kw = {}
-    for name in (
-        "dagger_rounds",
-        "recovery_rounds",
-        "recovery_samples",
-        "later_recovery_samples",
-        "nav_robots",
-        "nav_runs",
-        "kidnap_runs",
-        "loc_samples",
-        "nav_samples",
-        "nav_members",
-        "memory_units",
-        "member_nav_data",
-        "oracle_refit",
-        "warmup",
-    ):
-        v = getattr(args, name, None)
-        if v is not None:
-            kw[name] = v
-    kw["seed"] = args.seed
-    cfg = ExperimentConfig.quick(**kw) if args.quick else ExperimentConfig(**kw)
-    h = cfg.hierarchy
-    units = getattr(args, "loc_units", None)
-    if units is not None:
-        h = dataclasses.replace(h, loc=dataclasses.replace(h.loc, n_units=units))
-    dtype = getattr(args, "dtype", None)
-    if dtype is not None:
-        h = h.with_dtype(dtype)
-    # validated again with the hierarchy in place
-    return dataclasses.replace(cfg, hierarchy=h)
+    cfg = ExperimentConfig.quick() if getattr(args, "quick", False) else ExperimentConfig()
+    if getattr(args, "config", None):
+        cfg = load_toml(cfg, args.config)
+    for path, value in getattr(args, "sets", None) or []:
+        if path == "dtype":  # --dtype: every reservoir
+            cfg = dataclasses.replace(cfg, hierarchy=cfg.hierarchy.with_dtype(value))
+        else:
+            cfg = set_path(cfg, path, value)
+    if getattr(args, "seed", None) is not None:
+        cfg = dataclasses.replace(cfg, seed=args.seed)
+    return cfg
+
+
+def _config_show(args: argparse.Namespace) -> int:
+    from rcnav.configio import to_toml
+
+    cfg = experiment_config(args)
+    if args.world is not None:
+        from rcnav.env.world import load_world
+
+        cfg = cfg.resolve(load_world(args.world))
+    print(to_toml(cfg, docs=not args.bare), end="")
+    return 0
 
 
 def _ablation_names(text: str) -> list[str]:
@@ -165,7 +179,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     model, world = _load_model(args)
     cfg = experiment_config(args)
     rep, _ = evaluate(
-        model, cfg, None, progress=not args.quiet, seed=args.seed, workers=args.workers
+        model, cfg, None, progress=not args.quiet, seed=cfg.seed, workers=args.workers
     )
     for block in ("navigation", "kidnapping"):
         if block in rep:
@@ -219,6 +233,24 @@ _positive_int = _int_from(1, "a positive integer")
 _count = _int_from(0, "an integer >= 0")
 
 
+#: short flags, each an alias of `--set PATH=VALUE`: (flag, path, type or choices, help)
+_ALIASES = (
+    ("--nav-runs", "nav_runs", _positive_int, "scored navigation runs (default: the paper's)"),
+    ("--kidnap-runs", "kidnap_runs", _count, "scored kidnapping runs (0: none)"),
+    ("--warmup", "warmup", WARMUP_DRIVERS, "who drives the unscored warm-up segments"),
+    ("--recovery-rounds", "recovery_rounds", _count, "rounds of supervisor recoveries"),
+    ("--recovery-samples", "recovery_samples", _positive_int, "samples of the first round"),
+    ("--later-recovery-samples", "later_recovery_samples", _positive_int, "of each later round"),
+    ("--nav-robots", "nav_robots", _positive_int, "robots recording the navigation data"),
+    ("--loc-units", "hierarchy.loc.n_units", _positive_int, "localization reservoir size"),
+    ("--loc-samples", "loc_samples", _positive_int, "localization training samples"),
+    ("--nav-samples", "nav_samples", _positive_int, "navigation training samples"),
+    ("--nav-members", "nav_members", _positive_int, "navigation draws averaged"),
+    ("--memory-units", "memory_units", _positive_int, "memory reservoir size"),
+    ("--dtype", "dtype", ("float64", "float32"), "every reservoir's weights and states"),
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     p = argparse.ArgumentParser(prog="rcnav", description=__doc__)
@@ -235,7 +267,6 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help=FIGURE_OUT_HELP)
     s.set_defaults(func=_world_show)
 
-    from rcnav.experiment.closed_loop import WARMUP_DRIVERS
     from rcnav.teacher.recording import PAPER_SIZES
 
     g = sub.add_parser("generate", help="record supervisor drives into a dataset (.npz + .json)")
@@ -272,35 +303,48 @@ def build_parser() -> argparse.ArgumentParser:
     )
     d.set_defaults(func=_dataset_show)
 
+    def add_config_options(q: argparse.ArgumentParser) -> None:
+        q.add_argument(
+            "--config",
+            metavar="FILE.toml",
+            default=None,
+            help="start from this configuration file (as `rcnav config show` writes it)",
+        )
+        q.add_argument(
+            "--set",
+            action=_SetAction,
+            metavar="PATH=VALUE",
+            help="set any configuration field, dotted (hierarchy.loc.n_units=400); repeatable, "
+            "applied in order after --config; see `rcnav config show`",
+        )
+        q.add_argument("--quick", action="store_true", help="a small smoke-sized run")
+        short = q.add_argument_group("short forms of --set")
+        for flag, path, kind, text in _ALIASES:
+            extra = {"choices": kind} if isinstance(kind, tuple) else {"type": kind}
+            short.add_argument(
+                flag,
+                action=_SetAction,
+                path=path,
+                metavar=path.split(".")[-1].upper(),
+                help=text,
+                **extra,
+            )
+        short.add_argument(
+            "--shared-nav-data",
+            action=_SetAction,
+            path="member_nav_data",
+            nargs=0,
+            const="false",
+            help="member_nav_data=false: every navigation member on the first recording",
+        )
+
     def add_eval_options(q: argparse.ArgumentParser) -> None:
         q.add_argument(
             "--seed",
             type=_count,
-            default=0,
+            default=None,
             help="default 0; the closed-loop drives use seed + 1 (navigation, oracle) and "
             "seed + 2 (kidnapping); reproduce also draws its datasets and reservoirs from it",
-        )
-        q.add_argument("--quick", action="store_true", help="a small smoke-sized run")
-        q.add_argument(
-            "--nav-runs",
-            dest="nav_runs",
-            type=_positive_int,
-            default=None,
-            help="scored navigation runs (default: 63 in e1, 23 in e2, else 10/route)",
-        )
-        q.add_argument(
-            "--kidnap-runs",
-            dest="kidnap_runs",
-            type=_count,
-            default=None,
-            help="scored kidnapping runs (default 12, a noisy figure; 0: none)",
-        )
-        q.add_argument(
-            "--warmup",
-            choices=WARMUP_DRIVERS,
-            default=None,
-            help="who drives the unscored warm-up segments of the closed-loop drives (default: "
-            "the supervisor, the controller listening)",
         )
         q.add_argument("--quiet", action="store_true", help="no progress bars")
         q.add_argument(
@@ -311,113 +355,22 @@ def build_parser() -> argparse.ArgumentParser:
             "the results do not depend on it)",
         )
 
+    cs = sub.add_parser("config", help="show the configuration a run uses").add_subparsers(
+        dest="config_command", required=True
+    )
+    show = cs.add_parser(
+        "show", help="print the configuration as TOML (resolved for a world with --world)"
+    )
+    show.add_argument("--world", default=None, help="resolve the per-world choices for it")
+    show.add_argument("--bare", action="store_true", help="no field docs as comments")
+    show.add_argument("--seed", type=_count, default=None, help="the run's seed (default 0)")
+    add_config_options(show)
+    show.set_defaults(func=_config_show)
+
     r = sub.add_parser("reproduce", help="datasets, training, evaluation, report and figures")
     r.add_argument("--world", default="e1", help="built-in name or TOML path (default e1)")
     r.add_argument("--out", required=True, help="output directory")
     r.add_argument("--seeds", type=_positive_int, default=1, help="random reservoirs to try")
-    r.add_argument(
-        "--dagger-rounds",
-        dest="dagger_rounds",
-        type=_count,
-        default=None,
-        help="DAgger rounds after the recovery rounds: the controller drives, the supervisor "
-        "labels its steps, both modules refitted (default 0; each round evaluated in the report)",
-    )
-    r.add_argument(
-        "--recovery-rounds",
-        dest="recovery_rounds",
-        type=_count,
-        default=None,
-        help="rounds of supervisor recoveries from the controller's own drives (default: 2 in "
-        "worlds of more than 6 routes between goal rooms, as E2; 1 in the others, as E1)",
-    )
-    r.add_argument(
-        "--recovery-samples",
-        dest="recovery_samples",
-        type=_positive_int,
-        default=None,
-        help="samples of the first recovery round (default: 30,000 per route between goal "
-        "rooms; E1 180,000, E2 360,000)",
-    )
-    r.add_argument(
-        "--later-recovery-samples",
-        dest="later_recovery_samples",
-        type=_positive_int,
-        default=None,
-        help="samples of each recovery round after the first (default: the first round's; "
-        "E2 360,000)",
-    )
-    r.add_argument(
-        "--nav-robots",
-        dest="nav_robots",
-        type=_positive_int,
-        default=None,
-        help="robots recording the navigation data at once (default 32, as for the other data)",
-    )
-    r.add_argument(
-        "--loc-units",
-        dest="loc_units",
-        type=_positive_int,
-        default=None,
-        help="localization reservoir size (default 1000; Table I: 400)",
-    )
-    r.add_argument(
-        "--dtype",
-        choices=("float64", "float32"),
-        default=None,
-        help="every reservoir's weights and states (default float64; float32: E2's reproduction "
-        "1.3-1.7 times as fast in timed pairs, its closed-loop results within the noise)",
-    )
-    r.add_argument(
-        "--loc-samples",
-        dest="loc_samples",
-        type=_positive_int,
-        default=None,
-        help="localization training samples (default 1,000,000; the paper: 500,000)",
-    )
-    r.add_argument(
-        "--nav-samples",
-        dest="nav_samples",
-        type=_positive_int,
-        default=None,
-        help="navigation training samples (default: 100 per cm of the routes, at least the "
-        "paper's 100,000; E2 380,000); the navigation ridge scales with them",
-    )
-    r.add_argument(
-        "--oracle-refit",
-        dest="oracle_refit",
-        action="store_true",
-        default=None,
-        help="refit the navigation readout on the true rooms for the oracle ablation (default: "
-        "the trained readout is fed them; the refit costs E2 about 30 s)",
-    )
-    r.add_argument(
-        "--nav-members",
-        dest="nav_members",
-        type=_positive_int,
-        default=None,
-        help="navigation draws, each trained with a recovery round of its own, whose commands "
-        "are averaged (default: 2 in worlds of more than 6 routes between goal rooms, as E2, "
-        "else 1; 1 with --dagger-rounds)",
-    )
-    r.add_argument(
-        "--memory-units",
-        dest="memory_units",
-        type=_positive_int,
-        default=None,
-        help="units of the navigation's memory reservoir, about 40 connections a unit whatever "
-        "its size (default 800; E2 with 1600: 4965 / 4968 runs completed over seeds 0-23 against "
-        "4956, at 1.6 times the time)",
-    )
-    r.add_argument(
-        "--shared-nav-data",
-        dest="member_nav_data",
-        action="store_const",
-        const=False,
-        default=None,
-        help="train every navigation member on the first navigation recording (default: each "
-        "member after the first on a recording of its own)",
-    )
     r.add_argument(
         "--ablations",
         nargs="?",
@@ -428,12 +381,14 @@ def build_parser() -> argparse.ArgumentParser:
         "them, or a comma-separated list (several times longer)",
     )
     add_eval_options(r)
+    add_config_options(r)
     r.set_defaults(func=_reproduce)
 
     e = sub.add_parser("evaluate", help="closed-loop evaluation of a saved model")
     e.add_argument("--model", required=True, help="model directory (or its model.npz)")
     e.add_argument("--world", required=True, help="the model's world: built-in name or TOML path")
     add_eval_options(e)
+    add_config_options(e)
     e.set_defaults(func=_evaluate)
 
     dr = sub.add_parser("drive", help="drive one robot from a start room to a goal and plot it")
@@ -457,18 +412,13 @@ def build_parser() -> argparse.ArgumentParser:
     dr.add_argument("--out", required=True, help=FIGURE_OUT_HELP)
     dr.set_defaults(func=_drive)
 
-    for register in _EXTRA_COMMANDS:
-        register(sub)
     return p
-
-
-_EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (2 on bad input)."""
-    args = build_parser().parse_args(argv)
     try:
+        args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
     except RcnavError as e:
         print(f"rcnav: error: {e}", file=sys.stderr)

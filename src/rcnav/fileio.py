@@ -125,12 +125,14 @@ def _json_default(obj: Any) -> Any:
 
 
 def load_bundle(
-    path: str | Path, kind: str, version: int, required: tuple[str, ...] = ()
+    path: str | Path, kind: str, version: int | tuple[int, ...], required: tuple[str, ...] = ()
 ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Load a bundle written by `save_bundle`, checking kind, version, hash and required arrays.
 
-    `path` names the `.npz`; without that suffix it gets it, as in `save_bundle`.
+    `path` names the `.npz`; without that suffix it gets it, as in `save_bundle`. `version`: the
+    format version, or the versions, this rcnav reads.
     """
+    versions = (version,) if isinstance(version, int) else tuple(version)
     path = npz_path(path)
     sidecar = sidecar_path(path)
     if not path.is_file():
@@ -145,10 +147,10 @@ def load_bundle(
         raise FileFormatError(f"{sidecar}: top level must be a JSON object")
     if meta.get("kind") != kind:
         raise FileFormatError(f"{sidecar}: field 'kind' is {meta.get('kind')!r}, expected {kind!r}")
-    if meta.get("format_version") != version:
+    if meta.get("format_version") not in versions:
         raise FileFormatError(
             f"{sidecar}: field 'format_version' is {meta.get('format_version')!r}, "
-            f"this rcnav reads version {version}"
+            f"this rcnav reads version {' or '.join(map(str, versions))}"
         )
     if meta.get("npz_sha256") != file_sha256(path):
         raise FileFormatError(

@@ -71,11 +71,6 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         "navigation readout with ridge 1e-4 (default 10 per 100,000 samples)",
         lambda c: _abl_hierarchy(c, "nav", ridge=1e-4),
     ),
-    "own_drive_localization": (
-        "localization also trained on one round of the controller's own drives (one "
-        "navigation member)",
-        lambda c: dataclasses.replace(c, self_loc_rounds=1),
-    ),
     "interior_goal_switch": (
         "supervisors drawing the next goal at a random interior point of the goal room "
         "(default: 150 steps into the goal room, as the evaluation does)",
@@ -149,16 +144,6 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         "E2, one in the others, as E1)",
         lambda c: dataclasses.replace(c, recovery_rounds=2),
     ),
-    "recovery_60k": (
-        "one recovery round of 60,000 samples from 16 robots in every world, an earlier default "
-        "(default: 30,000 a route, E1 180,000, E2 360,000, and a second of 360,000 in E2)",
-        lambda c: dataclasses.replace(c, recovery_samples=60_000, recovery_rounds=1),
-    ),
-    "recovery_180k": (
-        "one recovery round of 180,000 samples in every world, an earlier default (default: "
-        "30,000 a route, E1 180,000, E2 360,000, and a second of 360,000 in E2)",
-        lambda c: dataclasses.replace(c, recovery_samples=180_000, recovery_rounds=1),
-    ),
     "later_recovery_180k": (
         "each recovery round after the first of 180,000 samples, the previous default in E2 "
         "(default: as large as the first, E2 360,000)",
@@ -168,10 +153,6 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
         "evaluation only: the controller drives the closed-loop warm-up segments too (default: "
         "the supervisor, the controller listening)",
         lambda c: dataclasses.replace(c, warmup="controller"),
-    ),
-    "dagger_1_round": (
-        "one DAgger round: the controller drives, the supervisor labels (one navigation member)",
-        lambda c: dataclasses.replace(c, dagger_rounds=1),
     ),
 }
 

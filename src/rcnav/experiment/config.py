@@ -32,70 +32,65 @@ def _many_routes(world: World) -> bool:
 
 @dataclass(frozen=True)
 class ExperimentConfig:
-    """Sizes and protocol of one reproduction (the paper's unless noted; `quick()`: smoke runs)."""
+    """Sizes and protocol of one reproduction; `resolve(world)` gives what is actually run.
 
-    # twice the paper's 500,000, for the 1000-unit localization reservoir (see HierarchyConfig)
+    A field that reads None ("auto" in TOML) is chosen per world by `resolve`. Why each default
+    departs from the paper, with the evidence: docs/decisions.md.
+    """
+
     loc_samples: int = 2 * PAPER_SIZES["loc_train"]
-    # None: sized by the world's routes (`nav_samples_for`): E1 the paper's 100,000, E2 380,000
+    """Control steps of supervisor driving recorded for the localization readout."""
     nav_samples: int | None = None
+    """Control steps recorded for the navigation readout; auto: 100 a cm of the routes between
+    goal rooms, to 20,000, at least the paper's 100,000."""
     test_samples: int = PAPER_SIZES["loc_test"]
+    """Control steps of each held-out localization test drive (one plain, one with bursts)."""
     robots: int = 32
+    """Robots recorded side by side in the localization data and the fresh-start drives."""
     nav_robots: int = 0
-    # the navigation ridge of `hierarchy` is per 100,000 navigation samples
+    """Robots recorded side by side in the navigation data; 0: `robots`."""
     scale_nav_ridge: bool = True
-    dagger_rounds: int = 0
-    dagger_samples: int = 100_000
-    dagger_localization: bool = True
-    self_loc_rounds: int = 0
-    # short supervisor drives from fresh starts, added to the navigation data: E2 98 / 413
-    # shortest paths against 88 / 409 (69 runs a seed, seeds 0-5), E1 330 / 378 against 323
+    """Read `hierarchy.nav.ridge` as per 100,000 navigation samples (resolved to the total)."""
     start_samples: int = 30_000
-    # the supervisor's recoveries from where the controller strays, added to the navigation data:
-    # E2 442 / 828 shortest paths against 398, E1 744 / 756 against 730 (seeds 0-11)
-    # None: `recovery_rounds_for(world)`, two in worlds of more than `ONE_MEMBER_ROUTES` routes
-    # between goal rooms (E2), one in the others (E1)
+    """Control steps of short supervisor drives from fresh starts in goal rooms, added to the
+    navigation data; 0: none."""
     recovery_rounds: int | None = None
-    # the first round's samples; None: sized by the world's routes (`recovery_samples_for`): E1
-    # 180,000, E2 360,000
+    """Rounds in which the controller drives and the supervisor recovers, each followed by a
+    refit; auto: 2 in worlds of more than 6 routes between goal rooms, else 1."""
     recovery_samples: int | None = None
-    # each later round's samples; None: the first round's (E2 360,000: seeds 0-23, 69 runs a
-    # drive, held-out 3295 / 3312 completed against 3288 with 180,000, 25 failed runs of 4968
-    # over three drives against 38, 1.05-1.07 times the time)
+    """Control steps of the first recovery round; auto: 30,000 a route between goal rooms."""
     later_recovery_samples: int | None = None
+    """Control steps of each recovery round after the first; auto: the first round's."""
     recovery_robots: int = 16
+    """Robots driving side by side in a recovery round."""
     recovery_steps: tuple[int, int, int, int] = (50, 300, 100, 400)
-    recovery_localization: bool = False
-    # navigation draws averaged (`HierarchyConfig.nav_members`); None: `nav_members_for(world)`,
-    # two in E2 (seeds 0-23, 69 runs each, on the same recording: 1610 / 1656 shortest paths,
-    # 1621 completions against 1575, 1594 with one), one in E1 (63 / 63 on every seed already)
+    """A recovery round's turns: the controller drives U[a, b] steps, the supervisor U[c, d]."""
     nav_members: int | None = None
-    # each navigation member after the first trained on a navigation recording of its own (the
-    # fresh starts shared): E2 seeds 0-23 1645 / 1656 shortest paths, 1647 completions against
-    # 1610, 1621 with all on the first one (False)
+    """Navigation reservoir draws whose commands are averaged, each trained on its own data;
+    auto: 2 in worlds of more than 6 routes between goal rooms, else 1."""
     member_nav_data: bool = True
-    # units of the memory reservoir (`hierarchy.memory.n_units`), a sparse W keeping its
-    # connections a unit (connectivity scaled by n_units / memory_units); None: the hierarchy's
-    # 800. E2 seeds 0-23, three drives of 69 runs: 1600 4965 / 4968 completed against 4956, at
-    # 1.6 times the reproduction's time; 1200 worse (see docs/experiments.md)
+    """Each navigation member after the first records a navigation dataset of its own."""
     memory_units: int | None = None
+    """Size of the memory reservoir, its connections a unit kept; auto: `hierarchy.memory`'s."""
     nav_runs: int = 0
+    """Scored closed-loop navigation runs; 0: the paper's count (63 in E1, 23 in E2), else 10 a
+    route."""
     kidnap_runs: int = 12
+    """Scored kidnapping runs (Fig. 6c); 0: none."""
     oracle: bool = True
-    # the oracle ablation's navigation readout refitted on the true rooms before its drive (the
-    # module a perfect localization would train); False: the trained readout, fed the true rooms
-    # (E2 seeds 0-23: 1640 / 1656 shortest paths, 1648 completions; refitted 1640, 1649, at
-    # about a quarter more time)
-    oracle_refit: bool = False
-    # who drives the closed-loop warm-up segments (`evaluation.closed_loop`): E2 672 / 828
-    # shortest paths over seeds 0-11 with the supervisor, 510 / 828 with the controller (both
-    # with Table I's 400-unit localization)
+    """Also drive with the true rooms as the navigation's input (the oracle ablation)."""
     warmup: str = "supervisor"
+    """Who drives each closed-loop drive's unscored warm-up segment: supervisor or controller."""
     hierarchy: HierarchyConfig = field(default_factory=HierarchyConfig)
-    # navigation data and fresh starts; localization data and test drives (None: `supervisor`)
+    """The RC-HC model: the localization, navigation and memory reservoirs and their inputs."""
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    """The supervisor of the navigation data, the fresh starts and the recovery rounds."""
     loc_supervisor: SupervisorConfig | None = None
+    """The supervisor of the localization data and the test drives; none: `supervisor`."""
     perturb: bool = True
+    """Perturbation bursts in the recorded demonstrations (masked out of the targets)."""
     seed: int = 0
+    """Root of the seed tree: datasets, reservoirs and closed-loop drives."""
 
     def __post_init__(self) -> None:
         for name in ("nav_samples", "recovery_samples", "later_recovery_samples", "memory_units"):
@@ -109,14 +104,7 @@ class ExperimentConfig:
                 f"ExperimentConfig.memory_units: {self.memory_units} set, but hierarchy.memory is "
                 "None (no memory reservoir to size)"
             )
-        positive = (
-            "loc_samples",
-            "test_samples",
-            "robots",
-            "dagger_samples",
-            "recovery_robots",
-        )
-        for name in positive:
+        for name in ("loc_samples", "test_samples", "robots", "recovery_robots"):
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
                 raise ConfigError(f"ExperimentConfig.{name}: must be a positive integer, got {v!r}")
@@ -135,16 +123,7 @@ class ExperimentConfig:
                 "ExperimentConfig.recovery_steps: need 1 <= controller min <= max and "
                 f"1 <= supervisor min <= max, got {self.recovery_steps!r}"
             )
-        counts = (
-            "nav_robots",
-            "dagger_rounds",
-            "nav_runs",
-            "kidnap_runs",
-            "self_loc_rounds",
-            "start_samples",
-            "seed",
-        )
-        for name in counts:
+        for name in ("nav_robots", "nav_runs", "kidnap_runs", "start_samples", "seed"):
             v = getattr(self, name)
             if not (isinstance(v, int | np.integer) and not isinstance(v, bool) and v >= 0):
                 raise ConfigError(f"ExperimentConfig.{name}: must be an integer >= 0, got {v!r}")
@@ -162,29 +141,11 @@ class ExperimentConfig:
             raise ConfigError(
                 f"ExperimentConfig.nav_members: must be a positive integer or None, got {m!r}"
             )
-        if self.hierarchy.nav_members != 1:
+        if self.hierarchy.nav_members not in (1, m):
             raise ConfigError(
                 "ExperimentConfig.hierarchy.nav_members: leave it 1 and set "
                 "ExperimentConfig.nav_members (the experiment's navigation members)"
             )
-        clash = self._one_member_options()
-        if (m or 1) > 1 and clash:
-            raise ConfigError(
-                f"ExperimentConfig.{clash[0]}: not available with nav_members > 1 (the members "
-                "share one localization module and are trained apart); set nav_members=1"
-            )
-
-    def _one_member_options(self) -> list[str]:
-        """The options set that need a single navigation member."""
-        return [
-            name
-            for name, on in (
-                ("dagger_rounds", self.dagger_rounds > 0),
-                ("self_loc_rounds", self.self_loc_rounds > 0),
-                ("recovery_localization", self.recovery_localization),
-            )
-            if on
-        ]
 
     def _check_recovery_steps(self, samples: int, name: str = "recovery_samples") -> None:
         """Each recovery robot must drive past the supervisor's warm-up."""
@@ -204,8 +165,6 @@ class ExperimentConfig:
             nav_samples=20_000,
             test_samples=8_000,
             robots=16,
-            dagger_rounds=0,
-            dagger_samples=10_000,
             start_samples=8_000,
             recovery_samples=8_000,
             later_recovery_samples=6_000,
@@ -217,62 +176,34 @@ class ExperimentConfig:
         base.update(kw)
         return cls(**base)
 
-    def runs_for(self, world: World) -> int:
-        """Scored navigation runs: the paper's 63 (E1) / 23 (E2), else 10 per route."""
-        if self.nav_runs:
-            return self.nav_runs
-        return paper_results(world.name, world.sha256).get("runs", 10 * len(world.routes))
+    @property
+    def is_resolved(self) -> bool:
+        """Whether every per-world choice is made (`resolve` returns it unchanged)."""
+        auto = ("nav_samples", "recovery_rounds", "recovery_samples", "later_recovery_samples")
+        return (
+            all(getattr(self, n) is not None for n in (*auto, "nav_members", "loc_supervisor"))
+            and self.memory_units is None
+            and not self.scale_nav_ridge
+            and self.nav_runs > 0
+            and self.hierarchy.nav_members == self.nav_members
+            and self.hierarchy.seed == self.seed
+        )
 
-    def nav_samples_for(self, world: World) -> int:
-        """Navigation samples: as set, else 100 per cm of the routes between goal rooms.
-
-        The paper's E1 data hold 100,000 samples for its six routes, 1,000 cm along the doorways;
-        the same density, to the nearest 20,000 and at least 100,000, gives E2 (3,731 cm over 12
-        routes, some of four rooms) 380,000. With the paper's 100,000 the E2 data never hold a
-        complete four-room route. E2 over seeds 0-11: see the README.
-        """
-        if self.nav_samples is not None:
-            return self.nav_samples
-        length = sum(world.path_length(world.route(a, b)) for a, b in world.routes)
-        return max(PAPER_SIZES["nav_train"], int(round(100 * length / 20_000)) * 20_000)
-
-    def recovery_rounds_for(self, world: World) -> int:
-        """Recovery rounds: as set, else 2 in worlds of more than `ONE_MEMBER_ROUTES` routes
-        between goal rooms and 1 in the others."""
-        if self.recovery_rounds is not None:
-            return self.recovery_rounds
-        return 2 if _many_routes(world) else 1
-
-    def recovery_samples_for(self, world: World, r: int = 0) -> int:
-        """Samples of recovery round r (0: the first): as set, else 30,000 per route between goal
-        rooms; a later round without `later_recovery_samples` takes the first round's size.
-
-        E1's six routes give 180,000 (every one of seeds 0-11 takes 63 / 63 shortest paths),
-        E2's twelve 360,000 in each of its two rounds (seeds 0-23: 1575 / 1656 shortest paths
-        against 1512 with 180,000 in one round; 25 failed runs of 4968 against 38 with a second
-        round of 180,000).
-        """
-        if r > 0 and self.later_recovery_samples is not None:
-            return self.later_recovery_samples
-        if self.recovery_samples is not None:
-            return self.recovery_samples
-        n = RECOVERY_SAMPLES_PER_ROUTE * len(world.routes)
-        self._check_recovery_steps(n, "recovery_samples")
-        return n
-
-    def nav_members_for(self, world: World) -> int:
-        """Navigation members: as set, else 2 in worlds of more than `ONE_MEMBER_ROUTES` routes
-        between goal rooms and 1 in the others or with an option that needs one member."""
-        if self.nav_members is not None:
-            return self.nav_members
-        if not _many_routes(world) or self._one_member_options():
-            return 1
-        return 2
-
-    def hierarchy_for(self, world: World) -> HierarchyConfig:
-        """`hierarchy` with `nav_members_for(world)`, `memory_units` (if set) and the navigation
-        ridge scaled to the navigation samples (if enabled)."""
-        h = dataclasses.replace(self.hierarchy, nav_members=self.nav_members_for(world))
+    def resolve(self, world: World) -> ExperimentConfig:
+        """What is run in `world`: every auto field chosen, the memory sized, the navigation
+        ridge scaled to the navigation samples, the seed passed to the hierarchy."""
+        if self.is_resolved:
+            return self
+        rounds = self.recovery_rounds
+        if rounds is None:
+            rounds = 2 if _many_routes(world) else 1
+        first = self.recovery_samples
+        if first is None:
+            first = RECOVERY_SAMPLES_PER_ROUTE * len(world.routes)
+            self._check_recovery_steps(first, "recovery_samples")
+        members = self.nav_members or (2 if _many_routes(world) else 1)
+        nav_samples = self.nav_samples or _auto_nav_samples(world)
+        h = self.hierarchy
         mem, units = h.memory, self.memory_units
         if mem is not None and units is not None and units != mem.n_units:
             c = mem.connectivity
@@ -281,11 +212,33 @@ class ExperimentConfig:
             h = dataclasses.replace(
                 h, memory=dataclasses.replace(mem, n_units=units, connectivity=c)
             )
-        if not self.scale_nav_ridge:
-            return h
-        ridge = h.nav.ridge * self.nav_samples_for(world) / PAPER_SIZES["nav_train"]
-        return dataclasses.replace(h, nav=dataclasses.replace(h.nav, ridge=ridge))
+        if self.scale_nav_ridge:
+            ridge = h.nav.ridge * nav_samples / PAPER_SIZES["nav_train"]
+            h = dataclasses.replace(h, nav=dataclasses.replace(h.nav, ridge=ridge))
+        runs = self.nav_runs or paper_results(world.name, world.sha256).get(
+            "runs", 10 * len(world.routes)
+        )
+        return dataclasses.replace(
+            self,
+            nav_samples=nav_samples,
+            recovery_rounds=rounds,
+            recovery_samples=first,
+            later_recovery_samples=self.later_recovery_samples or first,
+            nav_members=members,
+            memory_units=None,
+            scale_nav_ridge=False,
+            nav_runs=runs,
+            loc_supervisor=self.loc_supervisor or self.supervisor,
+            hierarchy=dataclasses.replace(h, nav_members=members, seed=self.seed),
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict."""
         return dataclasses.asdict(self)
+
+
+def _auto_nav_samples(world: World) -> int:
+    """100 navigation samples a cm of the routes between goal rooms, to the nearest 20,000, at
+    least the paper's 100,000 (its density in E1, whose six routes measure about 1,000 cm)."""
+    length = sum(world.path_length(world.route(a, b)) for a, b in world.routes)
+    return max(PAPER_SIZES["nav_train"], int(round(100 * length / 20_000)) * 20_000)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from functools import partial
 from typing import Any
 
@@ -32,17 +32,8 @@ def _timed(fn: Callable[..., Any], **kw: Any) -> tuple[Any, float]:
     return fn(**kw), time.perf_counter() - t
 
 
-def oracle_drive(
-    model: RCHC,
-    oracle_sets: Sequence[Sequence[Dataset]] | None,
-    n_runs: int,
-    seed: int,
-    **kw: Any,
-) -> ClosedLoopResult:
-    """The oracle ablation's drive: the true rooms as input, the readout refitted on them first."""
-    if oracle_sets:
-        model = model.copy()
-        model.fit_navigation_members(oracle_sets, oracle=True)
+def oracle_drive(model: RCHC, n_runs: int, seed: int, **kw: Any) -> ClosedLoopResult:
+    """The oracle ablation's drive: the true rooms as the navigation's input."""
     return closed_loop(model, n_runs, seed=seed, oracle=True, desc="eval: oracle rooms", **kw)
 
 
@@ -57,7 +48,6 @@ def evaluate(
     test_set: Dataset | None = None,
     progress: bool = False,
     seed: int = 0,
-    oracle_sets: Sequence[Sequence[Dataset]] | None = None,
     perturbed_test_set: Dataset | None = None,
     workers: int | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -69,10 +59,7 @@ def evaluate(
     Localization is scored on `test_set` and, if given, also on `perturbed_test_set` (a drive
     with perturbation bursts, reported as `localization_perturbed`).
 
-    The oracle ablation drives with the true rooms as input; given `oracle_sets` (each
-    navigation member's datasets, `TrainResult.oracle_sets`), its navigation readout is retrained
-    on the true rooms first, each member on its own data (otherwise the model's own readout is
-    used).
+    The oracle ablation drives with the true rooms as the navigation's input.
 
     Returns (report dict, raw results for figures).
     """
@@ -92,7 +79,8 @@ def evaluate(
         timings["eval_localization"] = time.perf_counter() - t
     # the drives are independent (own seeds, own copy of the model in a worker): any number of
     # workers gives the same results
-    n_runs = cfg.runs_for(world)
+    cfg = cfg.resolve(world)
+    n_runs = cfg.nav_runs
     drives: dict[str, Callable[..., ClosedLoopResult]] = {}
     if cfg.kidnap_runs:
         # first: its runs are the longest (a goal reached, the kidnap, another goal), so the
@@ -118,7 +106,6 @@ def evaluate(
         drives["oracle"] = partial(
             oracle_drive,
             model,
-            oracle_sets,
             n_runs,
             seed + 1,
             **drive_protocol(cfg),
@@ -137,7 +124,6 @@ def evaluate(
     if "oracle" in results:
         orc, timings["eval_oracle"] = results["oracle"]
         out["navigation_oracle_rooms"] = _drive_summary(orc, model.world)
-        out["navigation_oracle_rooms"]["refit"] = bool(oracle_sets)
         del out["navigation_oracle_rooms"]["closed_loop_localization"]
     if "kidnapping" in results:
         kid, timings["eval_kidnapping"] = results["kidnapping"]

@@ -91,9 +91,7 @@ def markdown_report(report: dict[str, Any]) -> str:
         o = report["navigation_oracle_rooms"]
         rows.append(
             (
-                "Oracle rooms (ablation"
-                + (", readout refitted on them" if o.get("refit") else "")
-                + "): shortest / completed",
+                "Oracle rooms (ablation" + "): shortest / completed",
                 f"{o['shortest_path']} / {o['completed']} of {o['runs']}",
                 "-",
             )
@@ -139,18 +137,6 @@ def markdown_report(report: dict[str, Any]) -> str:
             lines.append(
                 f"| {key} | {np.mean(vals):.4g} | {np.std(vals):.3g} | "
                 f"{', '.join(f'{v:.4g}' for v in vals)} |"
-            )
-        lines.append("")
-    if report.get("dagger_rounds"):
-        lines += [
-            "## DAgger rounds (closed loop before each round)",
-            "",
-            "| round | shortest | completed | runs |",
-            "|---|---|---|---|",
-        ]
-        for r in report["dagger_rounds"]:
-            lines.append(
-                f"| {r['round']} | {r['shortest_path']} | {r['completed']} | {r['runs']} |"
             )
         lines.append("")
     if report.get("ablations"):

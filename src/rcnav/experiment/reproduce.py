@@ -7,20 +7,17 @@ import os
 import tempfile
 import time
 from collections.abc import Sequence
-from functools import partial
 from pathlib import Path
 from typing import Any
 
 from rcnav.env.world import World
 from rcnav.errors import ConfigError
 from rcnav.experiment.ablations import ABLATIONS, ablation_row, ablation_totals, run_ablations
-from rcnav.experiment.closed_loop import closed_loop
 from rcnav.experiment.config import ExperimentConfig
-from rcnav.experiment.evaluation import drive_protocol, evaluate
+from rcnav.experiment.evaluation import evaluate
 from rcnav.experiment.report import FIGURES, REPORT_FILES, markdown_report, write_figures
 from rcnav.experiment.training import train
 from rcnav.fileio import atomic_write_bytes, atomic_write_json
-from rcnav.rchc.model import RCHC
 
 
 def reproduce(
@@ -67,7 +64,6 @@ def reproduce(
             world,
             scfg,
             progress=progress,
-            evaluate_round=partial(_round_eval, cfg=scfg) if cfg.dagger_rounds else None,
             workers=workers,
         )
         rep, raw = evaluate(
@@ -76,12 +72,10 @@ def reproduce(
             tr.test_set,
             progress=progress,
             seed=scfg.seed,
-            oracle_sets=tr.oracle_sets if scfg.oracle_refit else None,
             perturbed_test_set=tr.test_set_perturbed,
             workers=workers,
         )
         rep["timings"] = {**tr.timings, **rep["timings"]}
-        rep["dagger_rounds"] = tr.rounds
         per_seed.append(rep)
         if k == 0:
             first = {"train": tr, "raw": raw}
@@ -91,9 +85,7 @@ def reproduce(
         "world_sha256": world.sha256,
         "seed": cfg.seed,
         **per_seed[0],
-        "config": cfg.to_dict(),
-        "nav_members": cfg.nav_members_for(world),
-        "recovery_rounds": cfg.recovery_rounds_for(world),
+        "config": first["train"].config.to_dict(),
     }
     if n_seeds > 1:
         keys = {
@@ -124,7 +116,9 @@ def reproduce(
             baseline=baseline,
             workers=workers,
         )
-    model_path = first["train"].model.save(out / "model.npz", {"experiment": cfg.to_dict()})
+    model_path = first["train"].model.save(
+        out / "model.npz", {"experiment": first["train"].config.to_dict()}
+    )
     report["model"] = model_path.name
     report["wall_time_s"] = time.perf_counter() - t0
     if figures:
@@ -147,13 +141,3 @@ def start_output_dir(out: Path) -> None:
     os.unlink(probe)
     for name in REPORT_FILES:
         (out / name).unlink(missing_ok=True)
-
-
-def _round_eval(model: RCHC, cfg: ExperimentConfig) -> dict[str, Any]:
-    res = closed_loop(
-        model,
-        cfg.runs_for(model.world),
-        seed=cfg.seed + 1,
-        **drive_protocol(cfg),
-    ).summary()
-    return {k: res[k] for k in ("runs", "completed", "shortest_path", "collisions")}

@@ -17,6 +17,7 @@ from rcnav.parallel import background_job, job_lines, run_jobs
 from rcnav.rchc.controller import Controller
 from rcnav.rchc.model import RCHC
 from rcnav.teacher.recording import Dataset, record
+from rcnav.teacher.supervisor import SupervisorConfig
 
 
 class ControllerDriver:
@@ -74,104 +75,115 @@ class TrainResult:
     nav_sets: list[Dataset]
     test_set: Dataset
     timings: dict[str, float]
-    rounds: list[dict[str, Any]]
     test_set_perturbed: Dataset | None = None
-    # each navigation member's datasets (the base data and its own rounds); None: [nav_sets]
+    config: ExperimentConfig | None = None
+    """The resolved configuration the model was trained with."""
     member_nav_sets: list[list[Dataset]] | None = None
+    """Each navigation member's datasets (its base data and its rounds); None: one member."""
 
-    @property
-    def oracle_sets(self) -> list[list[Dataset]]:
-        """What each navigation member was fitted on: the oracle ablation's refit (`evaluate`)."""
-        return self.member_nav_sets or [self.nav_sets]
+
+@dataclass(frozen=True)
+class _Recording:
+    """One supervisor recording of `train`'s plan."""
+
+    samples: int
+    robots: int
+    seed: int
+    perturb: bool
+    desc: str
+    supervisor: SupervisorConfig
+
+
+def _recording_plan(cfg: ExperimentConfig, seeds: dict[str, int]) -> list[_Recording]:
+    """The supervisor recordings of a training, in order: localization, navigation, the two test
+    drives, the fresh starts (if any), then each further navigation member's own data."""
+    sup, loc_sup = cfg.supervisor, cfg.loc_supervisor
+    nav_robots = cfg.nav_robots or cfg.robots
+    # few long test sequences, as in the paper's single 50,000-step test drive
+    test_robots = int(np.clip(cfg.test_samples // 12_500, 1, cfg.robots))
+    plan = [
+        _Recording(
+            cfg.loc_samples, cfg.robots, seeds["loc"], cfg.perturb, "data: localization", loc_sup
+        ),
+        _Recording(cfg.nav_samples, nav_robots, seeds["nav"], cfg.perturb, "data: navigation", sup),
+        _Recording(cfg.test_samples, test_robots, seeds["test"], False, "data: test", loc_sup),
+        _Recording(
+            cfg.test_samples, test_robots, seeds["test_p"], True, "data: test, perturbed", loc_sup
+        ),
+    ]
+    if cfg.start_samples:
+        # short sequences from random poses in goal rooms, facing any way
+        plan.append(
+            _Recording(
+                cfg.start_samples, cfg.robots, seeds["start"], False, "data: fresh starts", sup
+            )
+        )
+    own = cfg.nav_members - 1 if cfg.member_nav_data else 0
+    plan += [
+        _Recording(
+            cfg.nav_samples,
+            nav_robots,
+            member_nav_seed(seeds["nav"], k),
+            cfg.perturb,
+            f"data: navigation, member {k}",
+            sup,
+        )
+        for k in range(1, own + 1)
+    ]
+    return plan
+
+
+def _seeds(seed: int) -> dict[str, int]:
+    """The training's seeds (the recordings' and the recovery rounds' root)."""
+    ss = np.random.SeedSequence(seed)
+    s_loc, s_nav, s_test, s_rounds, s_test_p = (int(s.generate_state(1)[0]) for s in ss.spawn(5))
+    s_start = int(np.random.SeedSequence([s_rounds, 2000]).spawn(2)[0].generate_state(1)[0])
+    return {
+        "loc": s_loc,
+        "nav": s_nav,
+        "test": s_test,
+        "test_p": s_test_p,
+        "rounds": s_rounds,
+        "start": s_start,
+    }
 
 
 def train(
-    world: World,
-    cfg: ExperimentConfig,
-    progress: bool = False,
-    evaluate_round: Callable[[RCHC], dict[str, Any]] | None = None,
-    workers: int | None = None,
+    world: World, cfg: ExperimentConfig, progress: bool = False, workers: int | None = None
 ) -> TrainResult:
-    """Record the datasets and train localization then navigation.
+    """Record the datasets and train localization, then navigation, then the recovery rounds.
 
-    The datasets are recorded on up to `workers` processes at once (default: one per available
-    core); they do not depend on the number.
-
-    The navigation data are one long recording plus `start_samples` of short drives from fresh
-    starts (each robot at a random pose in a goal room, no perturbation bursts). Optional
-    extras: rounds of localization on the controller's own drives, `recovery_rounds_for(world)`
-    rounds of the supervisor's recoveries from the controller's drives, and DAgger rounds. With
-    `nav_members_for(world)` K > 1, K draws are each trained with rounds of their own and joined
-    (`RCHC.side_by_side`); with `member_nav_data` each draw after the first has a navigation
-    recording of its own (the fresh starts shared).
+    The recordings run on up to `workers` processes at once (default: one per available core);
+    they do not depend on the number. With `nav_members` K > 1, K navigation draws are each
+    trained with rounds of their own and joined (`RCHC.side_by_side`).
     """
+    cfg = cfg.resolve(world)
     timings: dict[str, float] = {}
-    ss = np.random.SeedSequence(cfg.seed)
-    s_loc, s_nav, s_test, s_dag, s_test_p = (int(s.generate_state(1)[0]) for s in ss.spawn(5))
-
+    seeds = _seeds(cfg.seed)
     t = time.perf_counter()
-    sup = cfg.supervisor
-    # the localization data and the test drive may come from a supervisor of their own
-    loc_sup = cfg.loc_supervisor or sup
-    # Few long test sequences, as in the paper's single 50,000-step test drive: the supervisor's
-    # own drives (the paper's had no perturbation bursts), and a second drive with bursts.
-    test_robots = int(np.clip(cfg.test_samples // 12_500, 1, cfg.robots))
-
-    # (samples, robots, seed, bursts, description, supervisor) of each recording
-    def nav_recording(seed: int, desc: str) -> tuple:
-        return (
-            cfg.nav_samples_for(world),
-            cfg.nav_robots or cfg.robots,
-            seed,
-            cfg.perturb,
-            desc,
-            sup,
+    plan = _recording_plan(cfg, seeds)
+    members = cfg.nav_members
+    # each navigation member is trained as a model of its own and they are joined at the end
+    hier = dataclasses.replace(cfg.hierarchy, nav_members=1)
+    # the reservoirs' weights are drawn on the worker that is done first with its recordings
+    lines = job_lines(len(plan) + 1, workers)[: len(plan)]
+    jobs = [
+        partial(
+            record,
+            world,
+            r.samples,
+            r.robots,
+            r.seed,
+            perturb=r.perturb,
+            progress=progress,
+            desc=r.desc,
+            supervisor=r.supervisor,
+            bar_position=line,
         )
-
-    plan = [
-        (cfg.loc_samples, cfg.robots, s_loc, cfg.perturb, "data: localization", loc_sup),
-        nav_recording(s_nav, "data: navigation"),
-        (cfg.test_samples, test_robots, s_test, False, "data: test", loc_sup),
-        (cfg.test_samples, test_robots, s_test_p, True, "data: test, perturbed", loc_sup),
+        for r, line in zip(plan, lines, strict=True)
     ]
-    if cfg.start_samples:
-        # `robots` short sequences (by default 32 of about 940 steps): many segments that begin
-        # at a random pose in a goal room, facing any way
-        s_start = int(np.random.SeedSequence([s_dag, 2000]).spawn(2)[0].generate_state(1)[0])
-        plan.append((cfg.start_samples, cfg.robots, s_start, False, "data: fresh starts", sup))
-    # the reservoirs' weights (their spectral radii take a while) are drawn on the worker that
-    # is done first with its recordings
-    hier = dataclasses.replace(cfg.hierarchy_for(world), seed=cfg.seed)
-    # with navigation members, each is trained as a model of its own and they are joined after
-    # their rounds
-    members = hier.nav_members
-    hier = dataclasses.replace(hier, nav_members=1)
+    *recorded, model = run_jobs([*jobs, partial(RCHC.create, world, hier)], workers)
     own = members - 1 if cfg.member_nav_data else 0
-    plan += [
-        nav_recording(member_nav_seed(s_nav, k), f"data: navigation, member {k}")
-        for k in range(1, own + 1)
-    ]
-    *recorded, model = run_jobs(
-        [
-            partial(
-                record,
-                world,
-                n,
-                n_robots,
-                seed,
-                perturb=perturb,
-                progress=progress,
-                desc=desc,
-                supervisor=supervisor,
-                bar_position=line,
-            )
-            for (n, n_robots, seed, perturb, desc, supervisor), line in zip(
-                plan, job_lines(len(plan) + 1, workers)[: len(plan)], strict=True
-            )
-        ]
-        + [partial(RCHC.create, world, hier)],
-        workers,
-    )
     member_recordings = recorded[len(recorded) - own :] if own else []
     loc_set, nav_set, test_set, test_set_perturbed, *starts = recorded[: len(recorded) - own]
     nav_sets = [nav_set, *starts]
@@ -180,86 +192,40 @@ def train(
     t = time.perf_counter()
     model.fit_localization([loc_set])
     timings["train_localization"] = time.perf_counter() - t
+    member_nav_sets: list[list[Dataset]] | None = None
     if members == 1:
-        # (navigation members are each fitted in their lane below)
         t = time.perf_counter()
         model.fit_navigation(nav_sets)
         timings["train_navigation"] = time.perf_counter() - t
-
-    # The oracle ablation's sums over the navigation data so far (they need no localization),
-    # on a worker while this process records the rounds below; its refit then adds the rest.
-    # (Navigation members sum their own data in their lanes, after their rounds.)
-    base_nav_sets = list(nav_sets)
-    member_nav_sets = None
-    oracle_sums = None
-    refit = cfg.oracle and cfg.oracle_refit
-    if refit and cfg.recovery_rounds_for(world) + cfg.dagger_rounds > 0 and members == 1:
-        oracle_sums = background_job(
-            partial(model.navigation_sums, base_nav_sets, oracle=True), workers
+        nav_sets = _recovery_rounds(world, model, cfg, seeds["rounds"], nav_sets, timings, progress)
+    else:
+        first = model.config.nav_draw
+        member_base = [nav_sets] + (
+            [[data, *starts] for data in member_recordings] if own else [nav_sets] * (members - 1)
         )
-    try:
-        if members == 1:
-            loc_sets, nav_sets, rounds = _train_rounds(
-                world, model, cfg, s_dag, [loc_set], nav_sets, timings, evaluate_round, progress
-            )
-        else:
-            # member k is the model `train` gives with nav_draw = k on its navigation data, bit
-            # for bit
-            first = model.config.nav_draw
-            member_base = [base_nav_sets] + (
-                [[data, *starts] for data in member_recordings]
-                if own
-                else [base_nav_sets] * (members - 1)
-            )
-            stages = ("self_localization", "recovery", "dagger", "oracle_sums")
-            t, t_rounds = time.perf_counter(), sum(timings.get(x, 0.0) for x in stages)
+        t, t_rounds = time.perf_counter(), timings.get("recovery", 0.0)
 
-            def then(member: RCHC, line: int | None) -> tuple:
-                done = _train_rounds(
-                    world,
-                    member,
-                    cfg,
-                    s_dag,
-                    [loc_set],
-                    list(member_base[member.config.nav_draw - first]),
-                    timings,
-                    evaluate_round,
-                    progress,
-                    line,
-                )
-                sums = None
-                if refit:
-                    # each member's oracle sums over its own data, in its own lane
-                    t_sums = time.perf_counter()
-                    sums = member.navigation_sums(done[1], oracle=True)[0]
-                    _add_time(timings, "oracle_sums", t_sums)
-                return (*done, sums)
+        def then(member: RCHC, line: int | None) -> list[Dataset]:
+            base = list(member_base[member.config.nav_draw - first])
+            return _recovery_rounds(
+                world, member, cfg, seeds["rounds"], base, timings, progress, line
+            )
 
-            draws = _train_draws(model, member_base, workers, then)
-            model = RCHC.side_by_side([m for m, _ in draws])
-            # one localization dataset list (the rounds leave it alone); every member's
-            # navigation data
-            loc_sets, _, rounds, _ = draws[0][1]
-            # (this process's datasets, not a worker's copies of them)
-            member_nav_sets = [
-                base + x[1][len(base) :] for base, (_, x) in zip(member_base, draws, strict=True)
-            ]
-            nav_sets = []
-            for x in (x for sets in member_nav_sets for x in sets):
-                if all(x is not y for y in nav_sets):
-                    nav_sets.append(x)
-            if refit:
-                model.keep_member_sums(member_nav_sets, True, [x[3] for _, x in draws])
-            # the other members' fits and rounds, beyond member 0's rounds
-            t_rounds = sum(timings.get(x, 0.0) for x in stages) - t_rounds
-            timings["navigation_members"] = time.perf_counter() - t - t_rounds
-    finally:
-        # waits for the worker, also when a round failed
-        t = time.perf_counter()
-        oracle_acc = None if oracle_sums is None else oracle_sums()
-        timings["oracle_sums_wait"] = time.perf_counter() - t
-    if oracle_acc is not None:
-        model.keep_navigation_sums(base_nav_sets, True, oracle_acc)
+        draws = _train_draws(model, member_base, workers, then)
+        model = RCHC.side_by_side([m for m, _ in draws])
+        # this process's datasets, not a worker's copies of them
+        member_nav_sets = [
+            base + sets[len(base) :] for base, (_, sets) in zip(member_base, draws, strict=True)
+        ]
+        nav_sets = []
+        for x in (x for sets in member_nav_sets for x in sets):
+            if all(x is not y for y in nav_sets):
+                nav_sets.append(x)
+        # the other members' fits and rounds, beyond member 0's rounds
+        t_rounds = timings.get("recovery", 0.0) - t_rounds
+        timings["navigation_members"] = time.perf_counter() - t - t_rounds
+    loc_sets = [loc_set]
+    member_nav_sets = member_nav_sets if members > 1 else None
     model.info["datasets"] = {
         name: [
             {
@@ -273,153 +239,54 @@ def train(
         for name, sets in (("localization", loc_sets), ("navigation", nav_sets))
     }
     return TrainResult(
-        model, loc_sets, nav_sets, test_set, timings, rounds, test_set_perturbed, member_nav_sets
+        model, loc_sets, nav_sets, test_set, timings, test_set_perturbed, cfg, member_nav_sets
     )
 
 
-def _train_rounds(
+def _recovery_rounds(
     world: World,
     model: RCHC,
     cfg: ExperimentConfig,
-    s_dag: int,
-    loc_sets: list[Dataset],
+    s_rounds: int,
     nav_sets: list[Dataset],
     timings: dict[str, float],
-    evaluate_round: Callable[[RCHC], dict[str, Any]] | None,
     progress: bool,
     bar_position: int | None = None,
-) -> tuple[list[Dataset], list[Dataset], list[dict[str, Any]]]:
-    """`train`'s rounds on `model`, in place: own-drive localization, recovery, DAgger.
-
-    Returns the localization and navigation datasets with the rounds' data and the DAgger
-    rounds' evaluations; the stage times add to `timings`. `bar_position`: the recordings'
-    progress-bar line.
-    """
-    rounds: list[dict[str, Any]] = []
+) -> list[Dataset]:
+    """`cfg.recovery_rounds` rounds on `model`, in place: the controller drives for a while
+    (masked out of the targets), then the supervisor takes over and demonstrates the recovery
+    from where the controller strayed; navigation is refitted after each. Returns the
+    navigation datasets with the rounds' data."""
     t = time.perf_counter()
-    for r in range(cfg.self_loc_rounds):
-        # The controller's own drives, labelled by geometry, teach localization the paths it
-        # will see in closed loop; navigation is refitted on the new predictions.
-        _controller_round(
-            world,
-            model,
-            cfg,
-            cfg.dagger_samples,
-            s_dag + 1000 + r,
-            f"data: own drives {r + 1}",
-            loc_sets,
-            nav_sets,
-            to_loc=True,
-            to_nav=False,
-            progress=progress,
-            bar_position=bar_position,
-        )
-    _add_time(timings, "self_localization", t)
-    t = time.perf_counter()
-    for r in range(cfg.recovery_rounds_for(world)):
-        # The controller drives for a while (masked out of the targets), then the supervisor
-        # takes over: it demonstrates recoveries from where the controller itself strays.
+    for r in range(cfg.recovery_rounds):
         s_rec, s_hand = (
-            int(x.generate_state(1)[0]) for x in np.random.SeedSequence([s_dag, 3000 + r]).spawn(2)
+            int(x.generate_state(1)[0])
+            for x in np.random.SeedSequence([s_rounds, 3000 + r]).spawn(2)
         )
-        _controller_round(
+        samples = cfg.recovery_samples if r == 0 else cfg.later_recovery_samples
+        driver = ControllerDriver(
+            model, cfg.recovery_robots, tuple(cfg.recovery_steps), s_hand, keep_features=True
+        )
+        data = record(
             world,
-            model,
-            cfg,
-            cfg.recovery_samples_for(world, r),
+            samples,
+            cfg.recovery_robots,
             s_rec,
-            f"data: recovery round {r + 1}",
-            loc_sets,
-            nav_sets,
-            to_loc=cfg.recovery_localization,
-            to_nav=True,
+            perturb=False,
+            driver=driver,
+            mask_driver=True,
             progress=progress,
-            bar_position=bar_position,
-            handover=tuple(cfg.recovery_steps),
-            handover_seed=s_hand,
-            n_robots=cfg.recovery_robots,
-        )
-    _add_time(timings, "recovery", t)
-    t = time.perf_counter()
-    for r in range(cfg.dagger_rounds):
-        if evaluate_round is not None:
-            rounds.append({"round": r, **evaluate_round(model)})
-        _controller_round(
-            world,
-            model,
-            cfg,
-            cfg.dagger_samples,
-            s_dag + r,
-            f"data: DAgger round {r + 1}",
-            loc_sets,
-            nav_sets,
-            to_loc=cfg.dagger_localization,
-            to_nav=True,
-            progress=progress,
+            desc=f"data: recovery round {r + 1}",
+            supervisor=cfg.supervisor,
             bar_position=bar_position,
         )
-    if cfg.dagger_rounds and evaluate_round is not None:
-        rounds.append({"round": cfg.dagger_rounds, **evaluate_round(model)})
-    _add_time(timings, "dagger", t)
-    return loc_sets, nav_sets, rounds
-
-
-def _add_time(timings: dict[str, float], stage: str, t: float) -> None:
-    """Add the seconds since perf_counter() value t to timings[stage]."""
-    timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t
-
-
-def _controller_round(
-    world: World,
-    model: RCHC,
-    cfg: ExperimentConfig,
-    n_samples: int,
-    seed: int,
-    desc: str,
-    loc_sets: list[Dataset],
-    nav_sets: list[Dataset],
-    *,
-    to_loc: bool,
-    to_nav: bool,
-    progress: bool,
-    handover: tuple[int, int, int, int] | None = None,
-    handover_seed: int = 0,
-    n_robots: int | None = None,
-    bar_position: int | None = None,
-) -> None:
-    """Record a drive led by `model`'s controller, add it to the chosen data and refit.
-
-    With `handover` the controller and the supervisor take turns and the controller's steps are
-    masked out of the targets (recovery rounds); without it the controller drives throughout.
-    Localization is refitted if the drive joined its data; navigation is refitted always, on
-    the states the controller computed on the drive where localization stays as it drove.
-    """
-    n_robots = n_robots or cfg.robots
-    # the navigation states the controller computes on the drive are those of the refit, unless
-    # localization is refitted first
-    keep = to_nav and not to_loc
-    driver = ControllerDriver(model, n_robots, handover, handover_seed, keep)
-    data = record(
-        world,
-        n_samples,
-        n_robots,
-        seed,
-        perturb=False,
-        driver=driver,
-        mask_driver=handover is not None,
-        progress=progress,
-        desc=desc,
-        supervisor=cfg.supervisor,
-        bar_position=bar_position,
-    )
-    features = {data: driver.ctrl.navigation_features()} if keep else None
-    del driver  # and the per-update states it kept (the refit reads the stacked copy)
-    if to_nav:
+        # the refit takes the navigation states the controller computed on the drive
+        features = {data: driver.ctrl.navigation_features()}
+        del driver  # and the per-update states it kept (the refit reads the stacked copy)
         nav_sets.append(data)
-    if to_loc:
-        loc_sets.append(data)
-        model.fit_localization(loc_sets)
-    model.fit_navigation(nav_sets, features=features)
+        model.fit_navigation(nav_sets, features=features)
+    timings["recovery"] = timings.get("recovery", 0.0) + time.perf_counter() - t
+    return nav_sets
 
 
 def member_nav_seed(s_nav: int, k: int) -> int:

@@ -17,23 +17,29 @@ class ModuleConfig:
     """One reservoir module (Table I); `n_inputs` follows from the world."""
 
     n_units: int = 400
+    """Reservoir units n_r."""
     leak_rate: float = 1.0
+    """Leak rate alpha of eq. 1 (1: no leak)."""
     spectral_radius: float = 0.98
+    """Largest absolute eigenvalue of W after rescaling."""
     input_density: float = 0.5
+    """Fraction of W_in's entries that are +-1 (the rest 0)."""
     input_scaling: float = 1.0
+    """Factor on W_in (times the per-input scalings of the navigation inputs)."""
     bias_scaling: float = 0.2
+    """Scale of the reservoir's random bias."""
     leak_form: str = "paper"
+    """paper: eq. 1 as printed (tanh outside the leak); standard: reservoirpy's form."""
     d_t: int = 5
+    """Down-sampling factor: the module updates every d_t control steps."""
     ridge: float = 1e-4
+    """Ridge (Tikhonov) factor of the readout's least squares."""
     washout: int = 20
-    # float32 (`HierarchyConfig.with_dtype`, `rcnav reproduce --dtype float32`): E2's reproduction
-    # 1.3-1.7 times as fast, the same localization, navigation within the noise and a little
-    # worse (E2 seeds 0-23, three drives of 69 runs: 4951 / 4968 completed against 4956, -0.21
-    # +- 0.21 a seed, 4 runs with a collision against none); float64 stays
+    """Updates at the start of each sequence left out of the readout's fit."""
     dtype: str = "float64"
-    # the fraction of W's entries that are non-zero: 1, dense, the paper's (the memory
-    # reservoir's default is sparse: `_memory_default`)
+    """Weights and states: float64 or float32."""
     connectivity: float = 1.0
+    """Fraction of W's entries that are non-zero (1: dense, the paper's)."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.d_t, int) and self.d_t >= 1):
@@ -65,61 +71,43 @@ class ModuleConfig:
 
 
 def _loc_default() -> ModuleConfig:
-    # 1000 units (Table I: 400), trained on 1,000,000 samples (`ExperimentConfig.loc_samples`):
-    # E2 732 / 828 shortest paths over seeds 0-11 against 672, E1 747 / 756 against 745
+    """The localization reservoir: Table I's but for its size (docs/decisions.md)."""
     return ModuleConfig(
         n_units=1000,
         leak_rate=0.01,
-        # 0.6 / 0.15: E2 -6.0 / -0.5 completions a seed (seeds 0-5 / 0-11)
         input_density=0.3,
         input_scaling=30.0,
         d_t=10,
-        # 0.9: E2 -0.06 +- 0.19 completions a seed (seeds 0-35); 0.8 / 1.05: -0.08 / -0.75
-        # (seeds 0-11 / 0-7)
         spectral_radius=0.98,
-        # 0.4 / 0.1: E2 -1.7 / -0.9 completions a seed (seeds 0-5 / 0-7)
         bias_scaling=0.2,
-        # ridge 1: E2 -2.5 completions a seed (seeds 0-5); a sparse W (connectivity 0.05, E2's
-        # reproduction 1.34 times as fast): -1.0 (seeds 0-23); 0.12: -0.5 (seeds 0-23)
         ridge=1e-4,
         washout=100,
     )
 
 
 def _nav_default() -> ModuleConfig:
+    """The navigation reservoir: Table I's but for its spectral radius and ridge."""
     return ModuleConfig(
         leak_rate=1.0,
-        # 1 (every unit reads every input): E2 -1.0 completions a seed (seeds 0-11)
         input_density=0.5,
         input_scaling=1.0,
         d_t=5,
-        # 0.3 / 0.7 on the same draws: E2 -0.13 / -0.54 completions a seed (seeds 0-23 / 0-12)
         spectral_radius=0.5,
-        # 0.1: E2 -0.85 completions a seed (seeds 0-12)
         bias_scaling=0.2,
-        # per 100,000 samples (`ExperimentConfig.scale_nav_ridge`); 5 or 20 on the same draws:
-        # E2 -1.3 and -1.5 completions a seed (seeds 0-11)
         ridge=10.0,
         washout=20,
     )
 
 
 def _memory_default() -> ModuleConfig:
-    # seeds 0-5 (supervisor avoid_gain 250): E1 328 / 378 shortest paths against 266 without it.
-    # connectivity 0.05 (a sparse W, run as a sparse matrix): E2 seeds 0-23, three drives of 69
-    # runs, 4956 / 4968 completed against 4943 dense (+0.54 +- 0.36 a seed), E2's reproduction
-    # about 1.4 times as fast. Leak 0.05 or 0.2 instead of 0.1 on the same draws: E2 -1.8 and
-    # -1.2 completions a seed (seeds 0-10 / 0-23), with collisions; spectral radius 0.95:
-    # -0.43 (seeds 0-13)
+    """The navigation's memory reservoir (not in the paper): slower, larger, sparse."""
     return ModuleConfig(
         n_units=800,
         leak_rate=0.1,
         input_density=0.5,
-        # 0.5 / 2: E2 -0.31 / -2.75 completions a seed (seeds 0-12 / 0-11)
         input_scaling=1.0,
         d_t=5,
         spectral_radius=0.9,
-        # 0.4: 33 E2 runs with a collision over seeds 0-6 (the defaults none)
         bias_scaling=0.2,
         connectivity=0.05,
     )
@@ -151,21 +139,25 @@ class HierarchyConfig:
     """
 
     loc: ModuleConfig = field(default_factory=_loc_default)
+    """The localization module: sensors -> current and previous room."""
     nav: ModuleConfig = field(default_factory=_nav_default)
+    """The navigation module: sensors, rooms and goal -> wheel speeds."""
     memory: ModuleConfig | None = field(default_factory=_memory_default)
-    # sensors 4 / 5 on the same draws: E2 +0.02 +- 0.23 / -0.42 completions a seed (seeds 0-47 /
-    # 0-11), E1 the same runs at 4 (seeds 0-11)
+    """A slower reservoir beside the navigation's, read by the same readout; none: the paper's."""
     sensor_scaling: float = 3.0
-    # rooms 0.75 / 1.5: E2 -0.57 / -3.1 completions a seed (seeds 0-13 / 0-10); goal 4 / 2:
-    # -1.6 / -1.1 (seeds 0-11)
+    """Input scaling of the 8 sensors in the navigation input."""
     room_scaling: float = 1.0
+    """Input scaling of the predicted rooms (and their trace) in the navigation input."""
     goal_scaling: float = 3.0
-    # E2 672 / 828 shortest paths against 526 without it (69 runs a seed, seeds 0-11); 0.1 on
-    # the same draws: -0.33 completions a seed (seeds 0-11)
+    """Input scaling of the goal room (one-hot +-1) in the navigation input."""
     room_trace_leak: float = 0.05
+    """Leak a of the trace of the previous-room code among the navigation inputs; 0: none."""
     seed: int = 0
+    """Seed of the reservoirs' random weights."""
     nav_draw: int = 0
+    """Which draw of the navigation and memory reservoirs for the same seed (0: the seed's)."""
     nav_members: int = 1
+    """Navigation draws side by side whose commands are averaged."""
 
     def __post_init__(self) -> None:
         for name in ("sensor_scaling", "room_scaling", "goal_scaling"):

@@ -1,0 +1,123 @@
+"""The configuration as text: TOML round trips, dotted `--set` edits, resolution per world."""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+
+import pytest
+
+from rcnav.cli import main
+from rcnav.configio import field_docs, from_mapping, set_path, to_toml
+from rcnav.errors import ConfigError
+from rcnav.experiment.config import ExperimentConfig
+from rcnav.rchc.config import HierarchyConfig, ModuleConfig
+from rcnav.teacher.supervisor import SupervisorConfig
+
+
+def _changed() -> ExperimentConfig:
+    """A configuration that differs from the defaults in every kind of field."""
+    cfg = ExperimentConfig()
+    for path, value in (
+        ("hierarchy.memory", "none"),
+        ("loc_supervisor.speed", "200"),
+        ("recovery_steps", "[10, 20, 30, 40]"),
+        ("nav_samples", "120_000"),
+        ("perturb", "false"),
+        ("warmup", "controller"),
+        ("hierarchy.loc.ridge", "1e-6"),
+    ):
+        cfg = set_path(cfg, path, value)
+    return cfg
+
+
+@pytest.mark.parametrize("resolve", [False, True])
+def test_toml_round_trip_file_config_file(tmp_path, e2, resolve):
+    cfg = _changed().resolve(e2) if resolve else _changed()
+    text = to_toml(cfg)
+    back = from_mapping(ExperimentConfig(), tomllib.loads(text), "f.toml")
+    assert back == cfg
+    assert to_toml(back) == text
+    # the absent memory reservoir and the unresolved choices have a name of their own
+    assert 'memory = "none"' in text
+    assert ('nav_members = "auto"' in text) is not resolve
+
+
+def test_set_path_parses_by_the_fields_type_and_names_bad_fields():
+    cfg = set_path(ExperimentConfig(), "hierarchy.loc.n_units", "400")
+    assert cfg.hierarchy.loc.n_units == 400 and isinstance(cfg.hierarchy.loc.n_units, int)
+    assert set_path(cfg, "oracle", "false").oracle is False
+    assert set_path(cfg, "loc_supervisor.goal_set", "all").loc_supervisor == SupervisorConfig(
+        goal_set="all"
+    )
+    for path, value, message in (
+        ("hierarchy.loc.n_unit", "3", "hierarchy.loc.n_unit: unknown field"),
+        ("hierarchy.loc.n_units", "4x", "hierarchy.loc.n_units: expected an integer"),
+        ("oracle", "maybe", "oracle: expected true or false"),
+        ("recovery_steps", "1,2", "recovery_steps: expected 4 values"),
+        ("hierarchy.loc.leak_rate", "2", "leak_rate"),
+    ):
+        with pytest.raises(ConfigError, match=message):
+            set_path(ExperimentConfig(), path, value)
+
+
+def test_resolve_makes_the_world_choices_explicit_and_is_idempotent(e1, e2):
+    e2_cfg = ExperimentConfig().resolve(e2)
+    assert e2_cfg.is_resolved and e2_cfg.resolve(e2) is e2_cfg
+    assert (e2_cfg.nav_members, e2_cfg.recovery_rounds, e2_cfg.nav_runs) == (2, 2, 23)
+    # the navigation ridge is per 100,000 samples until resolved, then the total
+    base = ExperimentConfig().hierarchy.nav.ridge
+    assert e2_cfg.hierarchy.nav.ridge == pytest.approx(base * e2_cfg.nav_samples / 100_000)
+    assert not e2_cfg.scale_nav_ridge
+    e1_cfg = ExperimentConfig().resolve(e1)
+    assert (e1_cfg.nav_members, e1_cfg.recovery_rounds, e1_cfg.nav_runs) == (1, 1, 63)
+    # another seed of a resolved configuration re-resolves the seed alone
+    again = dataclasses.replace(e2_cfg, seed=5).resolve(e2)
+    assert again.hierarchy.seed == 5 and again.hierarchy.nav.ridge == e2_cfg.hierarchy.nav.ridge
+
+
+@pytest.mark.parametrize("cls", [ExperimentConfig, HierarchyConfig, ModuleConfig])
+def test_every_field_has_a_one_line_doc(cls):
+    docs = field_docs(cls)
+    assert set(docs) == {f.name for f in dataclasses.fields(cls)}
+    assert all(docs.values())
+
+
+def test_config_show_prints_the_resolved_toml(capsys, e2):
+    assert main(["config", "show", "--world", "e2", "--set", "hierarchy.loc.n_units=400"]) == 0
+    text = capsys.readouterr().out
+    shown = from_mapping(ExperimentConfig(), tomllib.loads(text), "shown")
+    want = set_path(ExperimentConfig(), "hierarchy.loc.n_units", "400").resolve(e2)
+    assert shown == want
+
+
+def test_a_config_file_and_sets_apply_in_order(tmp_path, capsys):
+    f = tmp_path / "c.toml"
+    f.write_text("kidnap_runs = 3\n[hierarchy.nav]\nn_units = 100\n")
+    assert main(["config", "show", "--config", str(f), "--set", "kidnap_runs=4", "--bare"]) == 0
+    shown = tomllib.loads(capsys.readouterr().out)
+    assert shown["kidnap_runs"] == 4 and shown["hierarchy"]["nav"]["n_units"] == 100
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--set", "hierarchy.nav.n_unit=3"], "hierarchy.nav.n_unit: unknown field"),
+        (["--set", "kidnap_runs=-1"], "kidnap_runs"),
+        (["--set", "nonsense"], "expected PATH=VALUE"),
+        (["--config", "MISSING.toml"], "MISSING.toml: cannot read"),
+    ],
+)
+def test_bad_configuration_exits_2_before_any_work(tmp_path, capsys, args, message):
+    out = tmp_path / "out"
+    assert main(["reproduce", "--world", "e1", "--out", str(out), *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+    assert not out.exists()
+
+
+def test_a_bad_config_file_names_the_file_and_field(tmp_path, capsys):
+    f = tmp_path / "c.toml"
+    f.write_text("[hierarchy]\nroom_scalin = 1.0\n")
+    assert main(["config", "show", "--config", str(f)]) == 2
+    assert f"{f}.hierarchy.room_scalin: unknown field" in capsys.readouterr().err
