@@ -393,29 +393,6 @@ def test_goal_dwell_switches_a_fixed_time_into_the_goal_room(e1):
     assert len(stays) >= 4 and set(stays) == {41}
 
 
-def test_goal_dwell_range_draws_each_stay(e1):
-    """With goal_dwell_max_steps M each stay lasts U[N, M] steps (+1), drawn anew each visit."""
-    cfg = SupervisorConfig(goal_dwell_steps=40, goal_dwell_max_steps=400)
-    stays = _goal_room_stays(e1, cfg, steps=8000)
-    assert len(stays) >= 6
-    assert all(41 <= x <= 401 for x in stays)
-    assert len(set(stays)) >= len(stays) - 1  # 361 possible lengths: nearly all distinct
-    assert np.ptp(stays) > 100
-
-
-@pytest.mark.parametrize(
-    "kwargs",
-    [
-        {"goal_dwell_max_steps": 100},  # below goal_dwell_steps' 150
-        {"goal_dwell_steps": 0, "goal_dwell_max_steps": 300},  # 0: the interior-point rule
-        {"goal_dwell_max_steps": -5},
-    ],
-)
-def test_goal_dwell_range_rejects_nonsense(kwargs):
-    with pytest.raises(ConfigError, match="goal_dwell_max_steps"):
-        SupervisorConfig(**kwargs)
-
-
 # --------------------------------------------------------------------------- steering equations
 
 
@@ -440,16 +417,11 @@ def expected_steer(sup: Supervisor, sim: Simulator, readings: np.ndarray) -> np.
     err[err < -cfg.turn_back_angle] += 2 * np.pi
     angles = np.asarray(sim.params.sensors.angles_deg)
     front = readings[:, np.abs(angles) < 60].max(axis=1)
-    v = cfg.speed * (cfg.min_speed + (1 - cfg.min_speed) * np.maximum(np.cos(err), 0))
+    v = cfg.speed * np.maximum(np.cos(err), 0)
     v = v * (1 - cfg.front_slowdown * front)
     a = np.deg2rad(angles)
     w_avoid = -np.sign(a) * np.sqrt(np.maximum(np.cos(a), 0)) * (np.abs(a) < np.pi / 2 + 0.1)
-    turn = (
-        np.clip(cfg.turn_gain * err, -cfg.max_turn, cfg.max_turn)
-        * (1 - cfg.front_route_damp * front)
-        + cfg.front_bias * np.clip((front - 0.3) / 0.7, 0, 1)
-        + cfg.avoid_gain * readings @ w_avoid
-    )
+    turn = cfg.turn_gain * err + cfg.avoid_gain * readings @ w_avoid
     cmd = np.column_stack([v - turn, v + turn])
     cmd = cfg.smoothing * st.last_command + (1 - cfg.smoothing) * cmd
     return np.clip(cmd, -MAX_SPEED, MAX_SPEED)
@@ -457,7 +429,7 @@ def expected_steer(sup: Supervisor, sim: Simulator, readings: np.ndarray) -> np.
 
 @pytest.mark.parametrize(
     "kwargs",
-    [{}, {"min_speed": 0.2, "front_route_damp": 0.5, "front_bias": 80.0, "max_turn": 120.0}],
+    [{}, {"turn_gain": 90.0, "avoid_gain": 250.0, "front_slowdown": 0.3}],
 )
 def test_steer_follows_its_equations(e2, kwargs):
     """Along noisy drives (bursts, walls near), every robot's command is the documented one."""

@@ -6,8 +6,7 @@ Steering: inside the current room the robot follows the descent direction of a g
 field towards a point just beyond the next doorway (fields are computed once per world on a grid,
 costlier near walls), blended with a linear Braitenberg avoidance on the 8 IR readings. In the goal
 room it drives towards random interior points (the next one whenever it reaches one) for
-`goal_dwell_steps` steps (0: until it reaches the first; with `goal_dwell_max_steps` a number drawn
-from [goal_dwell_steps, goal_dwell_max_steps] each visit), then a new goal room is drawn (among the
+`goal_dwell_steps` steps (0: until it reaches the first), then a new goal room is drawn (among the
 world's goal rooms, or among all rooms with `goal_set="all"`, which covers every room and door for
 localization).
 """
@@ -46,10 +45,6 @@ class SupervisorConfig:
     # which goes left or right by a heading error the imitating network cannot see, and averaged
     # the two answers do not turn at all (measurements in the README).
     turn_back_angle: float = 2.6
-    min_speed: float = 0.0
-    front_route_damp: float = 0.0
-    front_bias: float = 0.0
-    max_turn: float = 1000.0
     # Braitenberg gain: 400 against 250 gave E2 69 / 276 shortest paths against 43 over seeds
     # 0-11 (E1 648 / 756 against 660, within the seed noise).
     avoid_gain: float = 400.0
@@ -58,8 +53,6 @@ class SupervisorConfig:
     grid: float = 2.0
     wall_margin: float = 10.0
     wall_cost: float = 12.0
-    lane_distance: float = 0.0
-    lane_cost: float = 1.0
     door_depth: float = 18.0
     interior_clearance: float = 15.0
     interior_points: int = 12
@@ -68,9 +61,6 @@ class SupervisorConfig:
     # the closed-loop evaluation's GOAL_DWELL, so that the data hold its turn back at a doorway
     # just entered; 0: the next goal when the robot reaches its random interior point
     goal_dwell_steps: int = 150
-    # > goal_dwell_steps: each goal-room visit lasts U[goal_dwell_steps, goal_dwell_max_steps]
-    # steps instead (0: always goal_dwell_steps)
-    goal_dwell_max_steps: int = 0
     max_segment_steps: int = 6000
     noise_start_prob: float = 0.003
     noise_min_len: int = 15
@@ -100,13 +90,6 @@ class SupervisorConfig:
             raise ConfigError(
                 "SupervisorConfig.goal_dwell_steps: must be >= 0 (0: interior point), got "
                 f"{self.goal_dwell_steps!r}"
-            )
-        if self.goal_dwell_max_steps and not (
-            0 < self.goal_dwell_steps <= self.goal_dwell_max_steps
-        ):
-            raise ConfigError(
-                "SupervisorConfig.goal_dwell_max_steps: must be 0 (off) or at least "
-                f"goal_dwell_steps > 0 ({self.goal_dwell_steps}), got {self.goal_dwell_max_steps!r}"
             )
         if not 0 <= self.smoothing < 1:
             raise ConfigError(
@@ -222,10 +205,6 @@ def _steer_kernel(
         speed,
         turn_gain,
         turn_back,
-        min_speed,
-        route_damp,
-        front_bias,
-        max_turn,
         avoid_gain,
         slowdown,
         smoothing,
@@ -242,12 +221,8 @@ def _steer_kernel(
         for s in range(readings.shape[1]):
             if front_mask[s]:
                 front = max(front, readings[b, s])
-        align = min_speed + (1.0 - min_speed) * max(math.cos(err), 0.0)
-        v = speed * align * (1.0 - slowdown * front)
-        route = min(max(turn_gain * err, -max_turn), max_turn)
-        route *= 1.0 - route_damp * front
-        bias = front_bias * min(max((front - 0.3) / 0.7, 0.0), 1.0)
-        turn = route + bias + avoid_gain * avoid[b]
+        v = speed * max(math.cos(err), 0.0) * (1.0 - slowdown * front)
+        turn = turn_gain * err + avoid_gain * avoid[b]
         for k, c in enumerate((v - turn, v + turn)):
             c = smoothing * last[b, k] + (1.0 - smoothing) * c
             out[b, k] = min(max(c, -lim), lim)
@@ -285,13 +260,6 @@ def build_fields(
     usable = wall_d >= g * 0.75  # no edge of the 8-neighbour grid can then cross a wall
     reach = params.robot.radius + config.wall_margin
     cost = 1.0 + config.wall_cost * np.clip((reach - wall_d) / config.wall_margin, 0, None) ** 2
-    if config.lane_distance > 0:
-        # Prefer lanes near walls, where the IR readings say where the robot is.
-        cost += (
-            config.lane_cost
-            * np.clip(wall_d - config.lane_distance, 0, None)
-            / config.lane_distance
-        )
 
     rows, cols, w = [], [], []
     idx = np.arange(nx * ny).reshape(ny, nx)
@@ -412,10 +380,6 @@ class Supervisor:
                 c.speed,
                 c.turn_gain,
                 c.turn_back_angle,
-                c.min_speed,
-                c.front_route_damp,
-                c.front_bias,
-                c.max_turn,
                 c.avoid_gain,
                 c.front_slowdown,
                 c.smoothing,
@@ -442,15 +406,6 @@ class Supervisor:
         else:
             self.state.goal[:] = goals
             self.state.interior[:] = self.rng.integers(0, self.config.interior_points, B)
-            self._draw_dwell(np.arange(B))
-
-    def _draw_dwell(self, index: np.ndarray) -> None:
-        """Dwell lengths of robots `index` in their next goal room (drawn if a range is set)."""
-        cfg = self.config
-        if cfg.goal_dwell_max_steps:
-            self.state.dwell[index] = self.rng.integers(
-                cfg.goal_dwell_steps, cfg.goal_dwell_max_steps + 1, len(index)
-            )
 
     def _new_goal(self, which: np.ndarray, current: np.ndarray) -> None:
         st, goals = self.state, goal_choices(self.params.world, self.config.goal_set)
@@ -460,7 +415,6 @@ class Supervisor:
             st.interior[b] = self.rng.integers(0, self.config.interior_points)
             st.segment_steps[b] = 0
             st.segment[b] += 1
-            self._draw_dwell(np.array([b]))
 
     def set_goal(self, index: np.ndarray, goals: np.ndarray) -> None:
         """Give robots `index` new goal rooms (a new route segment each)."""
@@ -468,7 +422,6 @@ class Supervisor:
         st.goal[index] = goals
         st.segment[index] += 1
         st.segment_steps[index] = 0
-        self._draw_dwell(np.arange(len(st.goal))[index])
 
     def steer(self, sim_state: SimState, readings: np.ndarray) -> np.ndarray:
         """The supervisor's wheel commands (B, 2) for the current states and readings.
@@ -478,10 +431,9 @@ class Supervisor:
         e = wrap(atan2(d_y, d_x) - theta) in [-pi, pi), + 2 pi if e < -turn_back_angle (facing
         away from the route it always turns left: near +-pi the shorter turn flips sign, and an
         imitator averaging both answers would stop turning);
-        v = speed (min_speed + (1 - min_speed) max(cos e, 0)) (1 - front_slowdown f);
-        turn = clip(turn_gain e, +-max_turn) (1 - front_route_damp f)
-        + front_bias clip((f - 0.3) / 0.7, 0, 1) + avoid_gain (w_avoid . readings)
-        (near an obstacle ahead the sensors decide; the left bias breaks head-on symmetry);
+        v = speed max(cos e, 0) (1 - front_slowdown f);
+        turn = turn_gain e + avoid_gain (w_avoid . readings) (near an obstacle ahead the
+        sensors decide);
         command = smoothing c_prev + (1 - smoothing) (v - turn, v + turn), clipped to the wheel
         limits.
         """
