@@ -14,6 +14,7 @@ LAYERS = {
     "errors": 0,
     "fileio": 1,
     "parallel": 1,
+    "progress": 1,
     "env": 2,
     "teacher": 3,
     "esn": 3,

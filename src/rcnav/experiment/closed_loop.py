@@ -28,13 +28,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from rcnav.env.simulator import Simulator, sample_poses
 from rcnav.env.world import World
 from rcnav.errors import ConfigError
 from rcnav.esn.resample import downsample
 from rcnav.parallel import one_blas_thread
+from rcnav.progress import progress_bar
 from rcnav.rchc.controller import Controller
 from rcnav.rchc.model import RCHC
 from rcnav.teacher.recording import Dataset
@@ -321,7 +321,9 @@ def closed_loop(
     # model that fails more often than that scores fewer runs (`summary()["runs"]`)
     max_steps = int(limit.max() * (4 * (n_runs // B + 1) + 4) + 10_000)
     restarts = 0
-    bar = tqdm(total=n_runs, desc=desc, disable=not progress, unit="run", position=bar_position)
+    bar = progress_bar(
+        total=n_runs, desc=desc, disable=not progress, unit="run", position=bar_position
+    )
     dl = model.config.loc.d_t
     t = 0
     while (done < quota).any() and t < max_steps:

@@ -17,6 +17,7 @@ from rcnav.experiment.closed_loop import (
 )
 from rcnav.experiment.config import ExperimentConfig
 from rcnav.parallel import job_lines, run_jobs, thread_map
+from rcnav.progress import note
 from rcnav.rchc.model import RCHC
 from rcnav.teacher.recording import Dataset
 
@@ -82,6 +83,7 @@ def evaluate(
     timings: dict[str, float] = {}
     if test_set is not None:
         t = time.perf_counter()
+        note("eval: localization on the test drives", progress)
         sets = [test_set] if perturbed_test_set is None else [test_set, perturbed_test_set]
         acc, *acc_p = thread_map(partial(localization_accuracy, model), sets)
         raw["loc_trace"] = acc.pop("trace")

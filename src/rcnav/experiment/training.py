@@ -14,6 +14,7 @@ import numpy as np
 from rcnav.env.world import World
 from rcnav.experiment.config import HANDOVER_WARMUP, ExperimentConfig
 from rcnav.parallel import background_job, job_lines, run_jobs
+from rcnav.progress import note
 from rcnav.rchc.controller import Controller
 from rcnav.rchc.model import RCHC
 from rcnav.teacher.recording import Dataset, record
@@ -151,6 +152,7 @@ def train(
         nav_recording(member_nav_seed(s_nav, k), f"data: navigation, member {k}")
         for k in range(1, own + 1)
     ]
+    note(f"record {len(plan)} datasets, draw the reservoirs", progress)
     *recorded, model = run_jobs(
         [
             partial(
@@ -178,11 +180,13 @@ def train(
     timings["datasets"] = time.perf_counter() - t
 
     t = time.perf_counter()
+    note("fit localization", progress)
     model.fit_localization([loc_set])
     timings["train_localization"] = time.perf_counter() - t
     if members == 1:
         # (navigation members are each fitted in their lane below)
         t = time.perf_counter()
+        note("fit navigation", progress)
         model.fit_navigation(nav_sets)
         timings["train_navigation"] = time.perf_counter() - t
 
@@ -235,6 +239,7 @@ def train(
                     _add_time(timings, "oracle_sums", t_sums)
                 return (*done, sums)
 
+            note(f"train {members} navigation members", progress)
             draws = _train_draws(model, member_base, workers, then)
             model = RCHC.side_by_side([m for m, _ in draws])
             # one localization dataset list (the rounds leave it alone); every member's
@@ -256,6 +261,7 @@ def train(
     finally:
         # waits for the worker, also when a round failed
         t = time.perf_counter()
+        note("wait for the oracle ablation's sums", progress and oracle_sums is not None)
         oracle_acc = None if oracle_sums is None else oracle_sums()
         timings["oracle_sums_wait"] = time.perf_counter() - t
     if oracle_acc is not None:
@@ -412,6 +418,8 @@ def _controller_round(
         supervisor=cfg.supervisor,
         bar_position=bar_position,
     )
+    stage = desc.removeprefix("data: ")
+    note(f"{stage}: refit {'localization and ' if to_loc else ''}navigation", progress)
     features = {data: driver.ctrl.navigation_features()} if keep else None
     del driver  # and the per-update states it kept (the refit reads the stacked copy)
     if to_nav:

@@ -9,7 +9,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from rcnav.env.robot import RobotParams, SensorParams
 from rcnav.env.simulator import SimState, Simulator
@@ -17,6 +16,7 @@ from rcnav.env.world import World, check_world_stamp
 from rcnav.errors import ConfigError, FileFormatError
 from rcnav.fileio import load_bundle, save_bundle
 from rcnav.parallel import single_blas_thread
+from rcnav.progress import progress_bar
 from rcnav.teacher.supervisor import Supervisor, SupervisorConfig
 
 DATASET_KIND = "rcnav-dataset"
@@ -190,7 +190,7 @@ def record(
         for name, (dtype, trail) in _FIELDS.items()
     }
     with single_blas_thread(active=driver is not None):
-        for t in tqdm(
+        for t in progress_bar(
             range(T),
             desc=desc,
             disable=not progress,
