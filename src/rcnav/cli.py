@@ -7,7 +7,7 @@ import dataclasses
 import sys
 from collections.abc import Callable, Sequence
 
-from rcnav.errors import FileFormatError, RcnavError
+from rcnav.errors import ConfigError, FileFormatError, RcnavError
 
 
 def _world_check(args: argparse.Namespace) -> int:
@@ -164,33 +164,76 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     model, world = _load_model(args)
     cfg = experiment_config(args)
-    rep, _ = evaluate(
-        model, cfg, None, progress=not args.quiet, seed=args.seed, workers=args.workers
+    if args.animate and args.out is None:
+        raise ConfigError("--animate: needs --out, the folder to write the animations to")
+    if args.animate:
+        from rcnav.experiment.animate import start_animation_dir
+
+        start_animation_dir(args.out)
+    rep, raw = evaluate(
+        model,
+        cfg,
+        None,
+        progress=not args.quiet,
+        seed=args.seed,
+        workers=args.workers,
+        keep_trace=bool(args.animate),
     )
     for block in ("navigation", "kidnapping"):
         if block in rep:
             rep[block].pop("runs_detail", None)
+    if args.animate:
+        _animate_runs(world, raw["navigation"], args.animate, args.out, not args.quiet)
     print(json.dumps(rep, indent=2))
     return 0
 
 
-def _drive(args: argparse.Namespace) -> int:
-    from rcnav.experiment.closed_loop import drive
-    from rcnav.experiment.plots import save_figure, trajectories_figure
+def _animate_runs(world, result, n: int, out: str, progress: bool) -> None:
+    """Animations of the first n scored runs of a closed-loop drive: out/run_000.gif, ..."""
+    from pathlib import Path
 
+    from rcnav.experiment.animate import save_animation
+    from rcnav.progress import progress_bar
+
+    runs = result.runs[:n]
+    for k, run in enumerate(progress_bar(runs, desc="animate", unit="run", disable=not progress)):
+        save_animation(
+            world,
+            result.run_record(run),
+            Path(out) / f"run_{k:03d}.gif",
+            title=f"navigation run {k}: room {run.start_room} -> {run.goal}, {run.category()}",
+        )
+    print(f"wrote {len(runs)} animations to {out}", file=sys.stderr)
+
+
+def _drive(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from rcnav.experiment.closed_loop import drive
+    from rcnav.experiment.plots import check_figure_path, save_figure, trajectories_figure
+
+    animated = Path(args.out).suffix.lower() in (".gif", ".mp4")
+    if animated:
+        from rcnav.experiment.animate import check_animation_path, save_animation
+
+        check_animation_path(args.out)
+    else:
+        try:
+            check_figure_path(args.out)
+        except ConfigError as e:
+            raise ConfigError(f"{e}, or animations as .gif or .mp4") from None
     model, world = _load_model(args)
     res = drive(model, args.start, args.goal, seed=args.seed, warmup=not args.no_warmup)
-    path = save_figure(
-        trajectories_figure(
-            world,
-            [res["poses"]],
-            title=(
-                f"RC-HC drive {args.start} -> {args.goal}: rooms {res['rooms']}, "
-                f"{'reached' if res['reached'] else 'not reached'} in {res['steps']} steps"
-            ),
-        ),
-        args.out,
+    title = (
+        f"RC-HC drive {args.start} -> {args.goal}: rooms {res['rooms']}, "
+        f"{'reached' if res['reached'] else 'not reached'} in {res['steps']} steps"
     )
+    if animated:
+        path = save_animation(world, res["record"], args.out, title=title)
+    else:
+        path = save_figure(
+            trajectories_figure(world, [res["poses"]], title=title, labels=["RC-HC"]), args.out
+        )
     print(
         f"rooms visited {res['rooms']}; goal {'reached' if res['reached'] else 'NOT reached'} "
         f"after {res['steps']} steps ({res['seconds']:.1f} s), "
@@ -219,9 +262,48 @@ _positive_int = _int_from(1, "a positive integer")
 _count = _int_from(0, "an integer >= 0")
 
 
+def package_version() -> str:
+    """The installed package's version (its metadata), else the source tree's `__version__`."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("rcnav")
+    except PackageNotFoundError:
+        from rcnav import __version__
+
+        return __version__
+
+
+DESCRIPTION = (
+    "A simulated e-puck robot learns to navigate rooms by imitating a supervisor, with a\n"
+    "hierarchy of reservoir-computing networks (RC-HC, Antonelo & Schrauwen)."
+)
+EXAMPLES = """\
+examples:
+  # draw a built-in world (e1, e2, e2-symmetric) with a robot and its sensor rays
+  rcnav world show e1 --out e1.png
+  # a smoke-sized reproduction: datasets, training, evaluation, report.md, figures, model
+  rcnav reproduce --world e1 --out runs/e1 --quick
+  # watch the trained robot drive from room 1 to room 3 (.png: a still figure)
+  rcnav drive --model runs/e1 --world e1 --start 1 --goal 3 --out drive.gif
+  # score the saved model in closed loop and animate its first 3 navigation runs
+  rcnav evaluate --model runs/e1 --world e1 --quick --animate 3 --out runs/e1/drives
+
+Each command's options: rcnav COMMAND --help
+"""
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
-    p = argparse.ArgumentParser(prog="rcnav", description=__doc__)
+    p = argparse.ArgumentParser(
+        prog="rcnav",
+        description=DESCRIPTION,
+        epilog=EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--version", action="version", version=f"rcnav {package_version()}", help="print version"
+    )
     sub = p.add_subparsers(dest="command", required=True)
 
     world = sub.add_parser("world", help="check or draw a world file").add_subparsers(
@@ -433,6 +515,14 @@ def build_parser() -> argparse.ArgumentParser:
     e = sub.add_parser("evaluate", help="closed-loop evaluation of a saved model")
     e.add_argument("--model", required=True, help="model directory (or its model.npz)")
     e.add_argument("--world", required=True, help="the model's world: built-in name or TOML path")
+    e.add_argument(
+        "--animate",
+        type=_count,
+        default=0,
+        metavar="N",
+        help="animate the first N navigation runs as --out/run_000.gif, ... (default 0: none)",
+    )
+    e.add_argument("--out", default=None, help="folder for the --animate animations")
     add_eval_options(e)
     e.set_defaults(func=_evaluate)
 
@@ -454,7 +544,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="start cold (the slow localization reservoir then needs time)",
     )
-    dr.add_argument("--out", required=True, help=FIGURE_OUT_HELP)
+    dr.add_argument(
+        "--out",
+        required=True,
+        help="a figure (.png, .pdf, .svg; none: .png) or an animation of the drive (.gif; .mp4 "
+        'with pip install "rcnav[video]")',
+    )
     dr.set_defaults(func=_drive)
 
     for register in _EXTRA_COMMANDS:

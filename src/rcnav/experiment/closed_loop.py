@@ -77,8 +77,37 @@ class Run:
 
 
 @dataclass
+class DriveRecord:
+    """One robot's drive step by step (T steps): what an animation of it shows.
+
+    Row i is the state after step i of the drive: pose (T, 3) [x cm, y cm, heading rad], the
+    sensor readings there (T, 8), the true (current, previous) room (T, 2), the controller's
+    latest predicted (current, previous) room (T, 2) and the contact events so far (T,).
+    """
+
+    poses: np.ndarray
+    sensors: np.ndarray
+    rooms: np.ndarray
+    predicted: np.ndarray
+    collisions: np.ndarray
+    start: int
+    goal: int
+    reached: bool
+    dt: float
+
+    @property
+    def n_steps(self) -> int:
+        """Rows T."""
+        return len(self.poses)
+
+
+@dataclass
 class ClosedLoopResult:
-    """Scored runs, closed-loop localization counts and the full trajectories (B, T, 3)."""
+    """Scored runs, closed-loop localization counts and the full trajectories (B, T, 3).
+
+    With `closed_loop(keep_trace=True)` also every step's readings (B, T, 8), true rooms
+    (B, T, 2) and contact counts (B, T), for `run_record`.
+    """
 
     runs: list[Run]
     loc_previous_correct: int = 0
@@ -88,6 +117,34 @@ class ClosedLoopResult:
     restarts: int = 0
     # localization updates of the scored runs by true current room {room id: (right, updates)}
     loc_current_by_room: dict[int, tuple[int, int]] = field(default_factory=dict)
+    sensors: np.ndarray | None = None
+    true_rooms: np.ndarray | None = None
+    collisions: np.ndarray | None = None
+    loc_period: int = 1
+    dt: float = 0.032
+
+    def run_record(self, run: Run) -> DriveRecord:
+        """A scored run's steps (those of `runs_figure`), needs `closed_loop(keep_trace=True)`."""
+        if self.sensors is None or self.true_rooms is None or self.collisions is None:
+            raise ConfigError("run_record: the drive kept no trace (closed_loop keep_trace=True)")
+        b, sl = run.robot, slice(run.start_step, run.start_step + run.steps)
+        # row i is the state after step i + 1; the predictions change every loc_period steps
+        upd = np.arange(sl.start + 1, sl.stop + 1) // self.loc_period - 1
+        pred = np.where((upd >= 0)[:, None], self.predicted[b, np.clip(upd, 0, None)], 0).astype(
+            np.int64
+        )
+        before = self.collisions[b, sl.start - 1] if sl.start else 0
+        return DriveRecord(
+            poses=self.poses[b, sl],
+            sensors=self.sensors[b, sl],
+            rooms=self.true_rooms[b, sl],
+            predicted=pred,
+            collisions=self.collisions[b, sl] - before,
+            start=run.start_room,
+            goal=run.goal,
+            reached=run.completed,
+            dt=self.dt,
+        )
 
     @property
     def loc_current_correct(self) -> int:
@@ -257,12 +314,14 @@ def closed_loop(
     bar_position: int | None = None,
     warmup: str = "supervisor",
     supervisor: SupervisorConfig | None = None,
+    keep_trace: bool = False,
 ) -> ClosedLoopResult:
     """Drive robots with the trained RC-HC until `n_runs` route segments are scored.
 
     `warmup`: who drives the warm-up segments, "supervisor" (`supervisor`'s steering, default
     settings if None, no perturbation bursts) or "controller". `bar_position` is the line of
-    the progress bar, for drives shown at once.
+    the progress bar, for drives shown at once. `keep_trace`: keep every step's readings,
+    true rooms and contact counts too (`ClosedLoopResult.run_record`).
     """
     if warmup not in WARMUP_DRIVERS:
         raise ConfigError(f"closed_loop warmup: must be one of {WARMUP_DRIVERS}, got {warmup!r}")
@@ -313,6 +372,7 @@ def closed_loop(
     kidnapped_to = np.zeros(B, dtype=np.int64)
     runs: list[Run] = []
     poses, preds = [], []
+    trace: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     prev_ok = prev_n = 0
     # current room, per true current room (world.room_ids order): right predictions, updates
     room_ok = np.zeros(world.n_rooms, dtype=np.int64)
@@ -335,6 +395,11 @@ def closed_loop(
         readings = sim.step(cmd)
         t += 1
         poses.append(sim.state.pose.copy())
+        if keep_trace:
+            st = sim.state
+            trace.append(
+                (readings.copy(), np.column_stack([st.room, st.prev_room]), st.collisions.copy())
+            )
         if t % dl == 0:
             pr = ctrl.predicted_rooms()
             preds.append(pr)
@@ -432,7 +497,18 @@ def closed_loop(
             int(r): (int(k), int(n))
             for r, k, n in zip(world.room_ids, room_ok, room_n, strict=True)
         },
+        **(_stacked_trace(trace) if keep_trace else {}),
+        loc_period=dl,
+        dt=sim.params.robot.dt,
     )
+
+
+def _stacked_trace(trace: list[tuple[np.ndarray, ...]]) -> dict[str, np.ndarray]:
+    """The per-step (readings, true rooms, contact counts) as (B, T, ...) arrays."""
+    return {
+        name: np.stack([step[k] for step in trace], axis=1)
+        for k, name in enumerate(("sensors", "true_rooms", "collisions"))
+    }
 
 
 @one_blas_thread
@@ -449,7 +525,8 @@ def drive(
     With `warmup`, the supervisor first drives the robot from another goal room into `start`
     while the controller only listens (its reservoirs update, its commands are ignored), so the
     slow localization reservoir is warm when RC-HC takes over. Returns poses (T, 3) from the
-    take-over, the rooms visited, whether the goal was reached, steps and collisions.
+    take-over, the rooms visited, whether the goal was reached, steps, collisions and the
+    drive step by step (`record`, a `DriveRecord` from the take-over on).
     ConfigError if `start` is no room of the world, `goal` no goal room, or they are the same.
     """
     from rcnav.teacher.supervisor import Supervisor
@@ -485,20 +562,42 @@ def drive(
     rooms = [int(sim.state.room[0])]
     limit = max_steps or _time_limit(sim, sim.state.pose[0, :2], world.route(rooms[0], goal))
     c0 = int(sim.state.collisions[0])
-    poses = [sim.state.pose[0].copy()]
+    poses, sensors, true_rooms, predicted, contacts = [], [], [], [], []
+
+    def keep() -> None:
+        st = sim.state
+        poses.append(st.pose[0].copy())
+        sensors.append(readings[0].copy())
+        true_rooms.append((int(st.room[0]), int(st.prev_room[0])))
+        predicted.append(ctrl.predicted_rooms()[0])
+        contacts.append(int(st.collisions[0]) - c0)
+
+    keep()
     goal_arr = np.array([goal])
     reached = rooms[0] == goal
     steps = 0
     while not reached and steps < limit:
         readings = sim.step(ctrl.act(readings, goal_arr))
         steps += 1
-        poses.append(sim.state.pose[0].copy())
+        keep()
         r = int(sim.state.room[0])
         if r != rooms[-1]:
             rooms.append(r)
         reached = r == goal
+    record = DriveRecord(
+        poses=np.array(poses),
+        sensors=np.array(sensors),
+        rooms=np.array(true_rooms, dtype=np.int64).reshape(-1, 2),
+        predicted=np.array(predicted, dtype=np.int64),
+        collisions=np.array(contacts, dtype=np.int64),
+        start=start,
+        goal=goal,
+        reached=bool(reached),
+        dt=sim.params.robot.dt,
+    )
     return {
-        "poses": np.array(poses),
+        "poses": record.poses,
+        "record": record,
         "rooms": rooms,
         "reached": bool(reached),
         "steps": steps,

@@ -61,6 +61,7 @@ def evaluate(
     oracle_sets: Sequence[Sequence[Dataset]] | None = None,
     perturbed_test_set: Dataset | None = None,
     workers: int | None = None,
+    keep_trace: bool = False,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Localization accuracy, closed-loop navigation, oracle ablation and kidnapping.
 
@@ -74,6 +75,8 @@ def evaluate(
     navigation member's datasets, `TrainResult.oracle_sets`), its navigation readout is retrained
     on the true rooms first, each member on its own data (otherwise the model's own readout is
     used).
+
+    `keep_trace`: the navigation drive keeps every step (`ClosedLoopResult.run_record`).
 
     Returns (report dict, raw results for figures).
     """
@@ -114,6 +117,7 @@ def evaluate(
         n_runs,
         seed=seed + 1,
         desc="eval: navigation",
+        keep_trace=keep_trace,
         **drive_protocol(cfg),
     )
     if cfg.oracle:

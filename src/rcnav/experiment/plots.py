@@ -12,6 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
 
 from rcnav.env.robot import RobotParams, SensorParams  # noqa: E402
 from rcnav.env.world import World  # noqa: E402
@@ -23,23 +24,34 @@ if TYPE_CHECKING:
     from rcnav.teacher.recording import Dataset
 
 
+def check_figure_path(path: str | Path) -> Path:
+    """The file a figure named `path` is written to (none: `.png` added); ConfigError if it is a
+    directory or its suffix names no format matplotlib writes."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a directory; give the name of the figure file to write")
+    if not path.suffix:
+        path = path.with_name(path.name + ".png")
+    kinds = FigureCanvasAgg.get_supported_filetypes()
+    if path.suffix[1:].lower() not in kinds:
+        raise ConfigError(
+            f"{path}: figures are written as {', '.join(sorted(kinds))}, not {path.suffix!r}"
+        )
+    return path
+
+
 def save_figure(fig: plt.Figure, path: str | Path) -> Path:
     """Write a figure atomically in the format its suffix names (none: `.png` added); close it."""
     import io
 
-    path = Path(path)
-    if path.is_dir():
+    try:
+        path = check_figure_path(path)
+    except ConfigError:
         plt.close(fig)
-        raise ConfigError(f"{path}: is a directory; give the name of the figure file to write")
-    if not path.suffix:
-        path = path.with_name(path.name + ".png")
+        raise
     fmt = path.suffix[1:].lower()
-    kinds = fig.canvas.get_supported_filetypes()
-    if fmt not in kinds:
-        plt.close(fig)
-        raise ConfigError(
-            f"{path}: figures are written as {', '.join(sorted(kinds))}, not {path.suffix!r}"
-        )
     buf = io.BytesIO()
     fig.savefig(buf, format=fmt, dpi=120, bbox_inches="tight")
     plt.close(fig)
@@ -109,13 +121,29 @@ def draw_robot(
     ax.add_patch(plt.Circle((x, y), robot.radius, fc="tab:blue", ec="k", alpha=0.6, zorder=4))
     ax.plot([x, x + robot.radius * np.cos(th)], [y, y + robot.radius * np.sin(th)], "k-", zorder=5)
     vals = read_sensors(params, np.asarray(pose)[None, :])[0]
-    t = sensors.table_array()
-    for a, v in zip(np.deg2rad(sensors.angles_deg), vals, strict=True):
-        d = np.interp(v, t[::-1, 1], t[::-1, 0]) if v > 0 else sensors.max_range
-        e0 = np.array([x, y]) + robot.radius * np.array([np.cos(th + a), np.sin(th + a)])
-        e1 = e0 + d * np.array([np.cos(th + a), np.sin(th + a)])
+    for (e0, e1), v in zip(sensor_rays(pose, vals, robot, sensors), vals, strict=True):
         ax.plot([e0[0], e1[0]], [e0[1], e1[1]], color="tab:red", lw=0.8, zorder=4)
         ax.text(e1[0], e1[1], f"{v:.2f}", fontsize=6, color="tab:red", zorder=5)
+
+
+def sensor_rays(
+    pose: np.ndarray,
+    readings: np.ndarray,
+    robot: RobotParams | None = None,
+    sensors: SensorParams | None = None,
+) -> np.ndarray:
+    """The IR rays (8, 2, 2) [from, to] of a robot at pose (3,), each as long as the distance
+    its reading (8,) stands for (full range where it reads nothing)."""
+    robot = robot or RobotParams()
+    sensors = sensors or SensorParams()
+    x, y, th = np.asarray(pose, dtype=np.float64)
+    t = sensors.table_array()
+    v = np.asarray(readings, dtype=np.float64)
+    d = np.where(v > 0, np.interp(v, t[::-1, 1], t[::-1, 0]), sensors.max_range)
+    a = th + np.deg2rad(sensors.angles_deg)
+    u = np.column_stack([np.cos(a), np.sin(a)])
+    e0 = np.array([x, y]) + robot.radius * u
+    return np.stack([e0, e0 + d[:, None] * u], axis=1)
 
 
 def world_figure(world: World, pose: np.ndarray | None = None) -> plt.Figure:
@@ -131,39 +159,101 @@ def world_figure(world: World, pose: np.ndarray | None = None) -> plt.Figure:
     return fig
 
 
+#: one colour per drive in a figure (qualitative; not the doors' orange nor the goal rooms' red)
+PATH_COLOURS = tuple(
+    matplotlib.colormaps["tab10"].colors[i] for i in (0, 2, 4, 5, 6, 9, 8, 7)
+) + tuple(matplotlib.colormaps["Dark2"].colors)
+
+
+def world_legend_handles() -> list[Line2D]:
+    """Legend entries for what `draw_world` draws: door centres and goal rooms."""
+    return [
+        Line2D([], [], marker="o", ls="", ms=4, color="tab:orange", label="door (centre)"),
+        Line2D([], [], marker="$1$", ls="", ms=7, color="tab:red", label="goal room (id)"),
+    ]
+
+
+#: start and end markers of a drive (filled with its colour where a face is drawn)
+START = {"marker": "o", "ms": 9, "mfc": "white", "mew": 2.0}
+END = {"marker": "X", "ms": 10, "mec": "k", "mew": 0.8}
+
+
+def draw_path(
+    ax: plt.Axes, path: np.ndarray, colour: object, t0: float = 0.0, t1: float = 1.0
+) -> None:
+    """A drive (T, 2+) in one colour, thin and faint at progress t0, thick and solid at t1."""
+    p = np.asarray(path)[:, :2]
+    if len(p) < 2:
+        return
+    f = np.linspace(t0, t1, len(p) - 1)
+    rgba = np.tile(matplotlib.colors.to_rgba(colour), (len(f), 1))
+    rgba[:, 3] = 0.35 + 0.65 * f
+    seg = np.stack([p[:-1], p[1:]], axis=1)
+    ax.add_collection(LineCollection(seg, colors=rgba, linewidths=0.8 + 1.6 * f, zorder=3))
+
+
+def progress_handle() -> Line2D:
+    """A legend entry for `draw_path`'s progress along a drive."""
+    return Line2D([], [], color="0.4", lw=1.5, label="faint, thin -> solid, thick: time")
+
+
+def _legend(ax: plt.Axes, handles: list[Line2D], title: str | None = None) -> None:
+    ax.legend(
+        handles=handles,
+        loc="upper left",
+        bbox_to_anchor=(1.02, 1.0),
+        fontsize=8,
+        title=title,
+        title_fontsize=8,
+        frameon=False,
+        borderaxespad=0.0,
+    )
+
+
 def trajectories_figure(
-    world: World, paths: list[np.ndarray], title: str = "", markers: bool = True
+    world: World,
+    paths: list[np.ndarray],
+    title: str = "",
+    markers: bool = True,
+    labels: list[str] | None = None,
 ) -> plt.Figure:
-    """Trajectories (each (T, 2+)) coloured green -> blue by progress, start circle, end cross."""
-    fig, ax = plt.subplots(figsize=(6, 6 * world.size[1] / world.size[0] + 0.3))
+    """Drives (each (T, 2+)) in a colour each, faint -> solid with progress, start circle, end
+    cross, and a legend naming the drives (`labels`, default "drive 1", ...)."""
+    h = 6 * world.size[1] / world.size[0] + 0.3
+    fig, ax = plt.subplots(figsize=(8.6, max(h, 4.0)))
     draw_world(ax, world)
-    cmap = matplotlib.colors.LinearSegmentedColormap.from_list("gb", ["#00b000", "#0000ff"])
-    for p in paths:
+    labels = labels or [f"drive {k + 1}" for k in range(len(paths))]
+    handles = []
+    for k, (p, label) in enumerate(zip(paths, labels, strict=True)):
+        colour = PATH_COLOURS[k % len(PATH_COLOURS)]
         p = np.asarray(p)[:, :2]
-        if len(p) < 2:
-            continue
-        seg = np.stack([p[:-1], p[1:]], axis=1)
-        lc = LineCollection(seg, cmap=cmap, linewidths=1.2, zorder=3)
-        lc.set_array(np.linspace(0, 1, len(seg)))
-        ax.add_collection(lc)
-        if markers:
-            ax.plot(*p[0], "o", mfc="none", mec="k", ms=8, zorder=6)
-            ax.plot(*p[-1], "x", color="k", ms=8, mew=2, zorder=6)
-    ax.set_title(title)
+        draw_path(ax, p, colour)
+        if markers and len(p):
+            ax.plot(*p[0], ls="", mec=colour, zorder=6, **START)
+            ax.plot(*p[-1], ls="", mfc=colour, zorder=6, **END)
+        handles.append(Line2D([], [], color=colour, lw=2.2, label=label))
+    if markers:
+        handles += [
+            Line2D([], [], ls="", mec="k", label="start", **START),
+            Line2D([], [], ls="", mfc="0.5", label="end", **END),
+        ]
+    handles += [progress_handle(), *world_legend_handles()]
+    _legend(ax, handles)
+    ax.set_title(title, fontsize=10)
     return fig
 
 
 def dataset_figure(
     world: World, data: Dataset, n_sequences: int = 2, n_steps: int = 6000
 ) -> plt.Figure:
-    """A sample of recorded trajectories (like the paper's Fig. 4), coloured by time."""
+    """A sample of recorded trajectories (like the paper's Fig. 4), a colour each."""
     paths = [data.pose[b, :n_steps] for b in range(min(n_sequences, data.n_sequences))]
     seconds = min(n_steps, data.n_steps) * data.meta.get("robot", {}).get("dt", 0.032)
     return trajectories_figure(
         world,
         paths,
-        title=f"{len(paths)} recorded drives in {world.name}, {seconds:.0f} s each "
-        "(green -> blue: time)",
+        title=f"{len(paths)} recorded supervisor drives in {world.name}, {seconds:.0f} s each",
+        labels=[f"sequence {b}" for b in range(len(paths))],
     )
 
 
@@ -196,7 +286,8 @@ def localization_figure(world: World, trace: dict, max_steps: int = 1500) -> plt
 def runs_figure(
     world: World, result: ClosedLoopResult, title: str = "", max_runs: int = 4
 ) -> plt.Figure:
-    """Like Fig. 6/7: a few closed-loop runs (one per start/goal pair where possible)."""
+    """Like Fig. 6/7: a few completed closed-loop runs (one per start/goal pair where possible),
+    a colour each."""
     seen, picked = set(), []
     for r in result.runs:
         key = (r.start_room, r.goal)
@@ -206,25 +297,56 @@ def runs_figure(
         if len(picked) >= max_runs:
             break
     paths = [result.poses[r.robot, r.start_step : r.start_step + r.steps] for r in picked]
-    labels = ", ".join(f"{r.start_room}->{r.goal}" for r in picked)
-    return trajectories_figure(world, paths, title=f"{title} ({labels})")
+    labels = [
+        f"room {r.start_room} -> {r.goal}, {r.steps * result.dt:.0f} s"
+        + ("" if r.shortest else " (detour)")
+        for r in picked
+    ]
+    if not picked:
+        title += " (no completed run to show)"
+    return trajectories_figure(world, paths, title=title, labels=labels)
 
 
-def kidnap_figure(world: World, result: ClosedLoopResult) -> plt.Figure:
-    """Like Fig. 6c: a kidnapping run; the jump is drawn dashed."""
+#: markers of the kidnapping figure, beyond START and END
+TAKEN = {"marker": "^", "ms": 10, "mfc": "white", "mec": "crimson", "mew": 2.0}
+PUT_DOWN = {"marker": "v", "ms": 10, "mfc": "crimson", "mec": "k"}
+
+
+def kidnap_figure(world: World, result: ClosedLoopResult, before: int = 300) -> plt.Figure:
+    """Like Fig. 6c: a kidnapping run (from `before` steps before its new goal), the move by
+    hand dashed, with start, taken, put down and end marked."""
     run = next((r for r in result.runs if r.completed), result.runs[0])
-    p = result.poses[run.robot, max(0, run.start_step - 300) : run.start_step + run.steps]
-    jumps = np.flatnonzero(np.hypot(*np.diff(p[:, :2], axis=0).T) > 2.0)
-    parts = np.split(p, jumps + 1)
-    fig = trajectories_figure(
-        world,
-        parts,
-        title=(
-            f"kidnapping: new goal {run.goal}, moved to room {run.kidnapped_to}, "
-            f"{'recovered' if run.completed else 'not recovered'}"
-        ),
-    )
-    ax = fig.axes[0]
+    first = max(0, run.start_step - before)
+    p = result.poses[run.robot, first : run.start_step + run.steps, :2]
+    jumps = np.flatnonzero(np.hypot(*np.diff(p, axis=0).T) > 2.0)
+    h = 6 * world.size[1] / world.size[0] + 0.3
+    fig, ax = plt.subplots(figsize=(8.6, max(h, 4.0)))
+    draw_world(ax, world)
+    colour = PATH_COLOURS[0]
+    bounds = [0, *(jumps + 1), len(p)]
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        draw_path(ax, p[a:b], colour, a / len(p), (b - 1) / len(p))
     for j in jumps:
-        ax.plot(p[j : j + 2, 0], p[j : j + 2, 1], "r--", lw=1)
+        ax.plot(p[j : j + 2, 0], p[j : j + 2, 1], ls="--", color="crimson", lw=1, zorder=4)
+        ax.plot(*p[j], ls="", zorder=7, **TAKEN)
+        ax.plot(*p[j + 1], ls="", zorder=7, **PUT_DOWN)
+    ax.plot(*p[0], ls="", mec=colour, zorder=6, **START)
+    ax.plot(*p[-1], ls="", mfc=colour, zorder=6, **END)
+    lead = run.start_step - first
+    after = f", {jumps[0] + 1 - lead} steps after it" if len(jumps) and jumps[0] >= lead else ""
+    handles = [
+        Line2D([], [], ls="", mec="k", label=f"start, {lead} steps before the new goal", **START),
+        Line2D([], [], ls="", label=f"taken{after}", **TAKEN),
+        Line2D([], [], ls="", label=f"put down (room {run.kidnapped_to})", **PUT_DOWN),
+        Line2D([], [], color="crimson", ls="--", lw=1, label="moved by hand"),
+        Line2D([], [], ls="", mfc="0.5", label="end", **END),
+        progress_handle(),
+        *world_legend_handles(),
+    ]
+    _legend(ax, handles)
+    ax.set_title(
+        f"kidnapping: new goal room {run.goal}, moved to room {run.kidnapped_to}, "
+        f"{'recovered' if run.completed else 'not recovered'}",
+        fontsize=10,
+    )
     return fig

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +15,7 @@ from rcnav.rchc.model import RCHC
 
 
 def markdown_report(report: dict[str, Any]) -> str:
-    """A table of our figures beside the paper's."""
+    """A table of our figures beside the paper's, and the figures the run wrote."""
     world = report["world"]
     paper = paper_results(world, report.get("world_sha256"))
     loc, nav = report.get("localization", {}), report["navigation"]
@@ -127,6 +128,7 @@ def markdown_report(report: dict[str, Any]) -> str:
             + ", ".join(f"{k}: {v}" for k, v in nav["wrong_doorways"].items()),
             "",
         ]
+    lines += _figure_lines(report.get("figures", []))
     if "seeds" in report:
         s = report["seeds"]
         lines += [
@@ -179,6 +181,37 @@ def markdown_report(report: dict[str, Any]) -> str:
         lines.append("")
     lines += ["## Protocol", "", _PROTOCOL, ""]
     return "\n".join(lines)
+
+
+#: the alt text and one-line caption of each figure `write_figures` may write
+FIGURE_CAPTIONS = {
+    "localization.png": (
+        "localization on test data",
+        "Localization on held-out test data (cf. the paper's Fig. 5): true room (grey line), "
+        "predicted room (dots, mistakes as crosses); current room above, previous below.",
+    ),
+    "trajectories.png": (
+        "closed-loop runs",
+        "Closed-loop runs of RC-HC (cf. Figs. 6 and 7): a colour each, from start (circle) to "
+        "end (cross), faint to solid as time goes on.",
+    ),
+    "kidnapping.png": (
+        "a kidnapping run",
+        "A kidnapping run (cf. Fig. 6c): soon after its new goal the robot is taken and put "
+        "down in another room (triangles), from where it has to find the goal.",
+    ),
+}
+
+
+def _figure_lines(names: Sequence[str]) -> list[str]:
+    """The report's figures section: each figure the run wrote, with its caption."""
+    if not names:
+        return []
+    out = ["## Figures", ""]
+    for name in names:
+        alt, caption = FIGURE_CAPTIONS.get(name, (name, name))
+        out += [f"![{alt}]({name})", "", f"*{caption}*", ""]
+    return out
 
 
 def _change(a: dict[str, Any]) -> str:
