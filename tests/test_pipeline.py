@@ -119,6 +119,7 @@ def _check_outputs(out, report):
     for name in report["figures"]:
         assert name.endswith(".png")
         assert (out / name).read_bytes()[:8] == PNG
+        assert f"]({name})" in md  # embedded in the report
     assert "trajectories.png" in report["figures"]
     assert report["model"] == "model.npz"
     assert (out / "model.npz").is_file() and (out / "model.json").is_file()

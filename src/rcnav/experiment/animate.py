@@ -75,7 +75,11 @@ def ffmpeg_path() -> str:
 def frame_rows(n_steps: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
     """The rows of a drive of n_steps rows that are frames: every k-th (k as small as keeps
     them at most `max_frames`) and the last."""
-    k = max(1, -(-n_steps // max(max_frames - 1, 1)))
+    if max_frames < 2:
+        raise ConfigError(
+            f"animation: at least 2 frames (the first and the last), not {max_frames}"
+        )
+    k = max(1, -(-n_steps // (max_frames - 1)))
     rows = np.arange(0, n_steps, k)
     return rows if rows[-1] == n_steps - 1 else np.append(rows, n_steps - 1)
 
