@@ -268,10 +268,10 @@ def package_version() -> str:
 
     try:
         return version("rcnav")
-    except PackageNotFoundError:
-        from rcnav import __version__
+    except PackageNotFoundError:  # run from a source tree that is not installed
+        import rcnav
 
-        return __version__
+        return rcnav.__version__
 
 
 DESCRIPTION = (
@@ -526,7 +526,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_eval_options(e)
     e.set_defaults(func=_evaluate)
 
-    dr = sub.add_parser("drive", help="drive one robot from a start room to a goal and plot it")
+    dr = sub.add_parser(
+        "drive", help="drive one robot from a start room to a goal; plot or animate it"
+    )
     dr.add_argument("--model", required=True, help="model directory (or its model.npz)")
     dr.add_argument("--world", required=True, help="the model's world: built-in name or TOML path")
     dr.add_argument("--start", type=int, required=True, help="room id the robot starts in")
