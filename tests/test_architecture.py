@@ -15,6 +15,7 @@ LAYERS = {
     "fileio": 1,
     "configio": 1,
     "parallel": 1,
+    "progress": 1,
     "env": 2,
     "teacher": 3,
     "esn": 3,

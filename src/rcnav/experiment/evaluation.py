@@ -17,6 +17,7 @@ from rcnav.experiment.closed_loop import (
 )
 from rcnav.experiment.config import ExperimentConfig
 from rcnav.parallel import job_lines, run_jobs, thread_map
+from rcnav.progress import note
 from rcnav.rchc.model import RCHC
 from rcnav.teacher.recording import Dataset
 
@@ -50,6 +51,7 @@ def evaluate(
     seed: int = 0,
     perturbed_test_set: Dataset | None = None,
     workers: int | None = None,
+    keep_trace: bool = False,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Localization accuracy, closed-loop navigation, oracle ablation and kidnapping.
 
@@ -61,6 +63,8 @@ def evaluate(
 
     The oracle ablation drives with the true rooms as the navigation's input.
 
+    `keep_trace`: the navigation drive keeps every step (`ClosedLoopResult.run_record`).
+
     Returns (report dict, raw results for figures).
     """
     world = model.world
@@ -69,6 +73,7 @@ def evaluate(
     timings: dict[str, float] = {}
     if test_set is not None:
         t = time.perf_counter()
+        note("eval: localization on the test drives", progress)
         sets = [test_set] if perturbed_test_set is None else [test_set, perturbed_test_set]
         acc, *acc_p = thread_map(partial(localization_accuracy, model), sets)
         raw["loc_trace"] = acc.pop("trace")
@@ -100,6 +105,7 @@ def evaluate(
         n_runs,
         seed=seed + 1,
         desc="eval: navigation",
+        keep_trace=keep_trace,
         **drive_protocol(cfg),
     )
     if cfg.oracle:

@@ -14,6 +14,7 @@ import numpy as np
 from rcnav.env.world import World
 from rcnav.experiment.config import HANDOVER_WARMUP, ExperimentConfig
 from rcnav.parallel import background_job, job_lines, run_jobs
+from rcnav.progress import note
 from rcnav.rchc.controller import Controller
 from rcnav.rchc.model import RCHC
 from rcnav.teacher.recording import Dataset, record
@@ -182,6 +183,7 @@ def train(
         )
         for r, line in zip(plan, lines, strict=True)
     ]
+    note(f"record {len(plan)} datasets, draw the reservoirs", progress)
     *recorded, model = run_jobs([*jobs, partial(RCHC.create, world, hier)], workers)
     own = members - 1 if cfg.member_nav_data else 0
     member_recordings = recorded[len(recorded) - own :] if own else []
@@ -190,11 +192,13 @@ def train(
     timings["datasets"] = time.perf_counter() - t
 
     t = time.perf_counter()
+    note("fit localization", progress)
     model.fit_localization([loc_set])
     timings["train_localization"] = time.perf_counter() - t
     member_nav_sets: list[list[Dataset]] | None = None
     if members == 1:
         t = time.perf_counter()
+        note("fit navigation", progress)
         model.fit_navigation(nav_sets)
         timings["train_navigation"] = time.perf_counter() - t
         nav_sets = _recovery_rounds(world, model, cfg, seeds["rounds"], nav_sets, timings, progress)
@@ -211,6 +215,7 @@ def train(
                 world, member, cfg, seeds["rounds"], base, timings, progress, line
             )
 
+        note(f"train {members} navigation members", progress)
         draws = _train_draws(model, member_base, workers, then)
         model = RCHC.side_by_side([m for m, _ in draws])
         # this process's datasets, not a worker's copies of them
@@ -281,6 +286,7 @@ def _recovery_rounds(
             bar_position=bar_position,
         )
         # the refit takes the navigation states the controller computed on the drive
+        note(f"recovery round {r + 1}: refit navigation", progress)
         features = {data: driver.ctrl.navigation_features()}
         del driver  # and the per-update states it kept (the refit reads the stacked copy)
         nav_sets.append(data)
