@@ -121,3 +121,69 @@ def test_a_bad_config_file_names_the_file_and_field(tmp_path, capsys):
     f.write_text("[hierarchy]\nroom_scalin = 1.0\n")
     assert main(["config", "show", "--config", str(f)]) == 2
     assert f"{f}.hierarchy.room_scalin: unknown field" in capsys.readouterr().err
+
+
+RANGED = [ExperimentConfig, HierarchyConfig, ModuleConfig, SupervisorConfig]
+
+
+def _outside(bounds) -> list[float]:
+    lo, hi, closed = (*bounds, True) if len(bounds) == 2 else bounds
+    below = lo - 1 if closed else lo
+    return [below, hi * 2 + 1, float("nan"), float("inf")]
+
+
+@pytest.mark.parametrize("cls", RANGED, ids=lambda c: c.__name__)
+def test_every_numeric_field_has_a_range_and_refuses_values_outside_it(cls):
+    hints = {f.name: f.type for f in dataclasses.fields(cls)}
+    numeric = {n for n, t in hints.items() if str(t).split(" |")[0] in ("int", "float")}
+    assert numeric <= set(cls.RANGES), numeric - set(cls.RANGES)
+    for name, bounds in cls.RANGES.items():
+        for bad in _outside(bounds):
+            value = int(bad) if "int" in str(hints[name]) and abs(bad) < 1e300 else bad
+            with pytest.raises(ConfigError, match=rf"{cls.__name__}\.{name}: must be"):
+                cls(**{name: value})
+
+
+@pytest.mark.parametrize(
+    "flag, value",
+    [
+        ("--nav-runs", str(10**30)),
+        ("--kidnap-runs", "1000001"),
+        ("--loc-units", "1000000"),
+        ("--memory-units", str(10**12)),
+        ("--loc-samples", str(10**12)),
+        ("--nav-robots", "5000"),
+        ("--nav-members", str(10**30)),
+        ("--recovery-rounds", str(10**30)),
+        ("--set", "supervisor.speed=nan"),
+        ("--set", "hierarchy.room_scaling=1e308"),
+    ],
+)
+def test_out_of_range_flags_exit_2_before_any_work(tmp_path, capsys, flag, value):
+    out = tmp_path / "out"
+    try:  # refused by the argument parser (SystemExit) or by the configuration
+        code = main(["reproduce", "--world", "e1", "--out", str(out), flag, value])
+    except SystemExit as e:
+        code = e.code
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_a_run_that_cannot_fit_in_memory_is_refused_naming_its_fields(
+    tmp_path, capsys, monkeypatch
+):
+    from rcnav.experiment import config
+
+    monkeypatch.setattr(config, "physical_memory", lambda: 2**30)  # a machine of 1 GiB
+    out = tmp_path / "out"
+    assert main(["reproduce", "--world", "e2", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "nav_samples x the navigation's units" in err and "GiB" in err
+    assert len(err.splitlines()) == 1 and not out.exists()
+
+
+def test_a_recording_must_give_each_robot_enough_steps(e1):
+    with pytest.raises(ConfigError, match="nav_samples / nav_robots"):
+        ExperimentConfig(nav_samples=50_000, nav_robots=1000).resolve(e1)

@@ -259,14 +259,15 @@ def _drive(args: argparse.Namespace) -> int:
 FIGURE_OUT_HELP = "figure file, in the format its suffix names (.png, .pdf, .svg; none: .png)"
 
 
-def _int_from(lowest: int, what: str) -> Callable[[str], int]:
+def _int_from(lowest: int, what: str, highest: int = 2**63 - 1) -> Callable[[str], int]:
     def parse(text: str) -> int:
         try:
             v = int(text)
         except ValueError:
             v = lowest - 1
-        if v < lowest:
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+        if not lowest <= v <= highest:
+            shown = text if len(text) <= 40 else f"{text[:20]}...({len(text)} characters)"
+            raise argparse.ArgumentTypeError(f"expected {what}, got {shown!r}")
         return v
 
     return parse
@@ -274,6 +275,11 @@ def _int_from(lowest: int, what: str) -> Callable[[str], int]:
 
 _positive_int = _int_from(1, "a positive integer")
 _count = _int_from(0, "an integer >= 0")
+_seeds = _int_from(1, "an integer in [1, 10000]", 10_000)
+_workers = _int_from(1, "an integer in [1, 256]", 256)
+_samples = _int_from(1, "an integer in [1, 20000000]", 20_000_000)
+_robots = _int_from(1, "an integer in [1, 1024]", 1024)
+_frames = _int_from(0, "an integer in [0, 1000]", 1000)
 
 
 #: short flags, each an alias of `--set PATH=VALUE`: (flag, path, type or choices, help)
@@ -325,9 +331,17 @@ Each command's options: rcnav COMMAND --help
 """
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (the usage is in --help)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        print(f"{self.prog}: error: {message} (see --help)", file=sys.stderr)
+        sys.exit(2)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="rcnav",
         description=DESCRIPTION,
         epilog=EXAMPLES,
@@ -355,12 +369,12 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--world", required=True, help="built-in name or TOML path")
     g.add_argument(
         "--samples",
-        type=_positive_int,
+        type=_samples,
         default=PAPER_SIZES["loc_train"],
         help="control steps to record in all (default: the paper's 500,000)",
     )
     g.add_argument("--seed", type=_count, default=0, help="seed of the drives (default 0)")
-    g.add_argument("--robots", type=_positive_int, default=32, help="robots recorded at once")
+    g.add_argument("--robots", type=_robots, default=32, help="robots recorded at once")
     g.add_argument("--no-perturb", action="store_true", help="no noise-injection bursts")
     g.add_argument(
         "--out",
@@ -377,11 +391,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("dataset", help="a dataset's .npz (its .json sidecar beside it)")
     d.add_argument("--out", required=True, help=FIGURE_OUT_HELP)
     d.add_argument("--world", default=None, help="world (default: the one the dataset names)")
+    d.add_argument("--sequences", type=_seeds, default=2, help="sequences to draw (default 2)")
     d.add_argument(
-        "--sequences", type=_positive_int, default=2, help="sequences to draw (default 2)"
-    )
-    d.add_argument(
-        "--steps", type=_positive_int, default=6000, help="first steps of each (default 6000)"
+        "--steps", type=_samples, default=6000, help="first steps of each (default 6000)"
     )
     d.set_defaults(func=_dataset_show)
 
@@ -431,7 +443,7 @@ def build_parser() -> argparse.ArgumentParser:
         q.add_argument("--quiet", action="store_true", help="no progress bars")
         q.add_argument(
             "--workers",
-            type=_positive_int,
+            type=_workers,
             default=None,
             help="processes for the recordings and closed-loop drives (default: one per core; "
             "the results do not depend on it)",
@@ -452,7 +464,7 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reproduce", help="datasets, training, evaluation, report and figures")
     r.add_argument("--world", default="e1", help="built-in name or TOML path (default e1)")
     r.add_argument("--out", required=True, help="output directory")
-    r.add_argument("--seeds", type=_positive_int, default=1, help="random reservoirs to try")
+    r.add_argument("--seeds", type=_seeds, default=1, help="random reservoirs to try")
     r.add_argument(
         "--ablations",
         nargs="?",
@@ -471,7 +483,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--world", required=True, help="the model's world: built-in name or TOML path")
     e.add_argument(
         "--animate",
-        type=_count,
+        type=_frames,
         default=0,
         metavar="N",
         help="animate the first N navigation runs as --out/run_000.gif, ... (default 0: none)",

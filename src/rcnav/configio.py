@@ -189,7 +189,10 @@ def to_toml(cfg: Any, docs: bool = True) -> str:
 
 
 def _table(cfg: Any, path: list[str], lines: list[str], docs: bool) -> None:
-    notes = field_docs(type(cfg)) if docs else {}
+    notes = dict(field_docs(type(cfg))) if docs else {}
+    for key, bounds in getattr(type(cfg), "RANGES", {}).items():
+        if key in notes:
+            notes[key] += f" Range {range_text(bounds)}."
     if path:
         lines += ["", f"[{'.'.join(path)}]"]
     subs = []
@@ -225,3 +228,44 @@ def _toml_value(v: Any) -> str:
     if isinstance(v, list | tuple):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     raise ConfigError(f"cannot write {v!r} as TOML")
+
+
+#: a field's allowed values: (lowest, highest, whether the lowest itself is allowed)
+Range = tuple[float, float] | tuple[float, float, bool]
+
+
+def _short(v: Any) -> str:
+    text = repr(v)
+    return text if len(text) <= 40 else f"{text[:20]}...({len(text)} characters)"
+
+
+def check_ranges(cfg: Any, ranges: Mapping[str, Range]) -> None:
+    """Refuse, naming the field, a numeric field of `cfg` outside its range (None is allowed
+    where the field is optional)."""
+    name = type(cfg).__name__
+    hints = _hints(type(cfg))
+    for field_name, bounds in ranges.items():
+        v = getattr(cfg, field_name)
+        if v is None:
+            continue
+        lo, hi, closed = (*bounds, True) if len(bounds) == 2 else bounds
+        want_int = _optional(hints[field_name])[0] is int
+        ok_type = isinstance(v, int) if want_int else isinstance(v, int | float)
+        if isinstance(v, bool) or not ok_type:
+            kind = "an integer" if want_int else "a number"
+            raise ConfigError(f"{name}.{field_name}: must be {kind}, got {_short(v)}")
+        inside = (lo <= v if closed else lo < v) and v <= hi
+        if not inside or (isinstance(v, float) and not math.isfinite(v)):
+            raise ConfigError(
+                f"{name}.{field_name}: must be in {range_text(bounds)}, got {_short(v)}"
+            )
+
+
+def _num(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e16 else f"{x:g}"
+
+
+def range_text(bounds: Range) -> str:
+    """A range as the docs show it: [lo, hi] or (lo, hi]."""
+    lo, hi, closed = (*bounds, True) if len(bounds) == 2 else bounds
+    return f"{'[' if closed else '('}{_num(lo)}, {_num(hi)}]"

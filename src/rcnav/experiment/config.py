@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
+from rcnav.configio import Range, check_ranges
 from rcnav.env.world import World
 from rcnav.errors import ConfigError
 from rcnav.experiment.closed_loop import WARMUP_DRIVERS
@@ -23,6 +25,10 @@ RECOVERY_SAMPLES_PER_ROUTE = 30_000
 #: worlds with more routes between goal rooms get two navigation members and two recovery
 #: rounds unless `nav_members` / `recovery_rounds` is set (E2's 12 routes: 2; E1's 6: 1)
 ONE_MEMBER_ROUTES = 6
+#: upper bounds of the sizes a configuration accepts
+MAX_SAMPLES, MAX_ROBOTS, MAX_UNITS = 20_000_000, 1024, 5000
+#: the fewest control steps a recording gives each of its robots
+MIN_STEPS_A_ROBOT = 100
 
 
 def _many_routes(world: World) -> bool:
@@ -92,7 +98,27 @@ class ExperimentConfig:
     seed: int = 0
     """Root of the seed tree: datasets, reservoirs and closed-loop drives."""
 
+    #: each numeric field's allowed values, checked when a configuration is made
+    RANGES: ClassVar[dict[str, Range]] = {
+        "loc_samples": (1, MAX_SAMPLES),
+        "nav_samples": (1, MAX_SAMPLES),
+        "test_samples": (1, MAX_SAMPLES),
+        "robots": (1, MAX_ROBOTS),
+        "nav_robots": (0, MAX_ROBOTS),
+        "start_samples": (0, MAX_SAMPLES),
+        "recovery_rounds": (0, 20),
+        "recovery_samples": (1, MAX_SAMPLES),
+        "later_recovery_samples": (1, MAX_SAMPLES),
+        "recovery_robots": (1, MAX_ROBOTS),
+        "nav_members": (1, 16),
+        "memory_units": (1, MAX_UNITS),
+        "nav_runs": (0, 100_000),
+        "kidnap_runs": (0, 100_000),
+        "seed": (0, 2**63 - 1),
+    }
+
     def __post_init__(self) -> None:
+        check_ranges(self, self.RANGES)
         for name in ("nav_samples", "recovery_samples", "later_recovery_samples", "memory_units"):
             v = getattr(self, name)
             if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
@@ -218,7 +244,7 @@ class ExperimentConfig:
         runs = self.nav_runs or paper_results(world.name, world.sha256).get(
             "runs", 10 * len(world.routes)
         )
-        return dataclasses.replace(
+        out = dataclasses.replace(
             self,
             nav_samples=nav_samples,
             recovery_rounds=rounds,
@@ -231,10 +257,62 @@ class ExperimentConfig:
             loc_supervisor=self.loc_supervisor or self.supervisor,
             hierarchy=dataclasses.replace(h, nav_members=members, seed=self.seed),
         )
+        out.check_resources()
+        return out
+
+    def check_resources(self) -> None:
+        """Refuse, naming the fields, a resolved configuration whose recordings leave a robot
+        too few steps or whose largest arrays would not fit in this machine's memory."""
+        nav_robots = self.nav_robots or self.robots
+        for samples, robots, n, k in (
+            ("loc_samples", "robots", self.loc_samples, self.robots),
+            ("nav_samples", "nav_robots", self.nav_samples, nav_robots),
+            ("start_samples", "robots", self.start_samples, self.robots),
+        ):
+            if n and n // k < MIN_STEPS_A_ROBOT:
+                raise ConfigError(
+                    f"ExperimentConfig.{samples} / {robots}: {n} samples give each of {k} "
+                    f"robots {n // k} steps, fewer than {MIN_STEPS_A_ROBOT}"
+                )
+        need = self.memory_estimate()
+        field, most = max(need.items(), key=lambda kv: kv[1])
+        have = physical_memory()
+        if have and most > 0.8 * have:
+            raise ConfigError(
+                f"ExperimentConfig.{field}: needs about {most / 2**30:.1f} GiB of memory, more "
+                f"than this machine can give ({have / 2**30:.1f} GiB in all)"
+            )
+
+    def memory_estimate(self) -> dict[str, float]:
+        """Bytes of the largest arrays of each stage, by the fields that size them."""
+        h = self.hierarchy
+        item = {"loc": h.loc, "nav": h.nav}
+        mem_units = 0 if h.memory is None else h.memory.n_units
+        per_sample = 200.0  # a recording's arrays, a sample
+        loc = self.loc_samples / h.loc.d_t * h.loc.n_units * _itemsize(item["loc"].dtype)
+        feats = (h.nav.n_units + mem_units) * (self.nav_members or 1)
+        nav = self.nav_samples / h.nav.d_t * feats * _itemsize(h.nav.dtype)
+        data = per_sample * (self.loc_samples + 3 * self.nav_samples + self.start_samples)
+        return {
+            "loc_samples x hierarchy.loc.n_units": loc + data,
+            "nav_samples x the navigation's units (nav, memory, members)": nav + data,
+        }
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict."""
         return dataclasses.asdict(self)
+
+
+def _itemsize(dtype: str) -> int:
+    return np.dtype(dtype).itemsize
+
+
+def physical_memory() -> int:
+    """This machine's memory in bytes (0 where the system does not say)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return 0
 
 
 def _auto_nav_samples(world: World) -> int:

@@ -53,6 +53,7 @@ def reproduce(
             raise ConfigError(
                 f"ablations: {name!r} does not apply to this configuration: {e}"
             ) from e
+    cfg.resolve(world)  # every field and the resources checked before any work
     out = Path(out_dir)
     start_output_dir(out)
     t0 = time.perf_counter()

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
+from rcnav.configio import Range, check_ranges
 from rcnav.errors import ConfigError
 from rcnav.esn.reservoir import DTYPES, ReservoirConfig
 
@@ -41,7 +42,22 @@ class ModuleConfig:
     connectivity: float = 1.0
     """Fraction of W's entries that are non-zero (1: dense, the paper's)."""
 
+    #: each numeric field's allowed values, checked when a configuration is made
+    RANGES: ClassVar[dict[str, Range]] = {
+        "n_units": (1, 5000),
+        "leak_rate": (0, 1, False),
+        "spectral_radius": (0, 100),
+        "input_density": (0, 1),
+        "input_scaling": (-1e6, 1e6),
+        "bias_scaling": (0, 1e6),
+        "d_t": (1, 1000),
+        "ridge": (0, 1e12),
+        "washout": (0, 1_000_000),
+        "connectivity": (0, 1, False),
+    }
+
     def __post_init__(self) -> None:
+        check_ranges(self, self.RANGES)
         if not (isinstance(self.d_t, int) and self.d_t >= 1):
             raise ConfigError(f"d_t: must be an integer >= 1, got {self.d_t!r}")
         if not (self.ridge >= 0 and np.isfinite(self.ridge)):
@@ -159,7 +175,19 @@ class HierarchyConfig:
     nav_members: int = 1
     """Navigation draws side by side whose commands are averaged."""
 
+    #: each numeric field's allowed values, checked when a configuration is made
+    RANGES: ClassVar[dict[str, Range]] = {
+        "sensor_scaling": (-1e6, 1e6),
+        "room_scaling": (-1e6, 1e6),
+        "goal_scaling": (-1e6, 1e6),
+        "room_trace_leak": (0, 1),
+        "seed": (0, 2**63 - 1),
+        "nav_draw": (0, 1_000_000),
+        "nav_members": (1, 16),
+    }
+
     def __post_init__(self) -> None:
+        check_ranges(self, self.RANGES)
         for name in ("sensor_scaling", "room_scaling", "goal_scaling"):
             v = getattr(self, name)
             if not np.isfinite(v):

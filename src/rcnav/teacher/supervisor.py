@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numba
 import numpy as np
@@ -22,6 +23,7 @@ from scipy.ndimage import gaussian_filter
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from rcnav.configio import Range, check_ranges
 from rcnav.env.geometry import min_distance_to_segments
 from rcnav.env.simulator import SimParams, SimState
 from rcnav.env.world import World
@@ -68,7 +70,32 @@ class SupervisorConfig:
     noise_turn: float = 150.0
     noise_speed: float = 80.0
 
+    #: each numeric field's allowed values, checked when a configuration is made
+    RANGES: ClassVar[dict[str, Range]] = {
+        "speed": (0, 1000, False),
+        "turn_gain": (0, 1e4),
+        "turn_back_angle": (0, math.pi, False),
+        "avoid_gain": (0, 1e5),
+        "front_slowdown": (0, 1),
+        "smoothing": (0, 0.999),
+        "grid": (0.5, 50),
+        "wall_margin": (0, 100, False),
+        "wall_cost": (0, 1e4),
+        "door_depth": (0, 200, False),
+        "interior_clearance": (0, 200, False),
+        "interior_points": (1, 1000),
+        "arrive_radius": (0, 200, False),
+        "goal_dwell_steps": (0, 2**62),
+        "max_segment_steps": (1, 2**62),
+        "noise_start_prob": (0, 0.999),
+        "noise_min_len": (1, 100_000),
+        "noise_max_len": (1, 100_000),
+        "noise_turn": (0, 1e4),
+        "noise_speed": (0, 1e4),
+    }
+
     def __post_init__(self) -> None:
+        check_ranges(self, self.RANGES)
         positive = (
             "speed",
             "grid",
