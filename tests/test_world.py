@@ -718,3 +718,89 @@ def test_path_length_by_hand(two_room_text, e2):
     # -> room 3's centre (250, 250)
     by_hand = 2 * np.hypot(50.0, 20.0) + np.hypot(100.0, 40.0)
     assert e2.path_length(e2.route(1, 3)) == pytest.approx(by_hand)
+
+
+# --------------------------------------------------------------------------- hostile inputs
+
+ROOM4 = "[[0.0, 0.0], [165.0, 0.0], [165.0, 45.0], [0.0, 45.0]]"
+
+
+def _room4_with(n_bottom: int, e1_text: str) -> str:
+    """E1 with room 4's bottom edge split into `n_bottom` collinear pieces."""
+    xs = np.linspace(0.0, 165.0, n_bottom + 1)[:-1]
+    bottom = ", ".join(f"[{float(x)!r}, 0.0]" for x in xs)
+    return mutate(e1_text, ROOM4, f"[{bottom}, [165.0, 0.0], [165.0, 45.0], [0.0, 45.0]]")
+
+
+@pytest.mark.parametrize("key", ["size", "rooms[0].polygon", "doors[0].center"])
+def test_deep_nesting_is_a_world_error(e1_text, key):
+    deep = "[" * 5000 + "]" * 5000
+    if key == "size":
+        text = mutate(e1_text, "size = [165.0, 150.0]", f"size = {deep}")
+    elif key == "doors[0].center":
+        text = mutate(
+            e1_text, "center = [27.5, 45.0]", "center = " + "{a = " * 3000 + "1" + "}" * 3000
+        )
+    else:
+        text = mutate(e1_text, "[[0.0, 45.0], [55.0, 45.0], [55.0, 150.0], [0.0, 150.0]]", deep)
+    with pytest.raises(WorldError, match=r"^broken/world\.toml: .*nested too deeply$"):
+        parse_world(text, SRC)
+
+
+def test_nested_values_are_shown_short(e1_text):
+    text = mutate(e1_text, "size = [165.0, 150.0]", "size = " + "[" * 200 + "]" * 200)
+    with pytest.raises(WorldError) as info:
+        parse_world(text, SRC)
+    assert len(str(info.value)) < 200 and "\n" not in str(info.value)
+
+
+def test_polygon_vertex_limit(e1_text):
+    """Up to MAX_POLYGON_VERTICES a polygon is checked (the same world), beyond it refused."""
+    from rcnav.env.world import MAX_POLYGON_VERTICES
+
+    many = parse_world(_room4_with(MAX_POLYGON_VERTICES - 3, e1_text), SRC)
+    assert len(many.room(4).polygon) == MAX_POLYGON_VERTICES
+    np.testing.assert_array_equal(many.locate(np.array([[80.0, 20.0], [80.0, 60.0]])), [4, 2])
+    with pytest.raises(
+        WorldError, match=rf"rooms\[3\]\.polygon: {MAX_POLYGON_VERTICES + 1} points; at most"
+    ):
+        parse_world(_room4_with(MAX_POLYGON_VERTICES - 2, e1_text), SRC)
+
+
+def test_world_vertex_limit(e1_text):
+    from rcnav.env.world import MAX_POLYGON_VERTICES, MAX_WORLD_VERTICES
+
+    n = MAX_POLYGON_VERTICES - 1
+    wall = ", ".join(f"[{float(x)!r}, 10.0]" for x in np.linspace(20.0, 140.0, n))
+    text = e1_text + "".join(f"\n[[walls]]\npoints = [{wall}]\n" for _ in range(6))
+    assert 6 * n > MAX_WORLD_VERTICES
+    with pytest.raises(WorldError, match=rf"walls\[\d+\]\.points: .*{MAX_WORLD_VERTICES}"):
+        parse_world(text, SRC)
+
+
+def test_byte_order_mark_is_read_past(tmp_path, e1_text):
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + e1_text.encode())
+    w = load_world(path)
+    e1 = parse_world(e1_text, SRC)
+    assert w.n_rooms == e1.n_rooms and w.doors == e1.doors
+    for a, b in zip(w.rooms, e1.rooms, strict=True):
+        np.testing.assert_array_equal(a.polygon, b.polygon)
+
+
+@pytest.mark.parametrize(
+    "value", ["1e308", "-1e7", "1" + "0" * 400, "nan"], ids=["1e308", "-1e7", "10**400", "nan"]
+)
+@pytest.mark.parametrize("where", ["doors[0].center", "rooms[0].polygon", "walls[0].points"])
+def test_huge_coordinates_are_refused_cleanly(e1_text, value, where):
+    old = {
+        "doors[0].center": "center = [27.5, 45.0]",
+        "rooms[0].polygon": "polygon = [[0.0, 45.0], [55.0, 45.0]",
+        "walls[0].points": "points = [[0.0, 45.0], [7.5, 45.0]]",
+    }[where]
+    new = old.replace("[0.0, 45.0]", f"[{value}, 45.0]").replace("[27.5,", f"[{value},")
+    with np.errstate(all="raise"):  # no overflow on the way to the message
+        with pytest.raises(WorldError) as info:
+            parse_world(mutate(e1_text, old, new), SRC)
+    msg = str(info.value)
+    assert msg.startswith(f"{SRC}: {where}[0]: ") and len(msg) < 200, msg

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import reprlib
 import tomllib
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -27,6 +28,15 @@ _MIN_PART_AREA = 100.0
 #: Largest world side (cm) and room id a world file may give (the room lookup table, the grids).
 MAX_SIZE = 10_000.0
 MAX_ROOM_ID = 100_000
+#: Largest |coordinate| (cm) a world file may give, door centres included.
+MAX_COORDINATE = 1e6
+#: Most vertices one room polygon or wall may have, and all rooms and walls of a world together.
+MAX_POLYGON_VERTICES = 1_000
+MAX_WORLD_VERTICES = 5_000
+# most sample points of the coverage check's grid (`_validate_geometry`): larger worlds get a
+# coarser grid than `_GRID_STEP`
+_MAX_GRID_POINTS = 2_000_000
+_BOM = "\ufeff"
 # the keys a world file may hold, at the top and in each table
 _KEYS = {
     "": {"name", "size", "walls", "rooms", "doors"},
@@ -230,38 +240,38 @@ def polygon_area(poly: np.ndarray) -> float:
     return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
 
 
-def _segments_cross(p1, p2, p3, p4) -> bool:
-    """Whether closed segments p1p2 and p3p4 intersect (touching counts)."""
-
-    def orient(a, b, c):
-        v = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
-        return 0 if abs(v) < 1e-12 else (1 if v > 0 else -1)
-
-    def on_seg(a, b, c):
-        return (
-            min(a[0], b[0]) - 1e-12 <= c[0] <= max(a[0], b[0]) + 1e-12
-            and min(a[1], b[1]) - 1e-12 <= c[1] <= max(a[1], b[1]) + 1e-12
-        )
-
-    o1, o2, o3, o4 = orient(p1, p2, p3), orient(p1, p2, p4), orient(p3, p4, p1), orient(p3, p4, p2)
-    if o1 != o2 and o3 != o4:
-        return True
-    return (
-        (o1 == 0 and on_seg(p1, p2, p3))
-        or (o2 == 0 and on_seg(p1, p2, p4))
-        or (o3 == 0 and on_seg(p3, p4, p1))
-        or (o4 == 0 and on_seg(p3, p4, p2))
-    )
+def _orient(ax, ay, bx, by, cx, cy) -> np.ndarray:
+    """Sign of the turn a -> b -> c (-1, 0, 1), 0 within 1e-12."""
+    v = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+    return np.where(np.abs(v) < 1e-12, 0, np.sign(v))
 
 
 def _self_intersecting(poly: np.ndarray) -> bool:
+    """Whether two edges of a polygon (n, 2) that are not neighbours touch or cross."""
     n = len(poly)
-    for i in range(n):
-        for j in range(i + 1, n):
-            if j == i + 1 or (i == 0 and j == n - 1):
-                continue
-            if _segments_cross(poly[i], poly[(i + 1) % n], poly[j], poly[(j + 1) % n]):
-                return True
+    a, b = poly, np.roll(poly, -1, axis=0)
+    lo, hi = np.minimum(a, b) - 1e-12, np.maximum(a, b) + 1e-12
+    for i in range(n - 2):
+        j = np.arange(i + 2, n - 1 if i == 0 else n)  # edges after i that are not its neighbours
+        if j.size == 0:
+            continue
+        p1, p2, p3, p4 = a[i], b[i], a[j], b[j]
+        o1 = _orient(*p1, *p2, p3[:, 0], p3[:, 1])
+        o2 = _orient(*p1, *p2, p4[:, 0], p4[:, 1])
+        o3 = _orient(p3[:, 0], p3[:, 1], p4[:, 0], p4[:, 1], *p1)
+        o4 = _orient(p3[:, 0], p3[:, 1], p4[:, 0], p4[:, 1], *p2)
+
+        def on(lo_, hi_, c):  # c (k, 2) or (2,) within the boxes lo_, hi_
+            return np.all((lo_ <= c) & (c <= hi_), axis=-1)
+
+        touch = (
+            ((o1 == 0) & on(lo[i], hi[i], p3))
+            | ((o2 == 0) & on(lo[i], hi[i], p4))
+            | ((o3 == 0) & on(lo[j], hi[j], p1))
+            | ((o4 == 0) & on(lo[j], hi[j], p2))
+        )
+        if np.any(((o1 != o2) & (o3 != o4)) | touch):
+            return True
     return False
 
 
@@ -278,31 +288,61 @@ def _polygon_edges(poly: np.ndarray) -> np.ndarray:
     return np.hstack([poly, np.roll(poly, -1, axis=0)])
 
 
+def _short(value: object) -> str:
+    """A repr of a value from a file, cut short (deep or long values stay one short line)."""
+    r = reprlib.Repr()
+    r.maxlevel, r.maxlist, r.maxdict, r.maxstring, r.maxother = 3, 6, 4, 60, 60
+    return r.repr(value)
+
+
 class _Reader:
     """Typed access to parsed TOML that names the file and the field in every error."""
 
     def __init__(self, source: str):
         self.source = source
+        self.vertices = 0  # of the rooms and walls read so far
 
     def fail(self, where: str, msg: str) -> WorldError:
         return WorldError(f"{self.source}: {where}: {msg}")
 
     def number(self, value, where: str) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.fail(where, f"expected a number, got {value!r}")
-        v = float(value)
+            raise self.fail(where, f"expected a number, got {_short(value)}")
+        try:
+            v = float(value)
+        except OverflowError:  # an integer beyond any float
+            v = float("inf")
         if not np.isfinite(v):
-            raise self.fail(where, f"must be finite, got {value!r}")
+            raise self.fail(where, f"must be finite, got {_short(value)}")
         return v
 
-    def points(self, value, where: str, min_len: int) -> np.ndarray:
+    def coordinate(self, value, where: str) -> float:
+        v = self.number(value, where)
+        if abs(v) > MAX_COORDINATE:
+            raise self.fail(where, f"coordinates must be within +-{MAX_COORDINATE:g} cm, got {v:g}")
+        return v
+
+    def points(self, value, where: str, min_len: int, count: bool = True) -> np.ndarray:
         if not isinstance(value, list) or len(value) < min_len:
             raise self.fail(where, f"expected a list of at least {min_len} [x, y] points")
+        if count:
+            if len(value) > MAX_POLYGON_VERTICES:
+                raise self.fail(
+                    where, f"{len(value)} points; at most {MAX_POLYGON_VERTICES} are allowed"
+                )
+            self.vertices += len(value)
+            if self.vertices > MAX_WORLD_VERTICES:
+                raise self.fail(
+                    where,
+                    f"the rooms and walls have more than {MAX_WORLD_VERTICES} points in all",
+                )
         out = []
         for k, p in enumerate(value):
             if not isinstance(p, list) or len(p) != 2:
-                raise self.fail(f"{where}[{k}]", f"expected [x, y], got {p!r}")
-            out.append([self.number(p[0], f"{where}[{k}]"), self.number(p[1], f"{where}[{k}]")])
+                raise self.fail(f"{where}[{k}]", f"expected [x, y], got {_short(p)}")
+            out.append(
+                [self.coordinate(p[0], f"{where}[{k}]"), self.coordinate(p[1], f"{where}[{k}]")]
+            )
         return np.array(out, dtype=np.float64)
 
     def table_list(self, doc: dict, key: str) -> list:
@@ -316,9 +356,12 @@ def parse_world(text: str, source: str = "<string>") -> World:
     """Parse and validate world TOML text; raises WorldError naming `source` and the field."""
     r = _Reader(source)
     try:
-        doc = tomllib.loads(text)
+        # a byte-order mark (as some editors write) is no TOML; it is read past
+        doc = tomllib.loads(text.removeprefix(_BOM))
     except tomllib.TOMLDecodeError as e:
         raise WorldError(f"{source}: bad TOML: {e}") from None
+    except RecursionError:
+        raise WorldError(f"{source}: bad TOML: arrays or tables nested too deeply") from None
 
     name = doc.get("name")
     if not isinstance(name, str) or not name:
@@ -356,7 +399,7 @@ def parse_world(text: str, source: str = "<string>") -> World:
         if isinstance(rid, bool) or not isinstance(rid, int) or not 0 < rid <= MAX_ROOM_ID:
             raise r.fail(
                 f"rooms[{i}].id",
-                f"expected a positive integer (at most {MAX_ROOM_ID}), got {rid!r}",
+                f"expected a positive integer (at most {MAX_ROOM_ID}), got {_short(rid)}",
             )
         if rid in seen:
             raise r.fail(f"rooms[{i}].id", f"duplicate room id {rid}")
@@ -371,7 +414,7 @@ def parse_world(text: str, source: str = "<string>") -> World:
             raise r.fail(f"rooms[{i}].polygon", "self-intersecting")
         goal = room.get("goal", False)
         if not isinstance(goal, bool):
-            raise r.fail(f"rooms[{i}].goal", f"expected true or false, got {goal!r}")
+            raise r.fail(f"rooms[{i}].goal", f"expected true or false, got {_short(goal)}")
         rooms.append(Room(id=rid, polygon=poly, goal=goal))
     if len(rooms) < 2:
         raise r.fail("rooms", f"need at least 2 rooms, got {len(rooms)}")
@@ -387,7 +430,7 @@ def parse_world(text: str, source: str = "<string>") -> World:
             or len(pair) != 2
             or not all(isinstance(x, int) and not isinstance(x, bool) for x in pair)
         ):
-            raise r.fail(f"doors[{i}].rooms", f"expected two room ids, got {pair!r}")
+            raise r.fail(f"doors[{i}].rooms", f"expected two room ids, got {_short(pair)}")
         for x in pair:
             if x not in seen:
                 raise r.fail(f"doors[{i}].rooms", f"unknown room id {x}")
@@ -395,7 +438,8 @@ def parse_world(text: str, source: str = "<string>") -> World:
             raise r.fail(f"doors[{i}].rooms", f"a door joins two different rooms, got {pair}")
         if any(set(pair) == set(d.rooms) for d in doors):
             raise r.fail(f"doors[{i}].rooms", f"a second door between rooms {pair}")
-        c = r.points([door.get("center")], f"doors[{i}].center", 1)[0]
+        c = r.points([door.get("center")], f"doors[{i}].center", 1, count=False)[0]
+        check_inside(c[None], f"doors[{i}].center")
         doors.append(Door(rooms=(pair[0], pair[1]), center=(float(c[0]), float(c[1]))))
 
     for key in sorted(set(doc) - _KEYS[""]):
@@ -444,8 +488,9 @@ def _validate_geometry(world: World, r: _Reader) -> None:
 
     # Sample the world on a grid of cell centres; skip samples on or near a room edge.
     w, h = world.size
-    xs = np.arange(_GRID_STEP / 2, w, _GRID_STEP) + 0.013
-    ys = np.arange(_GRID_STEP / 2, h, _GRID_STEP) + 0.017
+    step = max(_GRID_STEP, float(np.sqrt(w * h / _MAX_GRID_POINTS)))
+    xs = np.arange(step / 2, w, step) + 0.013
+    ys = np.arange(step / 2, h, step) + 0.017
     gx, gy = np.meshgrid(xs[xs < w], ys[ys < h])
     pts = np.column_stack([gx.ravel(), gy.ravel()])
     from rcnav.env.geometry import count_containing, min_distance_to_segments
@@ -500,7 +545,7 @@ def _validate_walls(world: World, r: _Reader) -> None:
     pts = np.column_stack([gx.ravel(), gy.ravel()])
     rid = room.ravel()
     a, b = links[:, 0], links[:, 1]
-    open_ = (rid[a] > 0) & (rid[b] > 0) & ~_crosses_any(pts[a], pts[b], world.segments)
+    open_ = (rid[a] > 0) & (rid[b] > 0) & ~_blocked_links(xs, ys, world.segments)
     # rooms that open onto each other without a door
     cross = open_ & (rid[a] != rid[b])
     if cross.any():
@@ -533,20 +578,37 @@ def _validate_walls(world: World, r: _Reader) -> None:
             )
 
 
-def _crosses_any(p: np.ndarray, q: np.ndarray, segs: np.ndarray) -> np.ndarray:
-    """Whether each segment p -> q (N, 2) touches or crosses any of segs (S, 4), (N,) bool."""
-    out = np.zeros(len(p), dtype=bool)
+def _blocked_links(xs: np.ndarray, ys: np.ndarray, segs: np.ndarray) -> np.ndarray:
+    """Whether each link between neighbouring points of the grid (xs, ys) touches or crosses any
+    of segs (S, 4): the links along rows (ny, nx - 1), then those along columns (ny - 1, nx),
+    raveled; each segment is checked against the links within a cell of its bounding box only."""
+    ny, nx = len(ys), len(xs)
+    rows = np.zeros((ny, max(nx - 1, 0)), dtype=bool)
+    cols = np.zeros((max(ny - 1, 0), nx), dtype=bool)
+    for x1, y1, x2, y2 in segs:
+        c0 = max(int(np.searchsorted(xs, min(x1, x2))) - 2, 0)
+        c1 = min(int(np.searchsorted(xs, max(x1, x2))) + 2, nx)
+        r0 = max(int(np.searchsorted(ys, min(y1, y2))) - 2, 0)
+        r1 = min(int(np.searchsorted(ys, max(y1, y2))) + 2, ny)
+        gx, gy = np.meshgrid(xs[c0:c1], ys[r0:r1])
+        seg = (x1, y1, x2, y2)
+        rows[r0:r1, c0 : c1 - 1] |= _touches(gx[:, :-1], gy[:, :-1], gx[:, 1:], gy[:, 1:], seg)
+        cols[r0 : r1 - 1, c0:c1] |= _touches(gx[:-1], gy[:-1], gx[1:], gy[1:], seg)
+    return np.concatenate([rows.ravel(), cols.ravel()])
+
+
+def _touches(px, py, qx, qy, seg: tuple[float, float, float, float]) -> np.ndarray:
+    """Whether each segment p -> q (arrays of one shape) touches or crosses `seg`."""
+    x1, y1, x2, y2 = seg
 
     def orient(ax, ay, bx, by, cx, cy):
         return np.sign((bx - ax) * (cy - ay) - (by - ay) * (cx - ax))
 
-    for x1, y1, x2, y2 in segs:
-        d1 = orient(x1, y1, x2, y2, p[:, 0], p[:, 1])
-        d2 = orient(x1, y1, x2, y2, q[:, 0], q[:, 1])
-        d3 = orient(p[:, 0], p[:, 1], q[:, 0], q[:, 1], x1, y1)
-        d4 = orient(p[:, 0], p[:, 1], q[:, 0], q[:, 1], x2, y2)
-        out |= (d1 * d2 <= 0) & (d3 * d4 <= 0)
-    return out
+    d1 = orient(x1, y1, x2, y2, px, py)
+    d2 = orient(x1, y1, x2, y2, qx, qy)
+    d3 = orient(px, py, qx, qy, x1, y1)
+    d4 = orient(px, py, qx, qy, x2, y2)
+    return (d1 * d2 <= 0) & (d3 * d4 <= 0)
 
 
 def check_world_stamp(stamp: object, world: World, source: str, made: str) -> None:
@@ -554,12 +616,13 @@ def check_world_stamp(stamp: object, world: World, source: str, made: str) -> No
     naming `source` and saying where the file was `made` ("recorded", "trained")."""
     if not isinstance(stamp, dict):
         raise FileFormatError(
-            f"{source}: field 'world' must be a JSON object (name, source, sha256), got {stamp!r}"
+            f"{source}: field 'world' must be a JSON object (name, source, sha256), "
+            f"got {_short(stamp)}"
         )
     if stamp.get("sha256") != world.sha256:
         raise FileFormatError(
             f"{source}: field 'world.sha256' does not match world {world.name!r} "
-            f"({world.source}): it was {made} in {stamp.get('name')!r}"
+            f"({world.source}): it was {made} in {_short(stamp.get('name'))}"
         )
 
 
@@ -573,14 +636,14 @@ def load_world(spec: str | Path) -> World:
     spec_s = str(spec)
     if spec_s in BUILTIN_WORLDS:
         path = builtin_world_path(spec_s)
-        return parse_world(path.read_text(), source=spec_s)
+        return parse_world(path.read_text(encoding="utf-8"), source=spec_s)
     path = Path(spec_s)
     if not path.is_file():
         raise WorldError(
             f"{spec_s}: no such world file (built-in worlds: {', '.join(BUILTIN_WORLDS)})"
         )
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
         raise WorldError(f"{spec_s}: cannot read ({e})") from None
     return parse_world(text, source=str(path))
