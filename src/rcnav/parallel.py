@@ -17,6 +17,10 @@ while this process goes on (`background_job`: the oracle ablation's sums during 
 second navigation member's training); it splits its work over threads as this process does,
 so that whichever finishes first leaves the other both cores.
 
+Workers end with the process that started them: when it is killed (they watch their parent), on
+Ctrl-C (quietly: the terminal interrupts the whole process group and the parent reports it), and
+when it is interrupted or a job fails while it waits for their results.
+
 Within one process, large array work is split over threads (`thread_map`): a large batch of
 reservoir sequences into two halves, a readout's sums into their chunks of 8,192 rows. The parts
 are fixed by the data alone, each is computed on one BLAS thread wherever it runs, and they are
@@ -28,6 +32,9 @@ from __future__ import annotations
 import functools
 import multiprocessing
 import os
+import signal
+import threading
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from contextlib import AbstractContextManager, nullcontext
@@ -74,9 +81,25 @@ _IS_WORKER = False
 _WORKER_THREADS = 1
 
 
-def _mark_worker(threads: int = 1) -> None:
+# how often (s) a worker looks whether the process that started it is still there
+_PARENT_POLL_S = 0.1
+
+
+def _mark_worker(threads: int = 1, parent: int | None = None) -> None:
+    """Initializer of a worker: it knows it is one, ends with `parent` (killed or not), and ends
+    quietly on Ctrl-C (the terminal sends it to the whole group; the parent reports it)."""
     global _IS_WORKER, _WORKER_THREADS
     _IS_WORKER, _WORKER_THREADS = True, threads
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    if parent is not None:
+        threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+
+
+def _watch_parent(parent: int) -> None:
+    """End this worker as soon as `parent` is no longer its parent (it ended or was killed)."""
+    while os.getppid() == parent:
+        time.sleep(_PARENT_POLL_S)
+    os._exit(1)
 
 
 def _run_job(i: int) -> object:
@@ -95,7 +118,16 @@ def _in_worker() -> bool:
 def _pool(n: int, threads: int = 1) -> ProcessPoolExecutor:
     """n forked worker processes that know they are workers, `threads` for `thread_map` each."""
     ctx = multiprocessing.get_context("fork")
-    return ProcessPoolExecutor(n, mp_context=ctx, initializer=_mark_worker, initargs=(threads,))
+    return ProcessPoolExecutor(
+        n, mp_context=ctx, initializer=_mark_worker, initargs=(threads, os.getpid())
+    )
+
+
+def _stop(ex: ProcessPoolExecutor) -> None:
+    """End a pool's workers now and drop its pending jobs (after an interrupt or a failed job)."""
+    for p in list((getattr(ex, "_processes", None) or {}).values()):
+        p.terminate()
+    ex.shutdown(wait=True, cancel_futures=True)
 
 
 def _processes(n_jobs: int, workers: int | None) -> int:
@@ -145,6 +177,9 @@ def background_job(fn: Callable[[], R], workers: int | None = None) -> Callable[
     def result() -> R:
         try:
             return future.result()
+        except BaseException:
+            _stop(ex)
+            raise
         finally:
             _BACKGROUND.pop(key, None)
             ex.shutdown()
@@ -170,8 +205,12 @@ def run_jobs(jobs: Sequence[Callable[[], R]], workers: int | None = None) -> lis
     if _JOBS:
         raise RuntimeError("run_jobs: already running in this process")
     _JOBS = jobs
+    ex = _pool(n)
     try:
-        with _pool(n) as ex:
-            return list(ex.map(_run_job, range(len(jobs))))
+        return list(ex.map(_run_job, range(len(jobs))))
+    except BaseException:
+        _stop(ex)
+        raise
     finally:
+        ex.shutdown()
         _JOBS = ()
