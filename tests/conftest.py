@@ -65,3 +65,28 @@ def e1_text() -> str:
 @pytest.fixture(scope="session")
 def two_room_text() -> str:
     return TWO_ROOM_TOML
+
+
+@pytest.fixture(scope="session")
+def tiny_model_dir(tmp_path_factory, e1):
+    """A directory holding a tiny trained E1 model (model.npz + model.json); copy before editing."""
+    import dataclasses
+
+    from rcnav.rchc.config import HierarchyConfig
+    from rcnav.rchc.model import RCHC
+    from rcnav.teacher.recording import record
+
+    h = HierarchyConfig()
+    h = dataclasses.replace(
+        h,
+        loc=dataclasses.replace(h.loc, n_units=40),
+        nav=dataclasses.replace(h.nav, n_units=20),
+        memory=dataclasses.replace(h.memory, n_units=20),
+    )
+    data = record(e1, 2000, n_robots=4, seed=1)
+    model = RCHC.create(e1, h)
+    model.fit_localization([data])
+    model.fit_navigation([data])
+    out = tmp_path_factory.mktemp("tiny_model")
+    model.save(out / "model.npz")
+    return out

@@ -531,11 +531,85 @@ def test_rooms_must_be_the_worlds(small, e1):
 
 
 def test_sidecar_from_before_the_body_hash_still_loads(saved, small):
-    """Files written before sidecars hashed their own body have no 'meta_sha256': they load as
-    they did (nothing to check them against)."""
+    """Files written before sidecars hashed their own body (format version 1) have no
+    'meta_sha256': they load as they did (nothing to check them against)."""
     side = saved.with_suffix(".json")
     meta = json.loads(side.read_text())
     del meta["meta_sha256"]
+    meta["format_version"] = 1
     side.write_text(json.dumps(meta))
     back = load_dataset(saved)
     np.testing.assert_array_equal(back.sensors, small.sensors)
+
+
+def test_version_1_sidecar_with_its_hash_is_still_checked(saved):
+    side = saved.with_suffix(".json")
+    meta = json.loads(side.read_text())
+    meta["format_version"] = 1
+    meta["seed"] = meta.get("seed", 0) + 1
+    side.write_text(json.dumps(meta))
+    expect_error(saved, "d.json", "meta_sha256", "edited")
+
+
+@pytest.mark.parametrize("edit", ["seed", "robot.max_speed", "none"])
+def test_current_sidecar_without_its_hash_is_refused(saved, edit):
+    """Deleting 'meta_sha256' does not get an edited sidecar of the current version past."""
+    side = saved.with_suffix(".json")
+    meta = json.loads(side.read_text())
+    del meta["meta_sha256"]
+    if edit == "seed":
+        meta["seed"] = meta.get("seed", 0) + 1
+    elif edit == "robot.max_speed":
+        meta["robot"]["max_speed"] = 150.0
+    side.write_text(json.dumps(meta))
+    assert meta["format_version"] == DATASET_VERSION
+    expect_error(saved, "d.json", "meta_sha256", "missing")
+
+
+def _resaved(tmp_path: Path, small: Dataset, **arrays) -> Path:
+    """`small` with some arrays replaced, saved with matching hashes (a crafted file)."""
+    path = tmp_path / "x.npz"
+    save_bundle(path, DATASET_KIND, DATASET_VERSION, {**_arrays(small), **arrays}, small.meta)
+    return path
+
+
+@pytest.mark.parametrize("name", ["sensors", "command", "executed", "pose"])
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_arrays_are_refused_naming_file_and_array(tmp_path, small, name, bad):
+    a = _arrays(small)[name]
+    a[1, 2, 0] = bad
+    path = _resaved(tmp_path, small, **{name: a})
+    with pytest.raises(FileFormatError, match=rf"x\.npz: array '{name}' has non-finite"):
+        load_dataset(path)
+
+
+@pytest.mark.parametrize("where", [(0, 1e9), (1, -1e-3), (0, -5.0), (1, 1e9)])
+def test_poses_outside_the_world_are_refused(tmp_path, small, e1, where):
+    axis, value = where
+    pose = _arrays(small)["pose"]
+    pose[2, 7, axis] = value if value < 0 else e1.size[axis] + value
+    path = _resaved(tmp_path, small, pose=pose)
+    load_dataset(path)  # no world to check against
+    with pytest.raises(FileFormatError, match=r"x\.npz: pose: .*sequence 2, step 7.* outside"):
+        load_dataset(path, world=e1)
+
+
+def test_not_a_zip_file(saved):
+    np.save(saved.with_name("plain.npy"), np.zeros(3))
+    saved.write_bytes(saved.with_name("plain.npy").read_bytes())
+    fix_hash(saved)
+    expect_error(saved, "d.npz", "not an npz archive")
+
+
+def test_missing_file_is_named_as_given(tmp_path):
+    with pytest.raises(FileFormatError, match=r"^\S*/runs/x: file not found \(nor x\.npz\)$"):
+        load_dataset(tmp_path / "runs" / "x")
+
+
+@pytest.mark.parametrize("depth", [40, 100_000])
+def test_deeply_nested_sidecar(saved, depth):
+    side = saved.with_suffix(".json")
+    meta = json.loads(side.read_text())
+    text = json.dumps(meta)[:-1] + ', "deep": ' + "[" * depth + "]" * depth + "}"
+    side.write_text(text)
+    expect_error(saved, "d.json", "nested more than")

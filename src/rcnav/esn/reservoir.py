@@ -59,7 +59,9 @@ LEAK_FORMS = ("paper", "standard")
 DTYPES = {"float64": np.float64, "float32": np.float32}
 
 ESN_KIND = "rcnav.esn"
-ESN_FORMAT_VERSION = 1
+#: 2: the sidecar's body hash is required; version 1 files (some without it) are still read.
+ESN_FORMAT_VERSION = 2
+ESN_LEGACY_VERSIONS = (1,)
 
 # `run` splits a batch into halves of >= 8 sequences from this much work (B T N^2) on
 _THREAD_WORK = 50_000_000
@@ -524,7 +526,7 @@ def load_modules(
     path: str | Path,
 ) -> tuple[dict[str, tuple[Reservoir, Readout]], dict[str, Any]]:
     """Load a bundle from `save_modules`: ({name: (reservoir, readout)}, extra_meta)."""
-    arrays, meta = load_bundle(path, ESN_KIND, ESN_FORMAT_VERSION)
+    arrays, meta = load_bundle(path, ESN_KIND, ESN_FORMAT_VERSION, legacy=ESN_LEGACY_VERSIONS)
     src = str(path)
     modules_meta = meta.get("modules")
     if not isinstance(modules_meta, dict) or not modules_meta:

@@ -31,11 +31,14 @@ from rcnav.errors import ConfigError, FileFormatError
 from rcnav.esn.readout import Readout, RidgeAccumulator, group_argmax, winner_take_all
 from rcnav.esn.resample import downsample
 from rcnav.esn.reservoir import Reservoir, load_modules, save_modules
+from rcnav.fileio import npz_path
 from rcnav.parallel import one_blas_thread
 from rcnav.rchc.config import HierarchyConfig
 from rcnav.teacher.recording import Dataset, is_number
 
 MODEL_FORMAT = "rc-hc"
+#: The model's file in a directory given as the model (as `reproduce` writes it).
+MODEL_FILE = "model.npz"
 # wheel speed limit of models and datasets saved without one
 DEFAULT_MAX_SPEED = RobotParams().max_speed
 
@@ -461,7 +464,15 @@ class RCHC:
 
     @classmethod
     def load(cls, path: str | Path, world: World) -> RCHC:
-        """Load a saved model; the world must be the one it was trained in (hash checked)."""
+        """Load a saved model (its `.npz`, or a directory holding `MODEL_FILE`); the world must be
+        the one it was trained in (hash checked)."""
+        given = Path(path)
+        if given.is_dir():
+            path = given / MODEL_FILE
+            if not Path(path).is_file():
+                raise FileFormatError(f"{given}: directory holds no saved model ({MODEL_FILE})")
+        elif not given.exists() and not npz_path(given).exists():
+            raise FileFormatError(f"{given}: no such model directory or file")
         modules, meta = load_modules(path)
         if meta.get("format") != MODEL_FORMAT:
             raise FileFormatError(

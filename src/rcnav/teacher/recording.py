@@ -20,7 +20,9 @@ from rcnav.parallel import single_blas_thread
 from rcnav.teacher.supervisor import Supervisor, SupervisorConfig
 
 DATASET_KIND = "rcnav-dataset"
-DATASET_VERSION = 1
+#: 2: the sidecar's body hash is required; version 1 files (some without it) are still read.
+DATASET_VERSION = 2
+DATASET_LEGACY_VERSIONS = (1,)
 #: The paper's dataset sizes in control steps (Section III): E1 and, to the same order, E2.
 PAPER_SIZES = {"loc_train": 500_000, "nav_train": 100_000, "loc_test": 50_000}
 
@@ -124,9 +126,18 @@ class Dataset:
                 raise FileFormatError(f"{source}: {name}: values must be finite")
 
     def check_world(self, world: World, source: str = "dataset") -> None:
-        """Check that the data were recorded in `world` (its hash) and name its rooms: room,
-        prev_room (0: none yet) and goal (a goal room)."""
+        """Check that the data were recorded in `world` (its hash), that the poses lie in it and
+        that they name its rooms: room, prev_room (0: none yet) and goal (a goal room)."""
         check_world_stamp(self.meta.get("world", {}), world, source, "recorded")
+        w, h = world.size
+        x, y = self.pose[..., 0], self.pose[..., 1]
+        out = np.flatnonzero(((x < 0) | (x > w) | (y < 0) | (y > h)).ravel())
+        if out.size:
+            b, t = np.unravel_index(out[0], x.shape)
+            raise FileFormatError(
+                f"{source}: pose: ({x[b, t]:.6g}, {y[b, t]:.6g}) (sequence {b}, step {t}) is "
+                f"outside world {world.name!r} ({w:g} x {h:g} cm)"
+            )
         ids = np.asarray(world.room_ids)
         checks = (
             ("room", self.room, ids),
@@ -243,7 +254,9 @@ def save_dataset(path: str | Path, data: Dataset) -> Path:
 def load_dataset(path: str | Path, world: World | None = None) -> Dataset:
     """Load and check a dataset (version, shapes, dtypes, values; `Dataset.check_world` if `world`
     is given)."""
-    arrays, meta = load_bundle(path, DATASET_KIND, DATASET_VERSION, required=tuple(_FIELDS))
+    arrays, meta = load_bundle(
+        path, DATASET_KIND, DATASET_VERSION, required=tuple(_FIELDS), legacy=DATASET_LEGACY_VERSIONS
+    )
     data = Dataset(**{k: arrays[k] for k in _FIELDS}, meta=meta)
     data.validate(str(path))
     if world is not None:
