@@ -117,3 +117,28 @@ def test_an_output_path_that_cannot_be_written_is_a_one_line_error(tmp_path, cap
     assert main(["world", "show", "e1", "--out", str(tmp_path / "afile" / "w.png")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("rcnav: error: ") and "afile" in err and len(err.splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["world", "check", "{w}"],
+        ["drive", "--world", "{w}", "--model", "m", "--start", "1", "--goal", "2", "--out", "x"],
+        ["evaluate", "--world", "{w}", "--model", "m"],
+    ],
+    ids=["world check", "drive", "evaluate"],
+)
+def test_deeply_nested_world_exits_2_with_one_line(tmp_path, capsys, argv):
+    text = builtin_world_path("e1").read_text()
+    deep = tmp_path / "deep.toml"
+    deep.write_text(text.replace("size = [165.0, 150.0]", "size = " + "[" * 5000 + "]" * 5000))
+    assert main([a.replace("{w}", str(deep)) for a in argv]) == 2
+    _, err = capsys.readouterr()
+    assert err == f"rcnav: error: {deep}: bad TOML: arrays or tables nested too deeply\n"
+
+
+def test_world_with_a_byte_order_mark_checks(tmp_path, capsys):
+    bom = tmp_path / "bom.toml"
+    bom.write_bytes(b"\xef\xbb\xbf" + builtin_world_path("e1").read_bytes())
+    assert main(["world", "check", str(bom)]) == 0
+    assert "4 rooms" in capsys.readouterr().out
