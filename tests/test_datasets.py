@@ -613,3 +613,25 @@ def test_deeply_nested_sidecar(saved, depth):
     text = json.dumps(meta)[:-1] + ', "deep": ' + "[" * depth + "]" * depth + "}"
     side.write_text(text)
     expect_error(saved, "d.json", "nested more than")
+
+
+@pytest.mark.parametrize("value", [[], "fast", 0.0, -1, None])
+def test_edited_time_step_is_refused(saved, value):
+    """robot.dt scales the time dataset figures show: an edit made to match its hash is refused
+    on load (it crashed `dataset show` before)."""
+    from independent import write_signed_sidecar
+
+    side = saved.with_suffix(".json")
+    meta = json.loads(side.read_text())
+    meta["robot"]["dt"] = value
+    write_signed_sidecar(side, meta)
+    expect_error(saved, "d.npz", "robot.dt")
+
+
+@pytest.mark.parametrize("digits", [25, 5000])
+def test_huge_integers_in_the_sidecar(saved, digits):
+    side = saved.with_suffix(".json")
+    text = side.read_text().replace('"seed": 1', '"seed": ' + "7" * digits)
+    assert text != side.read_text()
+    side.write_text(text)
+    expect_error(saved, "d.json", "too large")

@@ -112,9 +112,24 @@ def cli(argv: list[str], target: Path | None, *names: str) -> int:
 
 # --------------------------------------------------------------------------- values
 
+
+class Raw:
+    """A value written as this text in TOML and JSON alike (numbers too long for str(int))."""
+
+    def __init__(self, text: str):
+        self.text = text
+
+    def toml(self) -> str:
+        return self.text
+
+    def json(self) -> str:
+        return self.text
+
+
 NUMBERS = st.one_of(
     st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -1e308, 1e6 + 1, 0.0, -1.0, 1e-300]),
     st.sampled_from([10**400, -(10**30), 2**63, 0, -1]),
+    st.builds(Raw, st.sampled_from(["9" * 5000, "-" + "1" * 4400, "1e400", "-1e999"])),
     st.floats(allow_nan=True, allow_infinity=True),
     st.integers(),
 )
@@ -197,7 +212,7 @@ def edit_tree(data: st.DataObject, doc, numbers_only: bool = False) -> None:
 
 
 def toml_value(v) -> str:
-    if isinstance(v, Deep):
+    if isinstance(v, Deep | Raw):
         return v.toml()
     if isinstance(v, bool):
         return "true" if v else "false"
@@ -357,20 +372,27 @@ def test_mutated_world_files(data, name):
 
 def mutate_bundle(data: st.DataObject, npz: Path) -> None:
     """1-2 random damages to the bundle at `npz` (its sidecar beside it)."""
-    side = npz.with_suffix(".json")
     for _ in range(data.draw(st.integers(1, 2), label="damages")):
         how = data.draw(st.sampled_from(["npz bytes", "json bytes", "sidecar", "arrays"]))
         event(f"damage: {how}")
-        if how == "npz bytes":
-            npz.write_bytes(edit_bytes(data, npz.read_bytes()))
-            if data.draw(st.booleans(), label="fix npz hash"):
-                fix_npz_hash(npz)
-        elif how == "json bytes":
-            side.write_bytes(edit_bytes(data, side.read_bytes()))
-        elif how == "sidecar":
-            edit_sidecar(data, side)
-        else:
-            edit_arrays(data, npz)
+        try:
+            damage(data, npz, how)
+        except RecursionError:  # an earlier damage nested the sidecar too deeply to edit
+            event("damage skipped")
+
+
+def damage(data: st.DataObject, npz: Path, how: str) -> None:
+    side = npz.with_suffix(".json")
+    if how == "npz bytes":
+        npz.write_bytes(edit_bytes(data, npz.read_bytes()))
+        if data.draw(st.booleans(), label="fix npz hash"):
+            fix_npz_hash(npz)
+    elif how == "json bytes":
+        side.write_bytes(edit_bytes(data, side.read_bytes()))
+    elif how == "sidecar":
+        edit_sidecar(data, side)
+    else:
+        edit_arrays(data, npz)
 
 
 def fix_npz_hash(npz: Path) -> None:
@@ -422,7 +444,7 @@ def dump_json(meta) -> str:
     deep = {}
 
     def plain(v):
-        if isinstance(v, Deep):
+        if isinstance(v, Deep | Raw):
             key = f"@@deep{len(deep)}@@"
             deep[key] = v.json()
             return key

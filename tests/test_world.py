@@ -804,3 +804,9 @@ def test_huge_coordinates_are_refused_cleanly(e1_text, value, where):
             parse_world(mutate(e1_text, old, new), SRC)
     msg = str(info.value)
     assert msg.startswith(f"{SRC}: {where}[0]: ") and len(msg) < 200, msg
+
+
+def test_integer_of_thousands_of_digits(e1_text):
+    text = mutate(e1_text, "id = 3", "id = " + "9" * 5000)
+    with pytest.raises(WorldError, match=r"^broken/world\.toml: bad TOML: .*digits"):
+        parse_world(text, SRC)

@@ -20,6 +20,8 @@ from rcnav.errors import ConfigError, FileFormatError
 _HEADER = ("kind", "format_version", "npz_sha256", "meta_sha256")
 #: Deepest nesting of lists and objects a sidecar may have.
 MAX_JSON_DEPTH = 32
+#: Integers in a sidecar must be smaller than this in magnitude.
+MAX_JSON_INT = 2**63
 # rcnav's temporary files: `.{target name}.rcnav-{writer's pid}.{random}.tmp[.npz]`
 _TMP_TAG = "rcnav-"
 _TMP_NAME = re.compile(r"^\..+\.rcnav-(\d+)\.[^.]+\.tmp(\.npz)?$")
@@ -193,8 +195,16 @@ def _depth(obj: Any) -> int:
 
 def _read_sidecar(sidecar: Path) -> dict[str, Any]:
     """A sidecar's JSON object; FileFormatError naming it if it is none."""
+
+    def integer(text: str) -> int:
+        v = int(text) if len(text) < 30 else MAX_JSON_INT
+        if abs(v) >= MAX_JSON_INT:
+            shown = text if len(text) < 30 else text[:26] + "..."
+            raise FileFormatError(f"{sidecar}: integer {shown} too large (limit 2**63)")
+        return v
+
     try:
-        meta = json.loads(sidecar.read_text(encoding="utf-8"))
+        meta = json.loads(sidecar.read_text(encoding="utf-8"), parse_int=integer)
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise FileFormatError(f"{sidecar}: not valid JSON ({e})") from None
     except RecursionError:

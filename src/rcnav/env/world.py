@@ -362,6 +362,8 @@ def parse_world(text: str, source: str = "<string>") -> World:
         raise WorldError(f"{source}: bad TOML: {e}") from None
     except RecursionError:
         raise WorldError(f"{source}: bad TOML: arrays or tables nested too deeply") from None
+    except ValueError as e:  # an integer of thousands of digits
+        raise WorldError(f"{source}: bad TOML: {e}") from None
 
     name = doc.get("name")
     if not isinstance(name, str) or not name:

@@ -96,13 +96,15 @@ class Dataset:
         want_s = self.meta.get("sensors", {}).get("angles_deg")
         if want_s is not None and not isinstance(want_s, list | tuple):
             raise FileFormatError(
-                f"{source}: metadata field 'sensors.angles_deg' must be a list, got {want_s!r}"
+                f"{source}: metadata field 'sensors.angles_deg' must be a list, got "
+                f"{_short(want_s)}"
             )
-        speed = self.meta.get("robot", {}).get("max_speed", 1.0)
-        if not (is_number(speed) and np.isfinite(speed) and speed > 0):
-            raise FileFormatError(
-                f"{source}: metadata field 'robot.max_speed' must be a number > 0, got {speed!r}"
-            )
+        for key in ("max_speed", "dt"):
+            v = self.meta.get("robot", {}).get(key, 1.0)
+            if not (is_number(v) and np.isfinite(v) and v > 0):
+                raise FileFormatError(
+                    f"{source}: metadata field 'robot.{key}' must be a number > 0, got {_short(v)}"
+                )
         if want_s is not None and len(want_s) != n_s:
             raise FileFormatError(
                 f"{source}: sensors: {n_s} readings per step, but 'sensors.angles_deg' in the "
@@ -151,6 +153,12 @@ class Dataset:
                     f"{source}: {name}: {bad[:5].tolist()} not among the allowed ids "
                     f"{allowed.tolist()} of world {world.name!r}"
                 )
+
+
+def _short(value: Any) -> str:
+    """repr of a value from a file, at most 60 characters."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def is_number(v: Any) -> bool:
