@@ -255,7 +255,7 @@ def edit_polygon(data: st.DataObject, doc: dict) -> None:
         return
     t = data.draw(st.sampled_from(tables))
     key = "polygon" if where == "rooms" else "points"
-    pts = t.get(key)
+    pts = t.get(key) if isinstance(t, dict) else None
     if not isinstance(pts, list) or len(pts) < 2:
         return
     how = data.draw(
@@ -289,6 +289,8 @@ def edit_door(data: st.DataObject, doc: dict) -> None:
     if not isinstance(doors, list) or not doors or not isinstance(doors[0], dict):
         return
     d = data.draw(st.sampled_from(doors))
+    if not isinstance(d, dict):
+        return
     how = data.draw(st.sampled_from(["shift", "anywhere", "rooms"]))
     event(f"door edit: {how}")
     c = d.get("center")
@@ -325,13 +327,13 @@ def edit_bytes(data: st.DataObject, raw: bytes) -> bytes:
     event(f"byte edit: {how}")
     if how == "truncate":
         return raw[: data.draw(st.integers(0, max(len(raw) - 1, 0)))]
-    if how == "flip":
+    if how == "flip" and raw:
         b = bytearray(raw)
         for _ in range(data.draw(st.integers(1, 4))):
             i = data.draw(st.integers(0, len(b) - 1))
             b[i] ^= data.draw(st.integers(1, 255))
         return bytes(b)
-    if how == "bom":
+    if how in ("bom", "flip"):
         return b"\xef\xbb\xbf" + raw
     return data.draw(st.binary(min_size=1, max_size=8)) + raw
 
