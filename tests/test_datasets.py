@@ -635,3 +635,8 @@ def test_huge_integers_in_the_sidecar(saved, digits):
     assert text != side.read_text()
     side.write_text(text)
     expect_error(saved, "d.json", "too large")
+
+
+def test_sidecar_that_is_null(saved):
+    saved.with_suffix(".json").write_text("null")
+    expect_error(saved, "d.json", "top level must be a JSON object")

@@ -208,8 +208,10 @@ def _read_sidecar(sidecar: Path) -> dict[str, Any]:
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise FileFormatError(f"{sidecar}: not valid JSON ({e})") from None
     except RecursionError:
-        meta = None
-    if meta is None or _depth(meta) > MAX_JSON_DEPTH:
+        meta = deep = MAX_JSON_DEPTH + 1
+    else:
+        deep = _depth(meta)
+    if deep > MAX_JSON_DEPTH:
         raise FileFormatError(
             f"{sidecar}: lists and objects nested more than {MAX_JSON_DEPTH} levels deep"
         )
