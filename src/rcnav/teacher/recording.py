@@ -20,7 +20,9 @@ from rcnav.progress import progress_bar
 from rcnav.teacher.supervisor import Supervisor, SupervisorConfig
 
 DATASET_KIND = "rcnav-dataset"
-DATASET_VERSION = 1
+#: 2: the sidecar's body hash is required; version 1 files (some without it) are still read.
+DATASET_VERSION = 2
+DATASET_LEGACY_VERSIONS = (1,)
 #: The paper's dataset sizes in control steps (Section III): E1 and, to the same order, E2.
 PAPER_SIZES = {"loc_train": 500_000, "nav_train": 100_000, "loc_test": 50_000}
 
@@ -94,13 +96,15 @@ class Dataset:
         want_s = self.meta.get("sensors", {}).get("angles_deg")
         if want_s is not None and not isinstance(want_s, list | tuple):
             raise FileFormatError(
-                f"{source}: metadata field 'sensors.angles_deg' must be a list, got {want_s!r}"
+                f"{source}: metadata field 'sensors.angles_deg' must be a list, got "
+                f"{_short(want_s)}"
             )
-        speed = self.meta.get("robot", {}).get("max_speed", 1.0)
-        if not (is_number(speed) and np.isfinite(speed) and speed > 0):
-            raise FileFormatError(
-                f"{source}: metadata field 'robot.max_speed' must be a number > 0, got {speed!r}"
-            )
+        for key in ("max_speed", "dt"):
+            v = self.meta.get("robot", {}).get(key, 1.0)
+            if not (is_number(v) and np.isfinite(v) and v > 0):
+                raise FileFormatError(
+                    f"{source}: metadata field 'robot.{key}' must be a number > 0, got {_short(v)}"
+                )
         if want_s is not None and len(want_s) != n_s:
             raise FileFormatError(
                 f"{source}: sensors: {n_s} readings per step, but 'sensors.angles_deg' in the "
@@ -124,9 +128,18 @@ class Dataset:
                 raise FileFormatError(f"{source}: {name}: values must be finite")
 
     def check_world(self, world: World, source: str = "dataset") -> None:
-        """Check that the data were recorded in `world` (its hash) and name its rooms: room,
-        prev_room (0: none yet) and goal (a goal room)."""
+        """Check that the data were recorded in `world` (its hash), that the poses lie in it and
+        that they name its rooms: room, prev_room (0: none yet) and goal (a goal room)."""
         check_world_stamp(self.meta.get("world", {}), world, source, "recorded")
+        w, h = world.size
+        x, y = self.pose[..., 0], self.pose[..., 1]
+        out = np.flatnonzero(((x < 0) | (x > w) | (y < 0) | (y > h)).ravel())
+        if out.size:
+            b, t = np.unravel_index(out[0], x.shape)
+            raise FileFormatError(
+                f"{source}: pose: ({x[b, t]:.6g}, {y[b, t]:.6g}) (sequence {b}, step {t}) is "
+                f"outside world {world.name!r} ({w:g} x {h:g} cm)"
+            )
         ids = np.asarray(world.room_ids)
         checks = (
             ("room", self.room, ids),
@@ -140,6 +153,12 @@ class Dataset:
                     f"{source}: {name}: {bad[:5].tolist()} not among the allowed ids "
                     f"{allowed.tolist()} of world {world.name!r}"
                 )
+
+
+def _short(value: Any) -> str:
+    """repr of a value from a file, at most 60 characters."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def is_number(v: Any) -> bool:
@@ -243,7 +262,9 @@ def save_dataset(path: str | Path, data: Dataset) -> Path:
 def load_dataset(path: str | Path, world: World | None = None) -> Dataset:
     """Load and check a dataset (version, shapes, dtypes, values; `Dataset.check_world` if `world`
     is given)."""
-    arrays, meta = load_bundle(path, DATASET_KIND, DATASET_VERSION, required=tuple(_FIELDS))
+    arrays, meta = load_bundle(
+        path, DATASET_KIND, DATASET_VERSION, required=tuple(_FIELDS), legacy=DATASET_LEGACY_VERSIONS
+    )
     data = Dataset(**{k: arrays[k] for k in _FIELDS}, meta=meta)
     data.validate(str(path))
     if world is not None:
