@@ -34,3 +34,13 @@ def _no_huge_page_advice() -> None:
 
 
 _no_huge_page_advice()
+
+
+def _register_gym() -> None:
+    """Register rcnav/RoomNav-v0 with Gymnasium where it is installed (`rcnav.gym`)."""
+    from rcnav.gym import register
+
+    register()
+
+
+_register_gym()

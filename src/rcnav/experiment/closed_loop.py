@@ -31,6 +31,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from rcnav.env.simulator import Simulator, sample_poses
+from rcnav.env.task import time_limit
 from rcnav.env.world import World
 from rcnav.errors import ConfigError
 from rcnav.esn.resample import downsample
@@ -234,11 +235,8 @@ def is_stuck(xy: np.ndarray) -> bool:
 
 
 def _time_limit(sim: Simulator, start_xy: np.ndarray, rooms: list[int]) -> int:
-    """Steps allowed for a route: 3x the doorway polyline length at 70 % top speed, + 20 s."""
-    robot = sim.params.robot
-    length = sim.world.path_length(rooms, np.asarray(start_xy))
-    per_step = 0.7 * robot.max_cm_s * robot.dt
-    return int(3 * length / per_step + 20 / robot.dt)
+    """Steps allowed for a route (`rcnav.env.task.time_limit`)."""
+    return time_limit(sim.world, start_xy, rooms, sim.params.robot)
 
 
 @one_blas_thread
