@@ -19,6 +19,7 @@ LAYERS = {
     "esn": 3,
     "rchc": 4,
     "experiment": 5,
+    "gym": 5,
     "cli": 6,
 }
 

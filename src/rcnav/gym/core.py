@@ -24,6 +24,7 @@ from rcnav.env.simulator import (
 from rcnav.env.task import GoalDistance, time_limit
 from rcnav.env.world import World
 from rcnav.errors import ConfigError
+from rcnav.gym.kernels import prepare, task_step
 from rcnav.teacher.supervisor import SupervisorConfig
 
 #: how an episode starts: a random pose in a random room, in a random goal room, or where the
@@ -100,7 +101,9 @@ class NavCore:
         n, s = self.n, self.n_sensors
         self.streams: list[EnvStreams] = [EnvStreams(None) for _ in range(n)]
         self.noise = np.empty((n, NOISE_BLOCK, s))
-        self.noise_pos = np.full(n, NOISE_BLOCK, dtype=np.int64)
+        self.noise_pos = np.zeros(n, dtype=np.int64)
+        for i in range(n):
+            self._refill(i)
         pose = np.zeros((n, 3))
         self.state = SimState(
             pose=pose,
@@ -118,28 +121,35 @@ class NavCore:
         self.limit = np.ones(n, dtype=np.int64)
         self.dist = np.zeros(n)
         self.coll_seen = np.zeros(n, dtype=np.int64)
-        self._arange = np.arange(n)
+        self._z = np.zeros((n, s))
+        self._all = np.ones(n, dtype=np.bool_)
+        self._weights = (
+            float(cfg.progress_weight),
+            float(cfg.goal_bonus),
+            float(cfg.collision_penalty),
+        )
         self._warmup = None
         self.started = np.zeros(n, dtype=bool)
+        self._ready = False
 
     # ----- random streams
     def seed(self, i: int, seed: int | np.random.SeedSequence | None) -> None:
         """Give env i fresh generators from `seed` (None: fresh entropy)."""
         self.streams[i] = EnvStreams(seed)
-        self.noise_pos[i] = NOISE_BLOCK
+        self._refill(i)
         if self._warmup is not None:
             self._warmup.forget(i)
 
     def next_noise(self, i: int) -> np.ndarray:
         """Env i's next row of sensor noise (n_sensors,)."""
+        z = self.noise[i, self.noise_pos[i]].copy()
+        self.noise_pos[i] += 1
         if self.noise_pos[i] >= NOISE_BLOCK:
             self._refill(i)
-        z = self.noise[i, self.noise_pos[i]]
-        self.noise_pos[i] += 1
         return z
 
     def _refill(self, i: int) -> None:
-        self.noise[i] = self.streams[i].noise.standard_normal((NOISE_BLOCK, self.n_sensors))
+        self.streams[i].noise.standard_normal(out=self.noise[i])
         self.noise_pos[i] = 0
 
     # ----- episodes
@@ -198,6 +208,7 @@ class NavCore:
         self.dist[i] = self.distance(xy, st.room[i : i + 1], self.goal[i : i + 1])[0]
         self._write_obs(np.array([i]))
         self.started[i] = True
+        self._ready = bool(self.started.all())
         info.update(start_room=int(start_room), goal=int(goal))
         return info
 
@@ -227,44 +238,48 @@ class NavCore:
         Envs where `active` (N,) is False are moved too but draw no noise and keep their task
         state (they are reset next). Returns rewards (N,), terminated (N,), truncated (N,).
         """
-        if not self.started.all():
+        if not self._ready:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(actions)
-        if a.shape != (self.n, 2):
-            raise ConfigError(f"actions: expected shape ({self.n}, 2), got {a.shape}")
-        np.clip(a, -1.0, 1.0, out=self.commands)
-        if not np.isfinite(self.commands).all():
-            raise ConfigError("actions: wheel speeds must be finite (got NaN)")
-        self.commands *= self.max_speed
-        pos = self.noise_pos
-        if (pos >= NOISE_BLOCK).any():
-            for i in np.flatnonzero(pos >= NOISE_BLOCK):
+        a = actions if isinstance(actions, np.ndarray) else np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.n, 2) or a.dtype.kind != "f":
+            a = np.asarray(a, dtype=np.float64)
+            if a.shape != (self.n, 2):
+                raise ConfigError(f"actions: expected shape ({self.n}, 2), got {a.shape}")
+        if not prepare(a, self.max_speed, self.commands, self.noise, self.noise_pos, self._z):
+            raise ConfigError("actions: wheel speeds must be finite (got NaN or inf)")
+        st, cfg = self.state, self.config
+        step_inplace(self.params, st, self.commands, self._z, self.readings)
+        reward = np.empty(self.n)
+        terminated = np.empty(self.n, dtype=bool)
+        truncated = np.empty(self.n, dtype=bool)
+        refill = task_step(
+            st.pose,
+            st.room,
+            st.collisions,
+            self.goal,
+            self.world.index_lut,
+            self.distance.first,
+            self.distance.rest,
+            self.dist,
+            self.coll_seen,
+            self.steps,
+            self.limit,
+            self.readings,
+            self.obs,
+            self._all if active is None else np.ascontiguousarray(active, dtype=np.bool_),
+            self.noise_pos,
+            self._weights,
+            self.world.room_ids,
+            len(self.goals),
+            cfg.true_room,
+            reward,
+            terminated,
+            truncated,
+            NOISE_BLOCK,
+        )
+        if refill:
+            for i in np.flatnonzero(self.noise_pos >= NOISE_BLOCK):
                 self._refill(int(i))
-        noise = self.noise[self._arange, pos]
-        st = self.state
-        step_inplace(self.params, st, self.commands, noise, self.readings)
-        if active is None:
-            pos += 1
-        else:
-            pos += active
-        self.steps += 1
-        dist = self.distance(st.pose[:, :2], st.room, self.goal)
-        new_coll = st.collisions - self.coll_seen
-        cfg = self.config
-        terminated = st.room == self.goal
-        truncated = (self.steps >= self.limit) & ~terminated
-        reward = cfg.progress_weight * (self.dist - dist) - cfg.collision_penalty * new_coll
-        reward += cfg.goal_bonus * terminated
-        if active is None:
-            self.dist = dist
-            self.coll_seen[:] = st.collisions
-        else:
-            self.dist[active] = dist[active]
-            self.coll_seen[active] = st.collisions[active]
-        s, G = self.n_sensors, len(self.goals)
-        self.obs[:, :s] = self.readings
-        if cfg.true_room:
-            self.obs[:, s + G :] = self.world.room_ids[None, :] == st.room[:, None]
         return reward, terminated, truncated
 
     def step_info(self, i: int) -> dict:
