@@ -91,6 +91,8 @@ class Warmups:
                 continue
             state, readings, obs, rooms = out
             r = int(state.room[0])
+            if r == goal:  # it left room b into the given goal room: try again
+                continue
             if goal is None:
                 options = goals[(goals != b) & (goals != r)]
                 if options.size == 0:
