@@ -187,3 +187,35 @@ def test_a_run_that_cannot_fit_in_memory_is_refused_naming_its_fields(
 def test_a_recording_must_give_each_robot_enough_steps(e1):
     with pytest.raises(ConfigError, match="nav_samples / nav_robots"):
         ExperimentConfig(nav_samples=50_000, nav_robots=1000).resolve(e1)
+
+
+@pytest.mark.parametrize("world, inputs", [("e1", 19), ("e2", 30)])
+def test_the_paper_preset_is_table_i_in_every_world(world, inputs, capsys, request):
+    from rcnav.rchc.model import RCHC
+
+    w = request.getfixturevalue(world)
+    assert main(["config", "show", "--preset", "paper", "--world", world]) == 0
+    cfg = from_mapping(ExperimentConfig(), tomllib.loads(capsys.readouterr().out), "shown")
+    h = cfg.hierarchy
+    assert (h.loc.n_units, h.nav.n_units, h.memory, h.room_trace_leak) == (400, 400, None, 0.0)
+    assert (h.loc.leak_rate, h.nav.leak_rate, h.loc.d_t, h.nav.d_t) == (0.01, 1.0, 10, 5)
+    assert (h.loc.input_density, h.nav.input_density) == (0.3, 0.5)
+    assert h.loc.spectral_radius == h.nav.spectral_radius == 0.98
+    assert (cfg.loc_samples, cfg.nav_samples, cfg.test_samples) == (500_000, 100_000, 50_000)
+    assert (cfg.nav_members, cfg.recovery_rounds, cfg.start_samples, cfg.perturb) == (
+        1,
+        0,
+        0,
+        False,
+    )
+    model = RCHC.create(w, h)
+    assert model.nav.n_inputs == inputs and sum(model.room_groups) == 2 * w.n_rooms
+
+
+def test_presets_are_data_resolved_like_any_config_with_sets_on_top(capsys):
+    assert ExperimentConfig.preset("rcnav") == ExperimentConfig()
+    assert main(["config", "show", "--preset", "paper", "--set", "nav_members=2", "--bare"]) == 0
+    shown = tomllib.loads(capsys.readouterr().out)
+    assert shown["nav_members"] == 2 and shown["hierarchy"]["memory"] == "none"
+    with pytest.raises(ConfigError, match="unknown preset 'papr'"):
+        ExperimentConfig.preset("papr")

@@ -11,6 +11,7 @@ from typing import Any
 from rcnav.configio import parse_assignment
 from rcnav.errors import ConfigError, FileFormatError, RcnavError
 from rcnav.experiment.closed_loop import WARMUP_DRIVERS
+from rcnav.experiment.config import PRESETS
 
 
 def _world_check(args: argparse.Namespace) -> int:
@@ -94,14 +95,16 @@ class _SetAction(argparse.Action):
 
 
 def experiment_config(args: argparse.Namespace):
-    """The configuration the options name: the defaults (or `--quick`'s), `--config FILE`, then
-    each `--set` and short alias in command-line order."""
+    """The configuration the options name: the preset (default: rcnav's defaults), `--config
+    FILE`, `--quick`'s sizes, then each `--set` and short alias in command-line order."""
     from rcnav.configio import load_toml, set_path
     from rcnav.experiment.config import ExperimentConfig
 
-    cfg = ExperimentConfig.quick() if getattr(args, "quick", False) else ExperimentConfig()
+    cfg = ExperimentConfig.preset(getattr(args, "preset", None) or "rcnav")
     if getattr(args, "config", None):
         cfg = load_toml(cfg, args.config)
+    if getattr(args, "quick", False):
+        cfg = cfg.with_quick_sizes()
     for path, value in getattr(args, "sets", None) or []:
         if path == "dtype":  # --dtype: every reservoir
             cfg = dataclasses.replace(cfg, hierarchy=cfg.hierarchy.with_dtype(value))
@@ -398,6 +401,13 @@ def build_parser() -> argparse.ArgumentParser:
     d.set_defaults(func=_dataset_show)
 
     def add_config_options(q: argparse.ArgumentParser) -> None:
+        q.add_argument(
+            "--preset",
+            choices=PRESETS,
+            default=None,
+            help="start from a named configuration: rcnav (the defaults) or paper (the paper's "
+            "system as written; docs/decisions.md)",
+        )
         q.add_argument(
             "--config",
             metavar="FILE.toml",

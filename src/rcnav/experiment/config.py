@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import tomllib
 from dataclasses import dataclass, field
+from importlib import resources
 from typing import Any, ClassVar
 
 import numpy as np
 
-from rcnav.configio import Range, check_ranges
+from rcnav.configio import Range, check_ranges, from_mapping
 from rcnav.env.world import World
 from rcnav.errors import ConfigError
 from rcnav.experiment.closed_loop import WARMUP_DRIVERS
@@ -27,6 +29,22 @@ RECOVERY_SAMPLES_PER_ROUTE = 30_000
 ONE_MEMBER_ROUTES = 6
 #: upper bounds of the sizes a configuration accepts
 MAX_SAMPLES, MAX_ROBOTS, MAX_UNITS = 20_000_000, 1024, 5000
+#: the named configurations in `experiment/presets/`
+PRESETS = ("rcnav", "paper")
+#: the sizes of a smoke-sized run (`ExperimentConfig.quick`, `--quick`)
+QUICK: dict[str, Any] = {
+    "loc_samples": 40_000,
+    "nav_samples": 20_000,
+    "test_samples": 8_000,
+    "robots": 16,
+    "start_samples": 8_000,
+    "recovery_samples": 8_000,
+    "later_recovery_samples": 6_000,
+    "recovery_robots": 2,
+    "nav_runs": 8,
+    "kidnap_runs": 2,
+    "oracle": False,
+}
 #: the fewest control steps a recording gives each of its robots
 MIN_STEPS_A_ROBOT = 100
 
@@ -186,21 +204,24 @@ class ExperimentConfig:
     @classmethod
     def quick(cls, **kw: Any) -> ExperimentConfig:
         """A smoke-sized run (seconds): small datasets, few runs."""
-        base = dict(
-            loc_samples=40_000,
-            nav_samples=20_000,
-            test_samples=8_000,
-            robots=16,
-            start_samples=8_000,
-            recovery_samples=8_000,
-            later_recovery_samples=6_000,
-            recovery_robots=2,
-            nav_runs=8,
-            kidnap_runs=2,
-            oracle=False,
+        return cls(**{**QUICK, **kw})
+
+    def with_quick_sizes(self) -> ExperimentConfig:
+        """This configuration at `quick()`'s sizes (what it turns off stays off)."""
+        sizes = {
+            k: v for k, v in QUICK.items() if not (k == "start_samples" and not self.start_samples)
+        }
+        return dataclasses.replace(self, **sizes)
+
+    @classmethod
+    def preset(cls, name: str) -> ExperimentConfig:
+        """A named configuration shipped with rcnav: "rcnav" (the defaults) or "paper"."""
+        if name not in PRESETS:
+            raise ConfigError(f"--preset: unknown preset {name!r} (presets: {', '.join(PRESETS)})")
+        path = resources.files("rcnav.experiment") / "presets" / f"{name}.toml"
+        return from_mapping(
+            cls(), tomllib.loads(path.read_text(encoding="utf-8")), f"preset {name}"
         )
-        base.update(kw)
-        return cls(**base)
 
     @property
     def is_resolved(self) -> bool:

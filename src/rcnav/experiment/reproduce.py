@@ -18,6 +18,7 @@ from rcnav.experiment.evaluation import evaluate
 from rcnav.experiment.report import FIGURES, REPORT_FILES, markdown_report, write_figures
 from rcnav.experiment.training import train
 from rcnav.fileio import atomic_write_bytes, atomic_write_json
+from rcnav.rchc.model import RCHC
 
 
 def reproduce(
@@ -121,6 +122,7 @@ def reproduce(
         out / "model.npz", {"experiment": first["train"].config.to_dict()}
     )
     report["model"] = model_path.name
+    report["model_size"] = model_size(first["train"].model)
     report["wall_time_s"] = time.perf_counter() - t0
     if figures:
         report["figures"] = write_figures(out, world, first["train"].model, first["raw"])
@@ -142,3 +144,15 @@ def start_output_dir(out: Path) -> None:
     os.unlink(probe)
     for name in REPORT_FILES:
         (out / name).unlink(missing_ok=True)
+
+
+def model_size(model: RCHC) -> dict[str, int]:
+    """The trained model's sizes: reservoir units, the navigation's inputs, the members."""
+    return {
+        "localization_units": model.loc.n_units,
+        "localization_outputs": 2 * model.world.n_rooms,
+        "navigation_units": model.nav.n_units,
+        "navigation_inputs": model.nav.n_inputs,
+        "memory_units": 0 if model.mem is None else model.mem.n_units,
+        "navigation_members": model.config.nav_members,
+    }
