@@ -8,6 +8,7 @@ Last line: JSON {"world", "samples", "record_s", "refit_recompute_s": [...],
 "refit_features_s": [...], "median_ratio", "max_readout_difference", "machine_s": [...]}.
 """
 
+import copy
 import json
 import statistics
 import sys
@@ -18,6 +19,7 @@ import numpy as np
 from rcnav.env.world import load_world
 from rcnav.experiment.config import HANDOVER_WARMUP, ExperimentConfig
 from rcnav.experiment.training import ControllerDriver, train
+from rcnav.rchc.fitting import NavigationFit
 from rcnav.teacher.recording import record
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
@@ -49,16 +51,18 @@ def main() -> None:
     )
     record_s = time.perf_counter() - t
     features = {data: driver.ctrl.navigation_features()}
-    sets = [*base.nav_sets, data]
+    base_fit = NavigationFit(model)  # the base data's sums, as training keeps them
+    base_fit.add(base.nav_sets)
     times: dict[str, list[float]] = {"recompute": [], "features": []}
     readouts = {}
     for _ in range(repeats):
         for kind in times:
-            m = model.copy()  # the base data's kept sums, as after training
+            fit = copy.deepcopy(base_fit)
             t = time.perf_counter()
-            m.fit_navigation(sets, features=features if kind == "features" else None)
+            fit.add([data], features if kind == "features" else None)
+            fit.solve()
             times[kind].append(time.perf_counter() - t)
-            readouts[kind] = m.nav_readout.W_out
+            readouts[kind] = fit.model.nav_readout.W_out
     diff = float(np.abs(readouts["recompute"] - readouts["features"]).max())
     med = {k: statistics.median(v) for k, v in times.items()}
     print(

@@ -186,7 +186,7 @@ def test_a_run_that_cannot_fit_in_memory_is_refused_naming_its_fields(
 
 def test_a_recording_must_give_each_robot_enough_steps(e1):
     with pytest.raises(ConfigError, match="nav_samples / nav_robots"):
-        ExperimentConfig(nav_samples=50_000, nav_robots=1000).resolve(e1)
+        ExperimentConfig(nav_samples=10_000, nav_robots=1000).resolve(e1)
 
 
 @pytest.mark.parametrize("world, inputs", [("e1", 19), ("e2", 30)])

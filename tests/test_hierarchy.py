@@ -392,9 +392,12 @@ def test_fit_navigation_matches_independent_ridge(e1_model, e1_data):
     np.testing.assert_allclose(m.nav_readout.bias, sol[-1], rtol=1e-6, atol=1e-8)
 
 
-def test_navigation_refit_on_more_data_adds_only_the_new_data(e1, monkeypatch):
-    """A refit on the last fit's datasets plus more (a recovery round) continues the last sums;
-    the readout is bit-identical to a fit from scratch. Other data or modules: from scratch."""
+def test_navigation_fit_adds_only_the_new_data_and_gives_the_fit_from_scratch(e1, monkeypatch):
+    """A NavigationFit given more datasets (a recovery round) runs only the new ones; its
+    readout is bit-identical to a fit from scratch on them all. Sums of a model whose
+    localization was refitted since are refused."""
+    from rcnav.rchc.fitting import NavigationFit
+
     sets = [record(e1, 3_000, n_robots=2, seed=s) for s in (21, 22, 23)]
     model = RCHC.create(e1, _small(5))
     model.fit_localization(sets[:1])
@@ -403,53 +406,22 @@ def test_navigation_refit_on_more_data_adds_only_the_new_data(e1, monkeypatch):
     monkeypatch.setattr(
         RCHC, "nav_states", lambda self, u: calls.append(len(u)) or nav_states(self, u)
     )
-    model.fit_navigation(sets[:2])
-    model.fit_navigation(sets)
-    assert len(calls) == 3  # 2, then only the third
+    fit = NavigationFit(model)
+    fit.add(sets[:2])
+    fit.solve()
+    fit.add(sets[2:])
+    assert fit.solve() == {"samples": int(fit.accs[0].weight_sum[0])}
+    assert len(calls) == 3 and fit.datasets == sets  # 2, then only the third
     fresh = RCHC(e1, model.config, model.loc, model.nav, model.loc_readout, mem=model.mem)
     fresh.fit_navigation(sets)
     assert len(calls) == 6
     np.testing.assert_array_equal(model.nav_readout.W_out, fresh.nav_readout.W_out)
     np.testing.assert_array_equal(model.nav_readout.bias, fresh.nav_readout.bias)
-    model.fit_navigation(sets[1:])  # not an extension of the last fit
-    model.fit_navigation(sets[1:], oracle=True)  # other room inputs
-    assert len(calls) == 6 + 2 + 2
-    model.fit_localization(sets[:2])  # other predicted rooms
-    model.fit_navigation(sets[1:] + sets[:1])
-    assert len(calls) == 10 + 3
-    redrawn = model.redraw_navigation(1)  # other reservoirs: no sums carried over
-    redrawn.fit_navigation(sets[1:] + sets[:1] + sets[1:2])
-    assert len(calls) == 13 + 4
-    model.config = dataclasses.replace(model.config)  # other settings (d_t, washout)
-    model.fit_navigation(sets[1:] + sets[:1] + sets[1:2])
-    assert len(calls) == 17 + 4
-
-
-def test_oracle_sums_kept_from_elsewhere_survive_a_localization_refit(e1, monkeypatch):
-    """Sums with the true rooms, computed on a copy (as on a worker) and kept, are continued by
-    a later oracle fit on more data, also after localization was refitted (the true rooms do not
-    depend on it): bit-identical to a fit from scratch. A copy has its own readouts."""
-    sets = [record(e1, 3_000, n_robots=2, seed=s) for s in (21, 22, 23)]
-    model = RCHC.create(e1, _small(5))
-    model.fit_localization(sets[:1])
-    acc = model.copy().navigation_sums(sets[:2], oracle=True)
-    model.keep_navigation_sums(sets[:2], True, acc)
-    model.fit_localization(sets[:2])
-    calls = []
-    nav_states = RCHC.nav_states
-    monkeypatch.setattr(
-        RCHC, "nav_states", lambda self, u: calls.append(len(u)) or nav_states(self, u)
-    )
-    oracle = model.copy()
-    oracle.fit_navigation(sets, oracle=True)
-    assert len(calls) == 1 and model.nav_readout is None
-    fresh = RCHC(e1, model.config, model.loc, model.nav, model.loc_readout, mem=model.mem)
-    fresh.fit_navigation(sets, oracle=True)
-    assert len(calls) == 4
-    np.testing.assert_array_equal(oracle.nav_readout.W_out, fresh.nav_readout.W_out)
-    np.testing.assert_array_equal(oracle.nav_readout.bias, fresh.nav_readout.bias)
-    model.fit_navigation(sets)  # the predicted rooms' sums are separate: from scratch
-    assert len(calls) == 7
+    model.fit_localization(sets[:2])  # other predicted rooms: the sums no longer apply
+    with pytest.raises(ConfigError, match="the model changed"):
+        fit.add(sets[:1])
+    with pytest.raises(ConfigError, match="no dataset added"):
+        NavigationFit(model).solve()
 
 
 def test_fit_localization_targets_and_previous_room_mask(e1_model, e1_data):
@@ -536,11 +508,9 @@ def test_navigation_members_side_by_side_are_their_mean(e1, e1_data, tmp_path):
     )
 
 
-def test_members_fitted_on_data_of_their_own(e1, e1_data, monkeypatch):
+def test_members_fitted_on_data_of_their_own(e1, e1_data):
     """fit_navigation_members gives the readout of the members fitted apart on their own data,
-    side by side, bit for bit; on the same data, that of fit_navigation (to rounding); kept sums
-    of each member's first datasets are continued (its other datasets alone are run), the same
-    bits."""
+    side by side, bit for bit; on the same data, that of fit_navigation (to rounding)."""
     members, parts = _small_members(e1, e1_data)
     both = RCHC.side_by_side(members)
     refit = both.copy()
@@ -556,21 +526,10 @@ def test_members_fitted_on_data_of_their_own(e1, e1_data, monkeypatch):
     # member's alone on some BLAS kernels and not on others (OpenBLAS's SkylakeX dgemm: 1e-13)
     np.testing.assert_allclose(same.nav_readout.W_out, joint.nav_readout.W_out, rtol=1e-8)
     assert not np.array_equal(same.nav_readout.W_out, refit.nav_readout.W_out)
-    # member 0 on parts 0 then 1, member 1 on part 1 then 0; the first of each kept
+    # member 0 on parts 0 then 1, member 1 on part 1 then 0
     sets = [[parts[0], parts[1]], [parts[1], parts[0]]]
-    kept = both.copy()
-    kept.fit_navigation_members([s[:1] for s in sets], oracle=True)
-    runs = []
-    nav_states = RCHC.nav_states
-    monkeypatch.setattr(
-        RCHC, "nav_states", lambda self, u: runs.append(self.nav.n_units) or nav_states(self, u)
-    )
-    kept.fit_navigation_members(sets, oracle=True)
-    assert runs == [60, 60]  # one member's reservoirs, one dataset, for each member
     fresh = dataclasses.replace(both, info={})
     fresh.fit_navigation_members(sets, oracle=True)
-    assert len(runs) == 6
-    np.testing.assert_array_equal(kept.nav_readout.W_out, fresh.nav_readout.W_out)
     alone = [m.copy() for m in members]
     for m, s in zip(alone, sets, strict=True):
         m.fit_navigation(s, oracle=True)

@@ -1135,7 +1135,7 @@ def test_navigation_members_train_on_recordings_of_their_own(e1):
     joined = RCHC.side_by_side([alone.model, member1])
     # member 0 bit for bit; member 1 to rounding: its training's refit took the states its
     # controller computed on the round, this refit computes them again (1e-15 apart)
-    cols = tr.model._member_columns()
+    cols = tr.model.member_columns()
     W, W_joined = tr.model.nav_readout.W_out, joined.nav_readout.W_out
     np.testing.assert_array_equal(W[:, cols[0]], W_joined[:, cols[0]])
     assert not np.array_equal(W[:, cols[0]], W[:, cols[1]])

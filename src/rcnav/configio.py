@@ -13,6 +13,7 @@ import functools
 import inspect
 import json
 import math
+import numbers
 import textwrap
 import tomllib
 import types
@@ -250,7 +251,7 @@ def check_ranges(cfg: Any, ranges: Mapping[str, Range]) -> None:
             continue
         lo, hi, closed = (*bounds, True) if len(bounds) == 2 else bounds
         want_int = _optional(hints[field_name])[0] is int
-        ok_type = isinstance(v, int) if want_int else isinstance(v, int | float)
+        ok_type = isinstance(v, numbers.Integral if want_int else numbers.Real)
         if isinstance(v, bool) or not ok_type:
             kind = "an integer" if want_int else "a number"
             raise ConfigError(f"{name}.{field_name}: must be {kind}, got {_short(v)}")

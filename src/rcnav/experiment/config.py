@@ -46,7 +46,7 @@ QUICK: dict[str, Any] = {
     "oracle": False,
 }
 #: the fewest control steps a recording gives each of its robots
-MIN_STEPS_A_ROBOT = 100
+MIN_STEPS_A_ROBOT = 20
 
 
 def _many_routes(world: World) -> bool:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import partial
 from typing import Any
@@ -16,6 +17,7 @@ from rcnav.experiment.config import HANDOVER_WARMUP, ExperimentConfig
 from rcnav.parallel import background_job, job_lines, run_jobs
 from rcnav.progress import note
 from rcnav.rchc.controller import Controller
+from rcnav.rchc.fitting import NavigationFit
 from rcnav.rchc.model import RCHC
 from rcnav.teacher.recording import Dataset, record
 from rcnav.teacher.supervisor import SupervisorConfig
@@ -149,24 +151,47 @@ def _seeds(seed: int) -> dict[str, int]:
     }
 
 
-def train(
-    world: World, cfg: ExperimentConfig, progress: bool = False, workers: int | None = None
-) -> TrainResult:
-    """Record the datasets and train localization, then navigation, then the recovery rounds.
+class StageTimer:
+    """Wall time of the training's named stages, summed over repeats, each announced on the
+    progress output as it begins."""
 
-    The recordings run on up to `workers` processes at once (default: one per available core);
-    they do not depend on the number. With `nav_members` K > 1, K navigation draws are each
-    trained with rounds of their own and joined (`RCHC.side_by_side`).
-    """
-    cfg = cfg.resolve(world)
-    timings: dict[str, float] = {}
-    seeds = _seeds(cfg.seed)
-    t = time.perf_counter()
+    def __init__(self, progress: bool = False) -> None:
+        self.timings: dict[str, float] = {}
+        self.progress = progress
+
+    @contextmanager
+    def stage(self, name: str, text: str | None = None) -> Iterator[None]:
+        """Time the block as stage `name` (announced as `text`, if given)."""
+        if text:
+            note(text, self.progress)
+        t = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.add(name, time.perf_counter() - t)
+
+    def add(self, name: str, seconds: float) -> None:
+        self.timings[name] = self.timings.get(name, 0.0) + seconds
+
+
+@dataclass
+class _Recorded:
+    """The supervisor's recordings of a training and the untrained model."""
+
+    loc: Dataset
+    test: Dataset
+    test_perturbed: Dataset
+    member_nav: list[list[Dataset]]
+    """Each navigation member's base data: its navigation recording and the fresh starts."""
+    model: RCHC
+
+
+def record_datasets(
+    world: World, cfg: ExperimentConfig, seeds: dict[str, int], progress: bool, workers: int | None
+) -> _Recorded:
+    """Stage 'record': every supervisor recording of `_recording_plan`, and the reservoirs'
+    random weights drawn on whichever worker is done first."""
     plan = _recording_plan(cfg, seeds)
-    members = cfg.nav_members
-    # each navigation member is trained as a model of its own and they are joined at the end
-    hier = dataclasses.replace(cfg.hierarchy, nav_members=1)
-    # the reservoirs' weights are drawn on the worker that is done first with its recordings
     lines = job_lines(len(plan) + 1, workers)[: len(plan)]
     jobs = [
         partial(
@@ -183,54 +208,132 @@ def train(
         )
         for r, line in zip(plan, lines, strict=True)
     ]
-    note(f"record {len(plan)} datasets, draw the reservoirs", progress)
+    # each navigation member is trained as a model of its own and they are joined at the end
+    hier = dataclasses.replace(cfg.hierarchy, nav_members=1)
     *recorded, model = run_jobs([*jobs, partial(RCHC.create, world, hier)], workers)
+    members = cfg.nav_members
     own = members - 1 if cfg.member_nav_data else 0
     member_recordings = recorded[len(recorded) - own :] if own else []
     loc_set, nav_set, test_set, test_set_perturbed, *starts = recorded[: len(recorded) - own]
-    nav_sets = [nav_set, *starts]
-    timings["datasets"] = time.perf_counter() - t
+    base = [nav_set, *starts]
+    member_nav = [base] + (
+        [[data, *starts] for data in member_recordings] if own else [base] * (members - 1)
+    )
+    return _Recorded(loc_set, test_set, test_set_perturbed, member_nav, model)
 
-    t = time.perf_counter()
-    note("fit localization", progress)
-    model.fit_localization([loc_set])
-    timings["train_localization"] = time.perf_counter() - t
-    member_nav_sets: list[list[Dataset]] | None = None
-    if members == 1:
-        t = time.perf_counter()
+
+def fit_member(member: RCHC, nav_sets: Sequence[Dataset]) -> NavigationFit:
+    """Stage 'fit a navigation member': its readout on its base data; the sums, for its rounds."""
+    fit = NavigationFit(member)
+    fit.add(nav_sets)
+    fit.solve()
+    return fit
+
+
+def recovery_round(
+    world: World,
+    fit: NavigationFit,
+    cfg: ExperimentConfig,
+    r: int,
+    s_rounds: int,
+    progress: bool,
+    bar_position: int | None = None,
+) -> Dataset:
+    """Stage 'recovery round' r on `fit`'s model, in place: the controller drives for a while
+    (masked out of the targets), then the supervisor takes over and demonstrates the recovery
+    from where the controller strayed; the navigation readout is refitted with the round's data
+    (the navigation states the controller computed on the drive). Returns the round's data."""
+    s_rec, s_hand = (
+        int(x.generate_state(1)[0]) for x in np.random.SeedSequence([s_rounds, 3000 + r]).spawn(2)
+    )
+    samples = cfg.recovery_samples if r == 0 else cfg.later_recovery_samples
+    driver = ControllerDriver(
+        fit.model, cfg.recovery_robots, tuple(cfg.recovery_steps), s_hand, keep_features=True
+    )
+    data = record(
+        world,
+        samples,
+        cfg.recovery_robots,
+        s_rec,
+        perturb=False,
+        driver=driver,
+        mask_driver=True,
+        progress=progress,
+        desc=f"data: recovery round {r + 1}",
+        supervisor=cfg.supervisor,
+        bar_position=bar_position,
+    )
+    note(f"recovery round {r + 1}: refit navigation", progress)
+    features = {data: driver.ctrl.navigation_features()}
+    del driver  # and the per-update states it kept (the refit reads the stacked copy)
+    fit.add([data], features)
+    fit.solve()
+    return data
+
+
+def train_member(
+    world: World,
+    member: RCHC,
+    nav_sets: Sequence[Dataset],
+    cfg: ExperimentConfig,
+    s_rounds: int,
+    timer: StageTimer,
+    bar_position: int | None = None,
+) -> list[Dataset]:
+    """One navigation member: its fit, then its recovery rounds. Returns its datasets."""
+    with timer.stage("train_navigation"):
+        fit = fit_member(member, nav_sets)
+    with timer.stage("recovery"):
+        for r in range(cfg.recovery_rounds):
+            recovery_round(world, fit, cfg, r, s_rounds, timer.progress, bar_position)
+    return fit.datasets
+
+
+def train(
+    world: World, cfg: ExperimentConfig, progress: bool = False, workers: int | None = None
+) -> TrainResult:
+    """Record the datasets, fit localization, fit each navigation member and its recovery
+    rounds, and join the members (the ensemble, `RCHC.side_by_side`).
+
+    The recordings run on up to `workers` processes at once (default: one per available core);
+    they do not depend on the number, and neither does the ensemble, whose odd members train on
+    a worker while this process trains the even ones.
+    """
+    cfg = cfg.resolve(world)
+    timer = StageTimer(progress)
+    seeds = _seeds(cfg.seed)
+    text = f"record {len(_recording_plan(cfg, seeds))} datasets, draw the reservoirs"
+    with timer.stage("datasets", text):
+        rec = record_datasets(world, cfg, seeds, progress, workers)
+    model = rec.model
+    with timer.stage("train_localization", "fit localization"):
+        model.fit_localization([rec.loc])
+    if cfg.nav_members == 1:
         note("fit navigation", progress)
-        model.fit_navigation(nav_sets)
-        timings["train_navigation"] = time.perf_counter() - t
-        nav_sets = _recovery_rounds(world, model, cfg, seeds["rounds"], nav_sets, timings, progress)
+        member_sets = [train_member(world, model, rec.member_nav[0], cfg, seeds["rounds"], timer)]
     else:
-        first = model.config.nav_draw
-        member_base = [nav_sets] + (
-            [[data, *starts] for data in member_recordings] if own else [nav_sets] * (members - 1)
-        )
-        t, t_rounds = time.perf_counter(), timings.get("recovery", 0.0)
+        note(f"train {cfg.nav_members} navigation members", progress)
+        t, rounds_before = time.perf_counter(), timer.timings.get("recovery", 0.0)
 
         def then(member: RCHC, line: int | None) -> list[Dataset]:
-            base = list(member_base[member.config.nav_draw - first])
-            return _recovery_rounds(
-                world, member, cfg, seeds["rounds"], base, timings, progress, line
-            )
+            k = member.config.nav_draw - model.config.nav_draw
+            return train_member(world, member, rec.member_nav[k], cfg, seeds["rounds"], timer, line)
 
-        note(f"train {members} navigation members", progress)
-        draws = _train_draws(model, member_base, workers, then)
+        draws = _train_draws(model, cfg.nav_members, workers, then)
         model = RCHC.side_by_side([m for m, _ in draws])
         # this process's datasets, not a worker's copies of them
-        member_nav_sets = [
-            base + sets[len(base) :] for base, (_, sets) in zip(member_base, draws, strict=True)
+        member_sets = [
+            base + sets[len(base) :] for base, (_, sets) in zip(rec.member_nav, draws, strict=True)
         ]
-        nav_sets = []
-        for x in (x for sets in member_nav_sets for x in sets):
-            if all(x is not y for y in nav_sets):
-                nav_sets.append(x)
-        # the other members' fits and rounds, beyond member 0's rounds
-        t_rounds = timings.get("recovery", 0.0) - t_rounds
-        timings["navigation_members"] = time.perf_counter() - t - t_rounds
-    loc_sets = [loc_set]
-    member_nav_sets = member_nav_sets if members > 1 else None
+        # the members' fits and the other members' rounds, beyond this process's rounds
+        rounds_here = timer.timings.get("recovery", 0.0) - rounds_before
+        timer.timings.pop("train_navigation", None)
+        timer.add("navigation_members", time.perf_counter() - t - rounds_here)
+    nav_sets: list[Dataset] = []
+    for x in (x for sets in member_sets for x in sets):
+        if all(x is not y for y in nav_sets):
+            nav_sets.append(x)
+    loc_sets = [rec.loc]
     model.info["datasets"] = {
         name: [
             {
@@ -244,55 +347,15 @@ def train(
         for name, sets in (("localization", loc_sets), ("navigation", nav_sets))
     }
     return TrainResult(
-        model, loc_sets, nav_sets, test_set, timings, test_set_perturbed, cfg, member_nav_sets
+        model,
+        loc_sets,
+        nav_sets,
+        rec.test,
+        timer.timings,
+        rec.test_perturbed,
+        cfg,
+        member_sets if cfg.nav_members > 1 else None,
     )
-
-
-def _recovery_rounds(
-    world: World,
-    model: RCHC,
-    cfg: ExperimentConfig,
-    s_rounds: int,
-    nav_sets: list[Dataset],
-    timings: dict[str, float],
-    progress: bool,
-    bar_position: int | None = None,
-) -> list[Dataset]:
-    """`cfg.recovery_rounds` rounds on `model`, in place: the controller drives for a while
-    (masked out of the targets), then the supervisor takes over and demonstrates the recovery
-    from where the controller strayed; navigation is refitted after each. Returns the
-    navigation datasets with the rounds' data."""
-    t = time.perf_counter()
-    for r in range(cfg.recovery_rounds):
-        s_rec, s_hand = (
-            int(x.generate_state(1)[0])
-            for x in np.random.SeedSequence([s_rounds, 3000 + r]).spawn(2)
-        )
-        samples = cfg.recovery_samples if r == 0 else cfg.later_recovery_samples
-        driver = ControllerDriver(
-            model, cfg.recovery_robots, tuple(cfg.recovery_steps), s_hand, keep_features=True
-        )
-        data = record(
-            world,
-            samples,
-            cfg.recovery_robots,
-            s_rec,
-            perturb=False,
-            driver=driver,
-            mask_driver=True,
-            progress=progress,
-            desc=f"data: recovery round {r + 1}",
-            supervisor=cfg.supervisor,
-            bar_position=bar_position,
-        )
-        # the refit takes the navigation states the controller computed on the drive
-        note(f"recovery round {r + 1}: refit navigation", progress)
-        features = {data: driver.ctrl.navigation_features()}
-        del driver  # and the per-update states it kept (the refit reads the stacked copy)
-        nav_sets.append(data)
-        model.fit_navigation(nav_sets, features=features)
-    timings["recovery"] = timings.get("recovery", 0.0) + time.perf_counter() - t
-    return nav_sets
 
 
 def member_nav_seed(s_nav: int, k: int) -> int:
@@ -302,25 +365,22 @@ def member_nav_seed(s_nav: int, k: int) -> int:
 
 def _train_draws(
     model: RCHC,
-    nav_sets: Sequence[Sequence[Dataset]],
+    n: int,
     workers: int | None,
     then: Callable[[RCHC, int | None], Any],
 ) -> list[tuple[RCHC, Any]]:
-    """`model` and its next len(nav_sets) - 1 draws of the navigation module, draw k fitted on
-    `nav_sets[k]` and trained further by `then(draw, progress-bar line)`: [(draw, then's
-    result)], in draw order.
+    """`model` and its next n - 1 draws of the navigation module, each trained by
+    `then(draw, progress-bar line)`: [(draw, then's result)], in draw order.
 
     The odd ones are trained on a worker process (where there is one) while this one trains the
     even ones; each draw is the same wherever it is trained.
     """
-    first, lines, n = model.config.nav_draw, job_lines(2, workers), len(nav_sets)
+    first, lines = model.config.nav_draw, job_lines(2, workers)
 
     def lane(ks: range, line: int | None) -> list[tuple[RCHC, Any]]:
         out = []
         for k in ks:
             draw = model.redraw_navigation(first + k) if k else model
-            if draw.nav_readout is None:
-                draw.fit_navigation(nav_sets[k])
             out.append((draw, then(draw, line)))
         return out
 

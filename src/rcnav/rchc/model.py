@@ -15,9 +15,7 @@ the closed loop sees what the readouts were fitted on.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
-import weakref
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +32,7 @@ from rcnav.esn.reservoir import Reservoir, load_modules, save_modules
 from rcnav.fileio import npz_path
 from rcnav.parallel import one_blas_thread
 from rcnav.rchc.config import HierarchyConfig
+from rcnav.rchc.fitting import NavigationFit
 from rcnav.teacher.recording import Dataset, is_number
 
 MODEL_FORMAT = "rc-hc"
@@ -64,10 +63,6 @@ class RCHC:
     nav_readout: Readout | None = None
     info: dict[str, Any] = field(default_factory=dict)
     mem: Reservoir | None = None
-    # the last navigation sums (with predicted rooms, False, and true rooms, True) and what they
-    # were computed from, so that a refit on the same datasets plus new ones (a recovery round)
-    # adds only the new ones
-    _nav_sums: dict[bool, tuple] = field(default_factory=dict, init=False, repr=False)
 
     @classmethod
     def side_by_side(cls, members: Sequence[RCHC]) -> RCHC:
@@ -215,7 +210,6 @@ class RCHC:
             return x
         return np.concatenate([x, self.mem.run(u)], axis=-1)
 
-    @one_blas_thread
     def fit_navigation(
         self,
         datasets: Sequence[Dataset],
@@ -226,21 +220,19 @@ class RCHC:
 
         Targets are the supervisor's commands / max speed at the navigation samples; perturbed
         steps are masked out of the targets (their inputs still drive the reservoir). With
-        `oracle`, the true rooms replace the predicted ones. `features`: for datasets that this
-        model's controller drove, the [x_nav; x_mem] (B, T // d_nav, nav_features) it computed
-        on the way (`Controller.navigation_features`), used instead of running the reservoirs
-        over them again (the same states to rounding, about 1e-15).
+        `oracle`, the true rooms replace the predicted ones. `features`: as in
+        `NavigationFit.add`. To add data later without recomputing, keep a `NavigationFit`.
         """
-        accs = self.navigation_sums(datasets, oracle, features)
-        self._solve_navigation(accs, datasets[0])
-        return {"samples": int(accs[0].weight_sum[0])}
+        fit = NavigationFit(self, oracle)
+        fit.add(datasets, features)
+        return fit.solve()
 
-    def _solve_navigation(self, accs: Sequence[RidgeAccumulator], first: Dataset) -> None:
+    def set_navigation_readout(self, accs: Sequence[RidgeAccumulator], first: Dataset) -> None:
         """The navigation readout from each member's sums (`first`: the data's speed scale)."""
         self.nav_readout = self._mean_readout([a.solve(self.config.nav.ridge) for a in accs])
-        self.info["max_speed"] = self._max_speed(first)
+        self.info["max_speed"] = self.dataset_max_speed(first)
 
-    def _member_columns(self) -> list[np.ndarray]:
+    def member_columns(self) -> list[np.ndarray]:
         """The columns of [x_nav; x_mem] that each navigation member's readout reads."""
         K = self.config.nav_members
         n, n_mem = self.nav.n_units // K, 0 if self.mem is None else self.mem.n_units // K
@@ -255,18 +247,17 @@ class RCHC:
             return readouts[0]
         K = len(readouts)
         W = np.zeros((readouts[0].n_outputs, self.nav_features))
-        for cols, ro in zip(self._member_columns(), readouts, strict=True):
+        for cols, ro in zip(self.member_columns(), readouts, strict=True):
             W[:, cols] = ro.W_out / K
         return Readout(W, sum(ro.bias for ro in readouts) / K, readouts[0].ridge)
 
-    @one_blas_thread
     def fit_navigation_members(
         self, member_sets: Sequence[Sequence[Dataset]], oracle: bool = False
     ) -> None:
         """Fit each navigation member on data of its own: member k on `member_sets[k]`.
 
         The readout is the one `side_by_side` gives for the members trained apart on their data,
-        bit for bit; each member continues its kept sums where its datasets begin with theirs.
+        bit for bit.
         """
         K = self.config.nav_members
         if len(member_sets) != K:
@@ -274,14 +265,11 @@ class RCHC:
                 f"fit_navigation_members: {len(member_sets)} dataset lists for {K} members"
             )
         accs = []
-        for k, (sets, (acc, n_done)) in enumerate(
-            zip(member_sets, self._kept_sums(oracle, member_sets), strict=True)
-        ):
-            member = self._member(k) if K > 1 else self
-            member._add_navigation_sums([acc], sets[n_done:], oracle, self._max_speed(sets[0]))
-            accs.append(acc)
-        self.keep_member_sums(member_sets, oracle, accs)
-        self._solve_navigation(accs, member_sets[0][0])
+        for k, sets in enumerate(member_sets):
+            fit = NavigationFit(self._member(k) if K > 1 else self, oracle)
+            fit.add(sets)
+            accs.append(fit.accs[0])
+        self.set_navigation_readout(accs, member_sets[0][0])
 
     def _member(self, k: int) -> RCHC:
         """Navigation member k alone, untrained: the reservoirs `side_by_side` took from it
@@ -293,131 +281,9 @@ class RCHC:
             self, config=config, nav=_block(self.nav, k, K), mem=mem, nav_readout=None, info={}
         )
 
-    @one_blas_thread
-    def navigation_sums(
-        self,
-        datasets: Sequence[Dataset],
-        oracle: bool = False,
-        features: Mapping[Dataset, np.ndarray] | None = None,
-    ) -> list[RidgeAccumulator]:
-        """The navigation readout's least-squares sums over `datasets` (one per navigation
-        member, of its own states), kept for later fits; `features` as in `fit_navigation`.
-
-        Continues the kept sums if `datasets` begins with their datasets (same modules and
-        settings): the sums are added dataset by dataset in order, so a continued fit gives the
-        same readout, bit for bit, as a fit from scratch given the same `features`.
-        """
-        if features and oracle:
-            raise ConfigError("navigation features of a drive are not the oracle's (true rooms)")
-        K = self.config.nav_members
-        kept = self._kept_sums(oracle, [datasets] * K)
-        accs = [acc for acc, _ in kept]
-        columns = self._member_columns() if K > 1 else [slice(None)]
-        # members whose kept sums reach further skip the datasets they hold
-        for i in range(min(n for _, n in kept), len(datasets)):
-            todo = [k for k, (_, n) in enumerate(kept) if n <= i]
-            self._add_navigation_sums(
-                [accs[k] for k in todo],
-                [datasets[i]],
-                oracle,
-                self._max_speed(datasets[0]),
-                [columns[k] for k in todo],
-                features,
-            )
-        self.keep_navigation_sums(datasets, oracle, accs)
-        return accs
-
-    def _add_navigation_sums(
-        self,
-        accs: Sequence[RidgeAccumulator],
-        datasets: Sequence[Dataset],
-        oracle: bool,
-        max_speed: float,
-        cols: Sequence[np.ndarray | slice] = (slice(None),),
-        features: Mapping[Dataset, np.ndarray] | None = None,
-    ) -> None:
-        """Add each dataset's navigation states, columns `cols[k]` to `accs[k]`, and targets
-        (the states of `features`' datasets as given)."""
-        cfg = self.config.nav
-        d = cfg.d_t
-        sl = slice(d - 1, None, d)
-        for data in datasets:
-            states = None if features is None else features.get(data)
-            if states is None:
-                loc = (
-                    self.true_loc(data.room, data.prev_room)
-                    if oracle
-                    else self.held_loc(data.sensors)
-                )
-                u = self.nav_inputs(
-                    data.sensors[:, sl], self.nav_rooms(loc[:, sl]), data.goal[:, sl]
-                )
-                states = self.nav_states(u)
-            B, T = data.sensors.shape[:2]
-            if states.shape != (B, T // d, self.nav_features):
-                raise ConfigError(
-                    f"navigation features: need shape {(B, T // d, self.nav_features)} for a "
-                    f"dataset of {B} sequences of {T} steps, got {states.shape}"
-                )
-            Y = data.command[:, sl] / max_speed
-            mask = ~data.perturbed[:, sl]
-            washout = min(cfg.washout, max(states.shape[1] - 1, 0))
-            for acc, c in zip(accs, cols, strict=True):
-                acc.add(states[..., c], Y, mask=mask, washout=washout)
-
-    def keep_navigation_sums(
-        self, datasets: Sequence[Dataset], oracle: bool, accs: list[RidgeAccumulator]
-    ) -> None:
-        """Keep `accs`, the `navigation_sums` of `datasets` (computed elsewhere, e.g. a worker)."""
-        self.keep_member_sums([datasets] * self.config.nav_members, oracle, accs)
-
-    def keep_member_sums(
-        self, member_sets: Sequence[Sequence[Dataset]], oracle: bool, accs: list[RidgeAccumulator]
-    ) -> None:
-        """Keep `accs[k]`, navigation member k's sums over `member_sets[k]`, for later fits."""
-        # solve() leaves the sums as they are; a later fit continues a copy of them
-        refs = [[weakref.ref(x) for x in sets] for sets in member_sets]
-        self._nav_sums[oracle] = (self._nav_fit_parts(oracle), list(zip(refs, accs, strict=True)))
-
-    def _kept_sums(
-        self, oracle: bool, member_sets: Sequence[Sequence[Dataset]]
-    ) -> list[tuple[RidgeAccumulator, int]]:
-        """Each member's starting sums: a copy of its kept ones and their dataset count where
-        `member_sets[k]` begins with their datasets, else empty sums and 0."""
-        K = self.config.nav_members
-        n = self.nav_features // K
-        fresh = [(RidgeAccumulator(n, 2), 0) for _ in range(K)]
-        if oracle not in self._nav_sums:
-            return fresh
-        parts, kept = self._nav_sums[oracle]
-        if not all(a is b for a, b in zip(parts, self._nav_fit_parts(oracle), strict=True)):
-            return fresh
-        out = []
-        for (refs, acc), sets, empty in zip(kept, member_sets, fresh, strict=True):
-            if len(refs) <= len(sets) and all(r() is x for r, x in zip(refs, sets, strict=False)):
-                out.append((copy.deepcopy(acc), len(refs)))
-            else:
-                out.append(empty)
-        return out
-
-    def __getstate__(self) -> dict[str, Any]:
-        """For a model coming back from a worker process: without the kept navigation sums.
-
-        They hold weak references to their datasets; a refit from scratch gives the same bits
-        (to rounding where the fit took a controller's states, `fit_navigation`'s `features`).
-        """
-        return {**self.__dict__, "_nav_sums": {}}
-
-    def _nav_fit_parts(self, oracle: bool) -> tuple:
-        """What the navigation sums depend on besides the data: settings, modules (readout)."""
-        loc = () if oracle else (self.loc, self.loc_readout)
-        return (self.config, self.nav, self.mem, *loc)
-
     def copy(self) -> RCHC:
-        """A copy whose readouts and info change apart from this model's; same reservoirs, sums."""
-        other = dataclasses.replace(self, info=dict(self.info))
-        other._nav_sums = dict(self._nav_sums)
-        return other
+        """A copy whose readouts and info change apart from this model's; same reservoirs."""
+        return dataclasses.replace(self, info=dict(self.info))
 
     def true_loc(self, room: np.ndarray, prev_room: np.ndarray) -> np.ndarray:
         """Ground-truth room code (..., 2R) in the localization output format (oracle input)."""
@@ -425,7 +291,8 @@ class RCHC:
         return np.concatenate([one_hot_pm(room, ids), one_hot_pm(prev_room, ids)], axis=-1)
 
     @staticmethod
-    def _max_speed(data: Dataset) -> float:
+    def dataset_max_speed(data: Dataset) -> float:
+        """The wheel speed a dataset's commands are scaled by (its robot's)."""
         return float(data.meta.get("robot", {}).get("max_speed", DEFAULT_MAX_SPEED))
 
     def _readout(self, ro: Readout | None, name: str) -> Readout:
