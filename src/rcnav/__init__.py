@@ -11,7 +11,7 @@ default.
 import os
 from collections.abc import Callable
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 
 def huge_page_switch() -> Callable[[bool], bool] | None:
