@@ -148,11 +148,14 @@ def test_reproduce_is_reproducible(e1_run, tmp_path):
             np.testing.assert_array_equal(a[k], b[k])
 
 
-def test_evaluate_prints_json(e1_run, capsys):
+def test_evaluate_prints_a_summary_line_or_json(e1_run, capsys):
     out, _, _ = e1_run
     capsys.readouterr()
-    rc = main(["evaluate", "--model", str(out), "--world", "e1", "--quick", "--quiet"])
-    assert rc == 0
+    args = ["evaluate", "--model", str(out), "--world", "e1", "--quick", "--quiet"]
+    assert main(args) == 0
+    line = capsys.readouterr().out.strip()
+    assert len(line.splitlines()) == 1 and f"/{QUICK.nav_runs} completed" in line
+    assert main([*args, "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     nav = rep["navigation"]
     assert nav["runs"] == QUICK.nav_runs
@@ -185,7 +188,7 @@ def test_reproduce_e2_quick_averages_two_navigation_members(tmp_path, capsys, e2
     assert "navigation_members" in report["timings"]
     capsys.readouterr()
     argv = ["evaluate", "--model", str(out), "--world", "e2", "--quick", "--quiet"]
-    assert main([*argv, "--kidnap-runs", "0", "--nav-runs", "2"]) == 0
+    assert main([*argv, "--kidnap-runs", "0", "--nav-runs", "2", "--json"]) == 0
     again = json.loads(capsys.readouterr().out)["navigation"]
     assert again["runs"] == 2
     for key in ("runs", "completed", "shortest_path", "collisions"):
@@ -1010,9 +1013,12 @@ def test_blas_runs_on_one_thread_inside_the_pipeline(e1):
             drives.append(datasets.record(e1, 8_000, n_robots=8, seed=4))
     for name in ("sensors", "command", "pose"):
         np.testing.assert_array_equal(getattr(drives[0], name), getattr(drives[1], name))
+    from rcnav.rchc.fitting import NavigationFit
+
     for fn in (
         RCHC.fit_localization,
-        RCHC.fit_navigation,
+        NavigationFit.add,
+        NavigationFit.solve,
         evaluation.closed_loop,
         evaluation.drive,
         evaluation.localization_accuracy,
@@ -1266,3 +1272,17 @@ def test_every_ablation_gives_a_valid_config_that_differs_from_the_defaults():
         assert isinstance(c, ExperimentConfig) and text, name
         assert c != base, name
     assert ABLATIONS["one_recovery_round"][1](base).recovery_rounds == 1 != base.recovery_rounds
+
+
+def test_a_new_run_removes_an_earlier_runs_model_and_figures_first(tmp_path):
+    """An interrupted reproduce must not leave an earlier run's model for `evaluate` to take."""
+    from rcnav.experiment.report import FIGURES, REPORT_FILES
+    from rcnav.experiment.reproduce import MODEL_FILES, start_output_dir
+
+    out = tmp_path / "out"
+    out.mkdir()
+    old = [*REPORT_FILES, *MODEL_FILES, *FIGURES, "notes.txt"]
+    for name in old:
+        (out / name).write_text("old")
+    start_output_dir(out)
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]  # not rcnav's: left alone

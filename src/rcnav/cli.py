@@ -201,7 +201,17 @@ def _evaluate(args: argparse.Namespace) -> int:
             rep[block].pop("runs_detail", None)
     if args.animate:
         _animate_runs(world, raw["navigation"], args.animate, args.out, not args.quiet)
-    print(json.dumps(rep, indent=2))
+    if args.json:
+        print(json.dumps(rep, indent=2))
+    else:
+        nav = rep["navigation"]
+        kid = rep.get("kidnapping")
+        print(
+            f"{world.name}: navigation {nav['shortest_path']}/{nav['runs']} shortest, "
+            f"{nav['completed']}/{nav['runs']} completed, {nav['collisions']} collisions"
+            + (f"; kidnapping {kid['recovered']}/{kid['runs']} recovered" if kid else "")
+            + " (--json: the whole report)"
+        )
     return 0
 
 
@@ -344,6 +354,8 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
+    from rcnav.experiment.ablations import ABLATIONS
+
     p = _Parser(
         prog="rcnav",
         description=DESCRIPTION,
@@ -482,7 +494,7 @@ def build_parser() -> argparse.ArgumentParser:
         default="",
         metavar="NAMES",
         help="also train and evaluate ablation variants on the same seeds: all of "
-        "them, or a comma-separated list (several times longer)",
+        "them, or a comma-separated list (several times longer); names: " + ", ".join(ABLATIONS),
     )
     add_eval_options(r)
     add_config_options(r)
@@ -499,6 +511,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="animate the first N navigation runs as --out/run_000.gif, ... (default 0: none)",
     )
     e.add_argument("--out", default=None, help="folder for the --animate animations")
+    e.add_argument("--json", action="store_true", help="print the whole report as JSON")
     add_eval_options(e)
     add_config_options(e)
     e.set_defaults(func=_evaluate)

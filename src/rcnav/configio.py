@@ -270,3 +270,13 @@ def range_text(bounds: Range) -> str:
     """A range as the docs show it: [lo, hi] or (lo, hi]."""
     lo, hi, closed = (*bounds, True) if len(bounds) == 2 else bounds
     return f"{'[' if closed else '('}{_num(lo)}, {_num(hi)}]"
+
+
+def ranged_fields(cls: type, prefix: str = "") -> list[tuple[str, Range]]:
+    """(dotted path, range) of every ranged field of configuration class `cls` and its parts."""
+    out = [(prefix + name, bounds) for name, bounds in getattr(cls, "RANGES", {}).items()]
+    for f in dataclasses.fields(cls):
+        inner = _dataclass_in(_hints(cls)[f.name])
+        if inner is not None:
+            out += ranged_fields(inner, f"{prefix}{f.name}.")
+    return out

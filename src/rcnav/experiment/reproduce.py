@@ -133,16 +133,21 @@ def reproduce(
     return report
 
 
+#: the model a reproduction writes
+MODEL_FILES = ("model.npz", "model.json")
+
+
 def start_output_dir(out: Path) -> None:
     """Create `out`, check that files can be written there (before hours of work), and remove an
-    earlier run's report: until this run writes its own (last), the folder holds no finished run."""
+    earlier run's report, model and figures: until this run writes its report (last), the folder
+    holds nothing of a run that `evaluate` could take for this one's."""
     if out.exists() and not out.is_dir():
         raise ConfigError(f"{out}: exists and is not a directory (--out names the output folder)")
     out.mkdir(parents=True, exist_ok=True)
     fd, probe = tempfile.mkstemp(dir=out, prefix=".rcnav-write-check.")
     os.close(fd)
     os.unlink(probe)
-    for name in REPORT_FILES:
+    for name in (*REPORT_FILES, *MODEL_FILES, *FIGURES):
         (out / name).unlink(missing_ok=True)
 
 

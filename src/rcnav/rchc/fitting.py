@@ -86,6 +86,7 @@ class NavigationFit:
                 acc.add(states[..., c], Y, mask=mask, washout=washout)
             self.datasets.append(data)
 
+    @one_blas_thread
     def solve(self) -> dict:
         """Set the model's navigation readout from the sums so far; {"samples": rows}."""
         self._check()

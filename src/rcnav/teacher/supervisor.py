@@ -42,33 +42,49 @@ class SupervisorConfig:
     """Supervisor settings (speeds in steps/s, lengths in cm)."""
 
     speed: float = 220.0
+    """Cruise speed (steps/s) when facing the route."""
     turn_gain: float = 160.0
-    # A route more than this far behind (rad) is turned towards on the left; pi: the shorter way,
-    # which goes left or right by a heading error the imitating network cannot see, and averaged
-    # the two answers do not turn at all (measurements in the README).
+    """Turn command per radian of heading error."""
     turn_back_angle: float = 2.6
-    # Braitenberg gain: 400 against 250 gave E2 69 / 276 shortest paths against 43 over seeds
-    # 0-11 (E1 648 / 756 against 660, within the seed noise).
+    """A route more than this far behind (rad) is turned towards on the left; pi: the shorter
+    way, whose sign flips near pi, which an imitating network cannot see (docs/decisions.md)."""
     avoid_gain: float = 400.0
+    """Gain of the Braitenberg avoidance term on the IR readings."""
     front_slowdown: float = 0.6
+    """Fraction of the speed taken off at the largest front reading."""
     smoothing: float = 0.6
+    """Exponential smoothing of the commands from one step to the next."""
     grid: float = 2.0
+    """Cell size (cm) of the geodesic steering fields."""
     wall_margin: float = 10.0
+    """Clearance (cm) beyond the robot's radius within which cells near walls cost more."""
     wall_cost: float = 12.0
+    """Extra cost of a cell at a wall in the steering fields."""
     door_depth: float = 18.0
+    """How far (cm) past a doorway the route's target point lies."""
     interior_clearance: float = 15.0
+    """Least wall distance (cm) of the random interior points of a goal room."""
     interior_points: int = 12
+    """Random interior points drawn per room."""
     goal_set: str = "goal"
+    """Rooms the next goal is drawn from: goal (the world's goal rooms) or all."""
     arrive_radius: float = 8.0
-    # the closed-loop evaluation's GOAL_DWELL, so that the data hold its turn back at a doorway
-    # just entered; 0: the next goal when the robot reaches its random interior point
+    """Distance (cm) at which an interior point counts as reached."""
     goal_dwell_steps: int = 150
+    """Steps in a goal room before the next goal (the evaluation's dwell, so that the data hold
+    its turn back at a doorway just entered); 0: at the first interior point reached."""
     max_segment_steps: int = 6000
+    """Steps after which a route segment is given up and a new goal drawn."""
     noise_start_prob: float = 0.003
+    """Probability per step that a perturbation burst starts."""
     noise_min_len: int = 15
+    """Shortest perturbation burst (steps)."""
     noise_max_len: int = 60
+    """Longest perturbation burst (steps)."""
     noise_turn: float = 150.0
+    """Scale of a burst's random turn offset (steps/s)."""
     noise_speed: float = 80.0
+    """Scale of a burst's random speed offset (steps/s)."""
 
     #: each numeric field's allowed values, checked when a configuration is made
     RANGES: ClassVar[dict[str, Range]] = {
