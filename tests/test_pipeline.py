@@ -350,8 +350,8 @@ def test_seed_table_lists_every_seed_and_starts_with_the_reported_one(tmp_path, 
 
 
 def test_output_folder_is_checked_and_an_earlier_report_removed_first(tmp_path, capsys):
-    """Before any work: --out must be a folder one can write in, and an earlier run's report is
-    removed, so that a run that then fails leaves no finished-looking report beside its files."""
+    """Before any work: --out must be a folder one can write in, and an earlier run's report and
+    model are removed, so that a run that then fails leaves nothing that looks finished."""
     from rcnav.experiment.reproduce import start_output_dir
 
     out = tmp_path / "out"
@@ -359,7 +359,7 @@ def test_output_folder_is_checked_and_an_earlier_report_removed_first(tmp_path, 
     for name in ("report.json", "report.md", "model.npz"):
         (out / name).write_text("earlier run")
     start_output_dir(out)
-    assert sorted(p.name for p in out.iterdir()) == ["model.npz"]
+    assert sorted(p.name for p in out.iterdir()) == []
     (tmp_path / "afile").write_text("")
     assert _reproduce(tmp_path / "afile") == 2
     assert "afile: exists and is not a directory" in capsys.readouterr().err
