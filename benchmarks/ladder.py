@@ -8,7 +8,7 @@ Every rung is trained and driven as `benchmarks/seeds.py` does (the development 
 oracle and kidnapping drives, then two held-out drives), on the same reservoir draws at every
 rung (the same seeds). One JSON line a (rung, seed) in OUT/cells.jsonl: a cell already there is
 not run again, so an interrupted ladder resumes. At the end OUT/ladder.md (one row a rung:
-localization, closed-loop localization, completed, shortest, runs with a collision,
+localization, closed-loop localization, completed, shortest, collisions (contact events),
 kidnapping, training time, as means over the seeds with their standard error) and
 OUT/ladder.png (completion per rung with the seeds' spread); the last line is the table as JSON.
 """
@@ -111,7 +111,7 @@ def table(cells: list[dict]) -> list[dict]:
                 "closed_loop_localization": stat(lambda c: c["closed_loop_loc"]),
                 "completed": stat(lambda c: c["dev"][0]),
                 "shortest": stat(lambda c: c["dev"][1]),
-                "runs_with_collision": stat(lambda c: c["dev"][2]),
+                "collisions": stat(lambda c: c["dev"][2]),
                 "held_out_completed": stat(lambda c: sum(h[0] for h in c["held_out"])),
                 "kidnapping_recovered": stat(lambda c: c["kidnapping"][0] / c["kidnapping"][1]),
                 "train_s": stat(lambda c: c["train_s"]),
@@ -131,14 +131,14 @@ def markdown(world: str, rows: list[dict]) -> str:
         f"# The preset ladder in {world}",
         "",
         "| rung | adds | seeds | localization | closed-loop loc. | completed | shortest | "
-        "runs with a collision | held-out completed | kidnapping | training s |",
+        "collisions | held-out completed | kidnapping | training s |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['rung']} | {r['adds']} | {r['seeds']} | {ms(r['localization'], True)} | "
             f"{ms(r['closed_loop_localization'], True)} | {ms(r['completed'])} / {r['runs']} | "
-            f"{ms(r['shortest'])} | {ms(r['runs_with_collision'])} | "
+            f"{ms(r['shortest'])} | {ms(r['collisions'])} | "
             f"{ms(r['held_out_completed'])} / {2 * r['runs']} | "
             f"{ms(r['kidnapping_recovered'], True, 0)} | {ms(r['train_s'], digits=0)} |"
         )
