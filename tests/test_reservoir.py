@@ -14,12 +14,22 @@ from rcnav.esn.reservoir import (
     ESN_KIND,
     Reservoir,
     ReservoirConfig,
-    load_esn,
     load_modules,
-    save_esn,
     save_modules,
 )
 from rcnav.fileio import save_bundle, sidecar_path
+
+
+def save_esn(path, reservoir, readout, extra_meta=None):
+    """A bundle of the one module 'esn' (the tests' shorthand for `save_modules`)."""
+    return save_modules(path, {"esn": (reservoir, readout)}, extra_meta)
+
+
+def load_esn(path):
+    """(reservoir, readout, extra) of a bundle of the one module 'esn'."""
+    modules, extra = load_modules(path)
+    assert list(modules) == ["esn"], sorted(modules)
+    return (*modules["esn"], extra)
 
 
 def small(**kw):
@@ -378,8 +388,6 @@ def test_several_modules_in_one_bundle(tmp_path):
     assert set(mods) == {"localization", "navigation"} and extra == {}
     assert np.array_equal(mods["navigation"][0].W, nav[0].W)
     assert mods["localization"][1].n_outputs == 8
-    with pytest.raises(FileFormatError, match="load_modules"):
-        load_esn(path)
     # to_arrays / from_arrays with a prefix, as a caller writing its own bundle would
     arrays = loc[0].to_arrays("x.")
     back = Reservoir.from_arrays(arrays, loc[0].to_meta(), prefix="x.")

@@ -549,25 +549,3 @@ def load_modules(
     if not isinstance(extra, dict):
         raise FileFormatError(f"{src}: field 'extra' must be a JSON object")
     return out, extra
-
-
-def save_esn(
-    path: str | Path,
-    reservoir: Reservoir,
-    readout: Readout,
-    extra_meta: Mapping[str, Any] | None = None,
-) -> Path:
-    """Save one reservoir + readout (a bundle with the single module 'esn')."""
-    return save_modules(path, {"esn": (reservoir, readout)}, extra_meta)
-
-
-def load_esn(path: str | Path) -> tuple[Reservoir, Readout, dict[str, Any]]:
-    """Load a bundle from `save_esn`: (reservoir, readout, extra_meta)."""
-    modules, extra = load_modules(path)
-    if list(modules) != ["esn"]:
-        raise FileFormatError(
-            f"{path}: holds modules {sorted(modules)}, expected the single module 'esn' "
-            "(use load_modules)"
-        )
-    res, ro = modules["esn"]
-    return res, ro, extra
