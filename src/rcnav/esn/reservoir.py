@@ -66,8 +66,8 @@ ESN_LEGACY_VERSIONS = (1,)
 # `run` splits a batch into halves of >= 8 sequences from this much work (B T N^2) on
 _THREAD_WORK = 50_000_000
 _MIN_HALF = 8
-# W' with at most this fraction of non-zero entries is run as a sparse matrix (`_sparse_product`):
-# 16 states by an 800 x 800 matrix, 5 % non-zero, 4 times as fast as the dense product, 10 % twice
+# W' with at most this fraction of non-zero entries is run as a sparse matrix (`_sparse_product`),
+# below which the sparse product is the faster (benchmarks/sparse.py, docs/benchmarks.md)
 _SPARSE_BELOW = 0.15
 
 
