@@ -96,30 +96,23 @@ def _scalar(tp: Any, value: Any, where: str) -> Any:
             return value
         if text is not None and text.lower() in ("true", "false"):
             return text.lower() == "true"
-        raise ConfigError(f"{where}: expected true or false, got {value!r}")
-    if tp is int:
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
+        raise ConfigError(f"{where}: expected true or false, got {_short(value)}")
+    if tp in (int, float):
+        kind = "an integer" if tp is int else "a number"
+        number = (int,) if tp is int else (int, float)
+        if isinstance(value, number) and not isinstance(value, bool):
+            return tp(value)
         try:
-            return int(text.replace("_", "")) if text is not None else _bad()
+            if text is None:
+                raise ValueError
+            return tp(text.replace("_", ""))
         except ValueError:
-            raise ConfigError(f"{where}: expected an integer, got {value!r}") from None
-    if tp is float:
-        if isinstance(value, int | float) and not isinstance(value, bool):
-            return float(value)
-        try:
-            return float(text.replace("_", "")) if text is not None else _bad()
-        except ValueError:
-            raise ConfigError(f"{where}: expected a number, got {value!r}") from None
+            raise ConfigError(f"{where}: expected {kind}, got {_short(value)}") from None
     if tp is str:
         if isinstance(value, str):
             return value
-        raise ConfigError(f"{where}: expected a string, got {value!r}")
+        raise ConfigError(f"{where}: expected a string, got {_short(value)}")
     raise ConfigError(f"{where}: cannot set a value of type {tp!r}")
-
-
-def _bad() -> Any:
-    raise ValueError
 
 
 def from_mapping(base: Any, values: Mapping[str, Any], source: str) -> Any:
@@ -175,11 +168,6 @@ def load_toml(base: Any, path: str) -> Any:
     except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as e:
         raise ConfigError(f"{path}: not valid TOML ({e})") from None
     return from_mapping(base, values, path)
-
-
-def to_plain(cfg: Any) -> dict[str, Any]:
-    """A JSON-able nested dict of `cfg` (None for absent parts, lists for tuples)."""
-    return json.loads(json.dumps(dataclasses.asdict(cfg)))
 
 
 def to_toml(cfg: Any, docs: bool = True) -> str:
