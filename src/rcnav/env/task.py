@@ -1,11 +1,31 @@
-"""Rules of the navigation task shared by the evaluation and the Gymnasium environment."""
+"""The navigation task: goal rooms in sequence, the dwell, time limits, kidnapping, restarts and
+the record of each run, for a batch of robots on one `Simulator`.
+
+One segment of a robot's drive is the route from where it got its goal to the goal room. On
+reaching the goal room the robot keeps its goal for `TaskRules.dwell` steps (it drives into the
+room), or until it leaves the room again if that comes first; then it gets its next goal, drawn
+at random among the other goal rooms (or all rooms) unless a goal sequence is given. A segment
+times out after its time limit (`time_limit` of its route, or a fixed number of steps). With
+`restart` a timed-out robot is moved to a random pose in a random goal room (fresh state) and
+begins an unscored warm-up segment; with `warmup` every robot's first segment is one too. With
+`kidnap_delay` a robot is moved, that many steps after a scored segment's goal was given, to a
+random pose in a random room that is neither its current room nor its goal. Every finished
+scored segment becomes a `Run`.
+"""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
 from rcnav.env.robot import RobotParams
+from rcnav.env.simulator import Simulator, sample_poses
 from rcnav.env.world import World
+from rcnav.errors import ConfigError
+
+#: where goals are drawn: among the world's goal rooms or among all its rooms
+GOAL_SETS = ("goal", "all")
 
 
 def time_limit(
@@ -49,4 +69,249 @@ class GoalDistance:
         return np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2) + self.rest[c, g]
 
 
-__all__ = ["GoalDistance", "time_limit"]
+def goal_choices(world: World, goal_set: str) -> np.ndarray:
+    """Room ids goals are drawn from: the goal rooms ("goal") or every room ("all")."""
+    if goal_set not in GOAL_SETS:
+        raise ConfigError(f"goal_set: must be one of {GOAL_SETS}, got {goal_set!r}")
+    return world.goal_rooms if goal_set == "goal" else world.room_ids
+
+
+@dataclass(frozen=True)
+class TaskRules:
+    """How goals are given, how long a segment may take and what happens after a failure."""
+
+    dwell: int = 150
+    """steps a robot keeps its goal after entering the goal room (leaving the room ends it)"""
+    goal_set: str = "goal"
+    """where goals are drawn: "goal" (the goal rooms) or "all" (every room)"""
+    max_steps: int | None = None
+    """a fixed time limit of every segment in steps; None: `time_limit` of the segment's route"""
+    restart: bool = False
+    """a timed-out robot restarts at a random pose in a random goal room (fresh state)"""
+    warmup: bool = False
+    """a robot's first segment, and the one after a restart, is an unscored warm-up"""
+    kidnap_delay: int | None = None
+    """steps after a scored segment's goal is given at which the robot is kidnapped; None: never"""
+
+    def __post_init__(self) -> None:
+        for name, least in (("dwell", 0), ("max_steps", 1), ("kidnap_delay", 1)):
+            v = getattr(self, name)
+            if v is None and name != "dwell":
+                continue
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < least:
+                raise ConfigError(f"TaskRules.{name}: must be an integer >= {least}, got {v!r}")
+        if self.goal_set not in GOAL_SETS:
+            raise ConfigError(
+                f"TaskRules.goal_set: must be one of {GOAL_SETS}, got {self.goal_set!r}"
+            )
+
+
+@dataclass
+class Run:
+    """One scored route segment."""
+
+    robot: int
+    start_room: int
+    goal: int
+    rooms: list[int]
+    completed: bool
+    shortest: bool
+    collisions: int
+    steps: int
+    limit: int
+    kidnapped_to: int = 0
+    start_step: int = 0
+    stuck: bool = False
+
+    def category(self) -> str:
+        """'ok', 'detour' (not shortest), 'timeout', 'stuck' (timed out standing) or 'collision'."""
+        if self.collisions:
+            return "collision"
+        if not self.completed:
+            return "stuck" if self.stuck else "timeout"
+        return "ok" if self.shortest else "detour"
+
+
+@dataclass
+class TaskEvents:
+    """What one `NavigationTask.update` changed: finished scored runs and three masks (B,)."""
+
+    runs: list[Run]
+    new_goal: np.ndarray
+    restarted: np.ndarray
+    kidnapped: np.ndarray
+
+
+class NavigationTask:
+    """The task's state for the B robots of `sim`; `reset` after the simulator's, `update` after
+    each of its steps.
+
+    Arrays (B,): `goal`, `segment` (segments begun), `scored` (the current segment counts),
+    `seg_start` (its first step), `limit` (its steps allowed), `done` (a goal sequence is used up).
+    Draws (goals, kidnap and restart rooms and poses) come from `rng`.
+    """
+
+    def __init__(
+        self,
+        sim: Simulator,
+        rules: TaskRules | None = None,
+        rng: np.random.Generator | None = None,
+        goals: np.ndarray | None = None,
+    ):
+        self.sim, self.rules = sim, rules or TaskRules()
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.world = sim.world
+        self.choices = goal_choices(self.world, self.rules.goal_set)
+        B = sim.n_robots
+        self.sequence = None if goals is None else np.asarray(goals, dtype=np.int64).reshape(B, -1)
+        if self.sequence is not None and not np.isin(self.sequence, self.world.room_ids).all():
+            raise ConfigError(f"goals: not rooms of world {self.world.name!r}: {self.sequence}")
+        self.t = 0
+        self.goal = np.zeros(B, dtype=np.int64)
+        self.segment = np.zeros(B, dtype=np.int64)
+        self.scored = np.zeros(B, dtype=bool)
+        self.seg_start = np.zeros(B, dtype=np.int64)
+        self.limit = np.zeros(B, dtype=np.int64)
+        self.done = np.zeros(B, dtype=bool)
+        self.restarts = 0
+        self._dwell_left = np.full(B, -1, dtype=np.int64)
+        self._kidnap_at = np.full(B, -1, dtype=np.int64)
+        self._kidnapped_to = np.zeros(B, dtype=np.int64)
+        self._seg_coll = np.zeros(B, dtype=np.int64)
+        self._last_room = np.zeros(B, dtype=np.int64)
+        self._rooms: list[list[int]] = [[] for _ in range(B)]
+
+    @property
+    def n_robots(self) -> int:
+        """B."""
+        return self.sim.n_robots
+
+    def rooms(self, b: int) -> list[int]:
+        """The rooms robot b visited in its current segment."""
+        return list(self._rooms[b])
+
+    def reset(self) -> None:
+        """Give every robot its first goal (the sequence's or drawn) where the simulator put it."""
+        st = self.sim.state
+        self.t = 0
+        self.scored[:] = not self.rules.warmup
+        for b in range(self.n_robots):
+            r = int(st.room[b])
+            self.goal[b] = self.sequence[b, 0] if self.sequence is not None else self._draw_goal(r)
+            self._begin(b, r, r)
+
+    def _draw_goal(self, current: int) -> int:
+        return int(self.rng.choice(self.choices[self.choices != current]))
+
+    def _limit(self, b: int, rooms: list[int]) -> int:
+        if self.rules.max_steps is not None:
+            return int(self.rules.max_steps)
+        sim = self.sim
+        return time_limit(self.world, sim.state.pose[b, :2], rooms, sim.params.robot)
+
+    def _begin(self, b: int, start: int, r: int) -> None:
+        """Robot b's new segment from room `start` (it is in room `r`) to `goal[b]`, now."""
+        self.segment[b] += 1
+        self._dwell_left[b] = -1
+        self.seg_start[b] = self.t
+        self._rooms[b] = [start] if start == r else [start, r]
+        self._last_room[b] = r
+        self._seg_coll[b] = self.sim.state.collisions[b]
+        self._kidnapped_to[b] = 0
+        self.limit[b] = self._limit(b, self.world.route(start, int(self.goal[b])))
+        delay = self.rules.kidnap_delay
+        self._kidnap_at[b] = delay if delay is not None and self.scored[b] else -1
+
+    def update(self) -> TaskEvents:
+        """Advance the task by the simulator's last step: rooms, kidnaps, arrivals, time-outs."""
+        self.t += 1
+        t, st, B = self.t, self.sim.state, self.n_robots
+        room, live = st.room, ~self.done
+        ev = TaskEvents([], np.zeros(B, bool), np.zeros(B, bool), np.zeros(B, bool))
+        entered = live & (room != self._last_room) & (self._dwell_left < 0)
+        for b in np.flatnonzero(entered):
+            self._rooms[b].append(int(room[b]))
+        self._last_room[entered] = room[entered]
+        kidnap = live & (self._kidnap_at >= 0) & (t - self.seg_start == self._kidnap_at)
+        dwelling = live & ~kidnap & (self._dwell_left > 0)
+        stay = dwelling & (room == self.goal)
+        self._dwell_left[stay] -= 1
+        left = dwelling & ~stay
+        self._dwell_left[left] = 0
+        moving = live & ~kidnap & (self._dwell_left < 0)
+        arrived = moving & (room == self.goal)
+        timeout = moving & ~arrived & (t - self.seg_start >= self.limit)
+        ends = live & ~kidnap & ~stay & (arrived | timeout | (self._dwell_left == 0))
+        for b in np.flatnonzero(kidnap | ends):
+            if kidnap[b]:
+                self._kidnap(b, ev)
+            else:
+                self._end(b, bool(arrived[b]), bool(timeout[b]), bool(left[b]), ev)
+        return ev
+
+    def _kidnap(self, b: int, ev: TaskEvents) -> None:
+        r, goal, ids = int(self.sim.state.room[b]), int(self.goal[b]), self.world.room_ids
+        options = [x for x in ids if x != r and x != goal] or [x for x in ids if x != goal]
+        dest = int(self.rng.choice(options))
+        self.sim.teleport([b], sample_poses(self.sim.params, [dest], self.rng))
+        self._kidnapped_to[b] = dest
+        self._kidnap_at[b] = -1
+        self._rooms[b] = [dest]
+        self._last_room[b] = dest
+        elapsed = self.t - int(self.seg_start[b])
+        self.limit[b] = elapsed + self._limit(b, self.world.route(dest, goal))
+        ev.kidnapped[b] = True
+
+    def _end(self, b: int, arrived: bool, timeout: bool, left_goal: bool, ev: TaskEvents) -> None:
+        """Robot b's segment ended (arrived, timed out) or its goal-room visit did."""
+        st, rules = self.sim.state, self.rules
+        r = int(st.room[b])
+        if arrived or timeout:
+            if self.scored[b]:
+                ev.runs.append(self._run(b, arrived))
+            if timeout and rules.restart:
+                r = int(self.rng.choice(self.world.goal_rooms))
+                self.sim.teleport([b], sample_poses(self.sim.params, [r], self.rng), fresh=True)
+                self.restarts += 1
+                ev.restarted[b] = True
+            self.scored[b] = arrived or not rules.restart
+            self._dwell_left[b] = rules.dwell if arrived else 0
+        if self._dwell_left[b] != 0:
+            return
+        start = int(self.goal[b]) if left_goal else r
+        k = int(self.segment[b])
+        if self.sequence is not None and k >= self.sequence.shape[1]:
+            self.done[b] = True
+            self._dwell_left[b] = -1
+            return
+        self.goal[b] = self.sequence[b, k] if self.sequence is not None else self._draw_goal(start)
+        self._begin(b, start, int(st.room[b]))
+        ev.new_goal[b] = True
+
+    def _run(self, b: int, arrived: bool) -> Run:
+        rooms, kid = list(self._rooms[b]), int(self._kidnapped_to[b])
+        return Run(
+            robot=b,
+            start_room=kid or rooms[0],
+            goal=int(self.goal[b]),
+            rooms=rooms,
+            completed=arrived,
+            shortest=arrived and self.world.is_shortest(rooms),
+            collisions=int(self.sim.state.collisions[b] - self._seg_coll[b]),
+            steps=int(self.t - self.seg_start[b]),
+            limit=int(self.limit[b]),
+            kidnapped_to=kid,
+            start_step=int(self.seg_start[b]),
+        )
+
+
+__all__ = [
+    "GOAL_SETS",
+    "GoalDistance",
+    "NavigationTask",
+    "Run",
+    "TaskEvents",
+    "TaskRules",
+    "goal_choices",
+    "time_limit",
+]

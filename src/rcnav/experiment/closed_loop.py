@@ -29,8 +29,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rcnav.env.simulator import Simulator, sample_poses
-from rcnav.env.task import time_limit
+from rcnav.env.simulator import Simulator
+from rcnav.env.task import NavigationTask, Run, TaskRules
 from rcnav.env.world import World
 from rcnav.errors import ConfigError
 from rcnav.esn.resample import downsample
@@ -49,32 +49,6 @@ STUCK_STEPS = 1000
 STUCK_CM = 5.0
 #: who drives the warm-up segments of `closed_loop`
 WARMUP_DRIVERS = ("supervisor", "controller")
-
-
-@dataclass
-class Run:
-    """One scored route segment."""
-
-    robot: int
-    start_room: int
-    goal: int
-    rooms: list[int]
-    completed: bool
-    shortest: bool
-    collisions: int
-    steps: int
-    limit: int
-    kidnapped_to: int = 0
-    start_step: int = 0
-    stuck: bool = False
-
-    def category(self) -> str:
-        """'ok', 'detour' (not shortest), 'timeout', 'stuck' (timed out standing) or 'collision'."""
-        if self.collisions:
-            return "collision"
-        if not self.completed:
-            return "stuck" if self.stuck else "timeout"
-        return "ok" if self.shortest else "detour"
 
 
 @dataclass
@@ -291,11 +265,6 @@ def is_stuck(xy: np.ndarray) -> bool:
     return len(xy) == STUCK_STEPS and bool(np.linalg.norm(xy - xy[-1], axis=1).max() < STUCK_CM)
 
 
-def _time_limit(sim: Simulator, start_xy: np.ndarray, rooms: list[int]) -> int:
-    """Steps allowed for a route (`rcnav.env.task.time_limit`)."""
-    return time_limit(sim.world, start_xy, rooms, sim.params.robot)
-
-
 @one_blas_thread
 def closed_loop(
     model: RCHC,
@@ -334,17 +303,15 @@ def closed_loop(
     quota = np.full(B, n_runs // B)
     quota[: n_runs % B] += 1
     ss_sim, ss_goal, ss_sup = np.random.SeedSequence(seed).spawn(3)
-    rng = np.random.default_rng(ss_goal)
     sim = Simulator(world, B, seed=ss_sim)
     readings = sim.reset()
     ctrl = Controller(model, B, oracle=oracle)
-    goals_all = world.goal_rooms
-
-    def draw_goal(current: int) -> int:
-        return int(rng.choice(goals_all[goals_all != current]))
-
-    goal = np.array([draw_goal(r) for r in sim.state.room])
-    # the supervisor's own goal changes are switched off: it follows `goal`
+    rules = TaskRules(
+        dwell=dwell, restart=restart, warmup=True, kidnap_delay=kidnap_delay if kidnap else None
+    )
+    task = NavigationTask(sim, rules, np.random.default_rng(ss_goal))
+    task.reset()
+    # the supervisor's own goal changes are switched off: it follows the task's goals
     sup = None
     warm = np.zeros(B, dtype=bool)
     if warmup == "supervisor":
@@ -352,22 +319,9 @@ def closed_loop(
             supervisor or SupervisorConfig(), goal_dwell_steps=2**62, max_segment_steps=2**62
         )
         sup = Supervisor(sim.params, cfg, seed=ss_sup)
-        sup.reset(sim.state, goals=goal)
+        sup.reset(sim.state, goals=task.goal)
         warm[:] = True
-    scored = np.zeros(B, dtype=bool)  # False during the warm-up segment
     done = np.zeros(B, dtype=np.int64)
-    seg_start = np.zeros(B, dtype=np.int64)
-    seg_rooms = [[int(r)] for r in sim.state.room]
-    seg_coll = sim.state.collisions.copy()
-    limit = np.array(
-        [
-            _time_limit(sim, sim.state.pose[b, :2], world.route(seg_rooms[b][0], goal[b]))
-            for b in range(B)
-        ]
-    )
-    dwell_left = np.full(B, -1)
-    kidnap_at = np.full(B, -1)
-    kidnapped_to = np.zeros(B, dtype=np.int64)
     runs: list[Run] = []
     poses, preds = [], []
     trace: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
@@ -377,8 +331,7 @@ def closed_loop(
     room_n = np.zeros(world.n_rooms, dtype=np.int64)
     # room for every scored run to time out and be followed by failed and good warm-ups; a
     # model that fails more often than that scores fewer runs (`summary()["runs"]`)
-    max_steps = int(limit.max() * (4 * (n_runs // B + 1) + 4) + 10_000)
-    restarts = 0
+    max_steps = int(task.limit.max() * (4 * (n_runs // B + 1) + 4) + 10_000)
     bar = progress_bar(
         total=n_runs, desc=desc, disable=not progress, unit="run", position=bar_position
     )
@@ -386,9 +339,9 @@ def closed_loop(
     t = 0
     while (done < quota).any() and t < max_steps:
         true_rooms = np.column_stack([sim.state.room, sim.state.prev_room])
-        cmd = ctrl.act(readings, goal, true_rooms)
+        cmd = ctrl.act(readings, task.goal, true_rooms)
         if warm.any():
-            sup.state.goal[:] = goal
+            sup.state.goal[:] = task.goal
             cmd = np.where(warm[:, None], sup.act(sim.state, readings, perturb=False)[0], cmd)
         readings = sim.step(cmd)
         t += 1
@@ -401,7 +354,7 @@ def closed_loop(
         if t % dl == 0:
             pr = ctrl.predicted_rooms()
             preds.append(pr)
-            live = scored & (done < quota)
+            live = task.scored & (done < quota)
             # the rooms cover the free space: no index is -1 (bincount would raise)
             idx = world.room_index(sim.state.room[live])
             right = pr[live, 0] == sim.state.room[live]
@@ -410,78 +363,23 @@ def closed_loop(
             pdef = live & (sim.state.prev_room > 0)
             prev_ok += int(((pr[:, 1] == sim.state.prev_room) & pdef).sum())
             prev_n += int(pdef.sum())
-        for b in range(B):
-            r = int(sim.state.room[b])
-            if r != seg_rooms[b][-1] and dwell_left[b] < 0:
-                seg_rooms[b].append(r)
-            if kidnap_at[b] >= 0 and t - seg_start[b] == kidnap_at[b]:
-                options = [x for x in world.room_ids if x != r and x != goal[b]]
-                if not options:  # a two-room world: move it elsewhere in its own room
-                    options = [x for x in world.room_ids if x != goal[b]]
-                dest = int(rng.choice(options))
-                sim.teleport([b], sample_poses(sim.params, [dest], rng))
-                kidnapped_to[b] = dest
-                kidnap_at[b] = -1
-                seg_rooms[b] = [dest]
-                limit[b] = (t - seg_start[b]) + _time_limit(
-                    sim, sim.state.pose[b, :2], world.route(dest, int(goal[b]))
-                )
+        ev = task.update()
+        for run in ev.runs:
+            b = run.robot
+            if done[b] >= quota[b]:
                 continue
-            left_goal = False
-            if dwell_left[b] > 0:
-                if r == goal[b]:
-                    dwell_left[b] -= 1
-                    continue
-                # it left the goal room before the dwell ended: the next run starts there, now
-                left_goal, dwell_left[b] = True, 0
-            arrived = dwell_left[b] < 0 and r == goal[b]
-            timeout = dwell_left[b] < 0 and t - seg_start[b] >= limit[b]
-            if arrived or timeout:
-                if scored[b] and done[b] < quota[b]:
-                    n = min(int(t - seg_start[b]), STUCK_STEPS)
-                    stuck = not arrived and is_stuck([p[b, :2] for p in poses[-n:]])
-                    runs.append(
-                        Run(
-                            robot=b,
-                            start_room=seg_rooms[b][0]
-                            if not kidnapped_to[b]
-                            else int(kidnapped_to[b]),
-                            goal=int(goal[b]),
-                            rooms=list(seg_rooms[b]),
-                            completed=bool(arrived),
-                            shortest=bool(arrived and world.is_shortest(seg_rooms[b])),
-                            collisions=int(sim.state.collisions[b] - seg_coll[b]),
-                            steps=int(t - seg_start[b]),
-                            limit=int(limit[b]),
-                            kidnapped_to=int(kidnapped_to[b]),
-                            start_step=int(seg_start[b]),
-                            stuck=stuck,
-                        )
-                    )
-                    done[b] += 1
-                    bar.update(1)
-                if timeout and restart:
-                    # a fresh start, as at t = 0: a goal room, zero states, a warm-up segment
-                    r = int(rng.choice(goals_all))
-                    sim.teleport([b], sample_poses(sim.params, [r], rng), fresh=True)
-                    ctrl.reset([b])
-                    restarts += 1
-                    if sup is not None:
-                        sup.state.last_command[b] = 0
-                scored[b] = arrived or not restart
-                dwell_left[b] = dwell if arrived else 0
-            if dwell_left[b] == 0:
-                start = int(goal[b]) if left_goal else r
-                dwell_left[b] = -1
-                warm[b] = sup is not None and not scored[b]  # a warm-up segment begins
-                goal[b] = draw_goal(start)
-                seg_start[b] = t
-                seg_rooms[b] = [start] if start == r else [start, r]
-                seg_coll[b] = sim.state.collisions[b]
-                kidnapped_to[b] = 0
-                limit[b] = _time_limit(sim, sim.state.pose[b, :2], world.route(start, int(goal[b])))
-                if kidnap and scored[b]:
-                    kidnap_at[b] = kidnap_delay
+            n = min(run.steps, STUCK_STEPS)
+            run.stuck = not run.completed and is_stuck([p[b, :2] for p in poses[-n:]])
+            runs.append(run)
+            done[b] += 1
+            bar.update(1)
+        if ev.restarted.any():
+            # a fresh start, as at t = 0: zero reservoir states and a warm-up segment
+            ctrl.reset(np.flatnonzero(ev.restarted))
+            if sup is not None:
+                sup.state.last_command[ev.restarted] = 0
+        if sup is not None:  # a new unscored segment is a warm-up, driven by the supervisor
+            warm[ev.new_goal] = ~task.scored[ev.new_goal]
     bar.close()
     runs.sort(key=lambda run: (run.robot, run.start_step))
     return ClosedLoopResult(
@@ -490,7 +388,7 @@ def closed_loop(
         loc_previous_total=prev_n,
         poses=np.stack(poses, axis=1) if poses else np.zeros((B, 0, 3)),
         predicted=np.stack(preds, axis=1) if preds else np.zeros((B, 0, 2), dtype=np.int64),
-        restarts=restarts,
+        restarts=task.restarts,
         loc_current_by_room={
             int(r): (int(k), int(n))
             for r, k, n in zip(world.room_ids, room_ok, room_n, strict=True)
@@ -527,8 +425,6 @@ def drive(
     drive step by step (`record`, a `DriveRecord` from the take-over on).
     ConfigError if `start` is no room of the world, `goal` no goal room, or they are the same.
     """
-    from rcnav.teacher.supervisor import Supervisor
-
     world = model.world
     if start not in world.room_ids:
         raise ConfigError(f"drive: world {world.name!r} has no room {start} (start)")
@@ -543,24 +439,23 @@ def drive(
     rng = np.random.default_rng(ss_pick)
     sim = Simulator(world, 1, seed=ss_sim)
     ctrl = Controller(model, 1)
+    sup = None
     if warmup:
         others = world.goal_rooms[world.goal_rooms != start]
         first = int(rng.choice(others)) if others.size else start
         readings = sim.reset(rooms=[first])
-        sup = Supervisor(sim.params, seed=ss_sup)
-        sup.reset(sim.state, goals=np.array([start]))
-        for _ in range(20_000):
-            cmd, _, _ = sup.act(sim.state, readings, perturb=False)
-            if sup.state.goal[0] != start:  # its visit of start is over
-                break
-            ctrl.act(readings, np.array([goal]))
-            readings = sim.step(cmd)
+        goals = [start, goal]
     else:
         readings = sim.reset(rooms=[start])
-    rooms = [int(sim.state.room[0])]
-    limit = max_steps or _time_limit(sim, sim.state.pose[0, :2], world.route(rooms[0], goal))
-    c0 = int(sim.state.collisions[0])
+        goals = [goal]
+    task = NavigationTask(sim, TaskRules(dwell=GOAL_DWELL, warmup=warmup), rng, goals=[goals])
+    task.reset()
+    if warmup:
+        cfg = SupervisorConfig(goal_dwell_steps=2**62, max_segment_steps=2**62)
+        sup = Supervisor(sim.params, cfg, seed=ss_sup)
+        sup.reset(sim.state, goals=task.goal)
     poses, sensors, true_rooms, predicted, contacts = [], [], [], [], []
+    c0, driving = 0, False
 
     def keep() -> None:
         st = sim.state
@@ -570,18 +465,31 @@ def drive(
         predicted.append(ctrl.predicted_rooms()[0])
         contacts.append(int(st.collisions[0]) - c0)
 
-    keep()
-    goal_arr = np.array([goal])
-    reached = rooms[0] == goal
-    steps = 0
-    while not reached and steps < limit:
-        readings = sim.step(ctrl.act(readings, goal_arr))
-        steps += 1
+    def take_over() -> None:
+        nonlocal c0, driving
+        c0, driving = int(sim.state.collisions[0]), True
+        if max_steps:
+            task.limit[0] = max_steps
         keep()
-        r = int(sim.state.room[0])
-        if r != rooms[-1]:
-            rooms.append(r)
-        reached = r == goal
+
+    if not warmup:
+        take_over()
+    run = None
+    while run is None:
+        cmd = ctrl.act(readings, task.goal)
+        if not driving:  # the warm-up and its dwell: the controller only listens
+            sup.state.goal[:] = task.goal
+            cmd = sup.act(sim.state, readings, perturb=False)[0]
+        readings = sim.step(cmd)
+        ev = task.update()
+        if ev.runs:
+            run = ev.runs[0]
+            keep()
+        elif driving:
+            keep()
+        elif ev.new_goal[0]:
+            take_over()
+    reached = run.completed
     record = DriveRecord(
         poses=np.array(poses),
         sensors=np.array(sensors),
@@ -596,10 +504,10 @@ def drive(
     return {
         "poses": record.poses,
         "record": record,
-        "rooms": rooms,
+        "rooms": run.rooms,
         "reached": bool(reached),
-        "steps": steps,
-        "seconds": steps * sim.params.robot.dt,
-        "collisions": int(sim.state.collisions[0]) - c0,
-        "shortest": bool(reached and world.is_shortest(rooms)),
+        "steps": run.steps,
+        "seconds": run.steps * sim.params.robot.dt,
+        "collisions": run.collisions,
+        "shortest": run.shortest,
     }
