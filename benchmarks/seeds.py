@@ -8,9 +8,9 @@ into the configuration: `memory_units=1600`, `hierarchy.memory.leak_rate=0.05`,
 defaults).
 
 Per seed: the defaults trained as `rcnav reproduce` trains them, then the development drive
-(closed-loop seed = seed + 1, with the oracle-rooms and kidnapping drives, as in the report)
-and two held-out drives (closed-loop seeds seed + 101 and seed + 202, which no default was
-chosen on). One JSON line a seed: "loc" (test drive current / previous), "dev", "held_out"
+(the seed tree's drive "development", with the oracle-rooms and kidnapping drives, as in the
+report) and two held-out drives (drives "held-out" 1 and 2 of the seed's tree).
+One JSON line a seed: "loc" (test drive current / previous), "dev", "held_out"
 ([completed, shortest, runs with a collision] a drive), "closed_loop_loc", "oracle",
 "kidnapping", "train_s", "total_s". Last line: JSON of the totals over the seeds, with the
 overrides and the whole configuration driven ("config", seed and runs aside).
@@ -29,11 +29,11 @@ from rcnav.env.world import load_world
 from rcnav.errors import ConfigError
 from rcnav.experiment.closed_loop import closed_loop
 from rcnav.experiment.config import ExperimentConfig
-from rcnav.experiment.evaluation import drive_protocol, evaluate
+from rcnav.experiment.evaluation import drive_protocol, drive_seed, evaluate
 from rcnav.experiment.training import train
 from rcnav.parallel import run_jobs
 
-HELD_OUT = (101, 202)
+HELD_OUT = (1, 2)
 
 
 def _counts(summary: dict) -> list[int]:
@@ -49,8 +49,10 @@ def one_seed(world, seed: int, runs: int, base: ExperimentConfig | None = None) 
     train_s = time.perf_counter() - t
     rep, _ = evaluate(tr.model, cfg, tr.test_set, seed=seed)
     nav = rep["navigation"]
+    protocol = drive_protocol(cfg)
     drives = [
-        partial(closed_loop, tr.model, runs, seed=seed + k, **drive_protocol(cfg)) for k in HELD_OUT
+        partial(closed_loop, tr.model, runs, seed=drive_seed(seed, "held-out", k), **protocol)
+        for k in HELD_OUT
     ]
     held = [_counts(r.summary()) for r in run_jobs(drives)]
     loc = rep["localization"]

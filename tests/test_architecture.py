@@ -16,6 +16,7 @@ LAYERS = {
     "configio": 1,
     "parallel": 1,
     "progress": 1,
+    "seeds": 1,
     "env": 2,
     "teacher": 3,
     "esn": 3,

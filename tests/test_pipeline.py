@@ -1128,7 +1128,7 @@ def test_navigation_members_train_on_recordings_of_their_own(e1):
     alone = train(e1, dataclasses.replace(cfg, nav_members=1))
     base, own = alone.nav_sets[:-1], tr.member_nav_sets[1]
     # member 1: its recording, the shared fresh starts (the same objects), its round
-    assert own[0].meta["seed"] == member_nav_seed(base[0].meta["seed"], 1) != base[0].meta["seed"]
+    assert own[0].meta["seed"] == member_nav_seed(cfg.seed, 1) != base[0].meta["seed"]
     assert not np.array_equal(own[0].sensors, base[0].sensors)
     assert len(own) == len(base) + 1
     assert all(x is y for x, y in zip(own[1:-1], tr.member_nav_sets[0][1:-1], strict=True))

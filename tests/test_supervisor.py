@@ -7,8 +7,9 @@ import pytest
 from independent import bfs_hops, door_graph
 
 from rcnav.env.simulator import Simulator
+from rcnav.env.task import NavigationTask
 from rcnav.errors import ConfigError
-from rcnav.teacher.supervisor import Supervisor, SupervisorConfig
+from rcnav.teacher.supervisor import Supervisor, SupervisorConfig, task_rules
 
 MAX_SPEED = 300.0
 STARTS_PER_ROUTE = 3
@@ -24,6 +25,22 @@ def expected_next(graph: dict[int, set[int]], current: int, goal: int) -> int:
         return goal
     to_goal = bfs_hops(graph, goal)
     return min(n for n in graph[current] if to_goal[n] == to_goal[current] - 1)
+
+
+class Teacher:
+    """The supervisor under its recording task, as `record` runs it: goals from the task."""
+
+    def __init__(self, sim: Simulator, sup: Supervisor, seed: int):
+        self.task = NavigationTask(sim, task_rules(sup.config), np.random.default_rng(seed))
+        self.task.reset()
+        self.sup = sup
+        sup.reset(sim.state, self.task.goal)
+
+    def after_step(self) -> None:
+        """Advance the task by the simulator's step and hand the new goals to the supervisor."""
+        new = self.task.update().new_goal
+        if new.any():
+            self.sup.set_goal(np.flatnonzero(new), self.task.goal[new])
 
 
 def dedup(seq) -> list[int]:
@@ -138,7 +155,7 @@ def long_run(world, n_robots: int, n_steps: int, seed: int, perturb: bool = True
     sim = Simulator(world, n_robots=n_robots, seed=seed)
     sup = Supervisor(sim.params, seed=seed + 1)
     readings = sim.reset()
-    sup.reset(sim.state)
+    teacher = Teacher(sim, sup, seed + 2)
     out = {k: [] for k in ("cmd", "exec", "pert", "room", "segment", "offset", "goal")}
     starts = []  # (t, b, length) of every burst started
     for t in range(n_steps):
@@ -150,10 +167,11 @@ def long_run(world, n_robots: int, n_steps: int, seed: int, perturb: bool = True
         out["exec"].append(executed.copy())
         out["pert"].append(perturbed.copy())
         out["room"].append(sim.state.room.copy())
-        out["segment"].append(sup.state.segment.copy())
+        out["segment"].append(teacher.task.segment.copy())
         out["goal"].append(sup.state.goal.copy())
         out["offset"].append(sup.state.burst_offset.copy())
         readings = sim.step(executed)
+        teacher.after_step()
     res = {k: np.array(v) for k, v in out.items()}
     res["bursts"] = starts
     res["collisions"] = sim.state.collisions.copy()
@@ -247,20 +265,22 @@ def test_same_seed_same_commands(e2):
     assert not np.array_equal(a["cmd"], c["cmd"])
 
 
-def test_goals_given_or_drawn(e2):
+def test_goals_given_and_set(e2):
+    """The supervisor heads for the goals it is given; each new goal gets an interior point."""
     sim = Simulator(e2, n_robots=8, seed=3)
     sup = Supervisor(sim.params, seed=4)
     sim.reset()
-    sup.reset(sim.state)
-    assert np.isin(sup.state.goal, e2.goal_rooms).all()
-    assert np.all(sup.state.goal != sim.state.room)
     goals = np.array([1, 3, 7, 9, 1, 3, 7, 9])
-    sup.reset(sim.state, goals=goals)
+    sup.reset(sim.state, goals)
     assert np.array_equal(sup.state.goal, goals)
-    seg = sup.state.segment.copy()
-    sup.set_goal(np.array([0, 2]), np.array([9, 1]))
+    points = sup.config.interior_points
+    assert ((sup.state.interior >= 0) & (sup.state.interior < points)).all()
+    before = sup.state.interior.copy()
+    for _ in range(20):
+        sup.set_goal(np.array([0, 2]), np.array([9, 1]))
     assert sup.state.goal[0] == 9 and sup.state.goal[2] == 1
-    assert np.array_equal(sup.state.segment - seg, [1, 0, 1, 0, 0, 0, 0, 0])
+    assert np.array_equal(sup.state.goal[[1, 3, 4]], goals[[1, 3, 4]])
+    assert np.array_equal(sup.state.interior[[1, 3, 4]], before[[1, 3, 4]])
 
 
 def test_goal_set_all_visits_non_goal_rooms(e2):
@@ -347,7 +367,7 @@ def test_goal_dwell_moves_on_to_another_point_on_reaching_one(e1):
     cfg = SupervisorConfig(goal_dwell_steps=600)
     sup = Supervisor(sim.params, cfg, seed=4)
     readings = sim.reset()
-    sup.reset(sim.state)
+    teacher = Teacher(sim, sup, 5)
     changes = 0
     for _ in range(5000):
         goal, point = sup.state.goal.copy(), sup.state.interior.copy()
@@ -360,6 +380,7 @@ def test_goal_dwell_moves_on_to_another_point_on_reaching_one(e1):
         assert not np.any(moved & ~reached)  # a new point only on reaching the old one
         changes += int(moved.sum())
         readings = sim.step(executed)
+        teacher.after_step()
     assert changes >= 4
 
 
@@ -368,13 +389,14 @@ def _goal_room_stays(world, cfg, steps=4000, n_robots=4):
     sim = Simulator(world, n_robots=n_robots, seed=7)
     sup = Supervisor(sim.params, cfg, seed=8)
     readings = sim.reset()
-    sup.reset(sim.state)
+    teacher = Teacher(sim, sup, 9)
     rooms, goals = [], []
     for _ in range(steps):
         _, executed, _ = sup.act(sim.state, readings, perturb=False)
         rooms.append(sim.state.room.copy())
         goals.append(sup.state.goal.copy())
         readings = sim.step(executed)
+        teacher.after_step()
     rooms, goals = np.array(rooms), np.array(goals)
     stays = []
     for b in range(n_robots):
@@ -388,9 +410,10 @@ def _goal_room_stays(world, cfg, steps=4000, n_robots=4):
 
 
 def test_goal_dwell_switches_a_fixed_time_into_the_goal_room(e1):
-    """With goal_dwell_steps N each goal is replaced on the robot's (N + 1)-th step inside it."""
+    """With goal_dwell_steps N each goal is replaced on the robot's (N + 2)-th step inside it:
+    the step it arrives, N steps of dwell, then the step that ends the visit."""
     stays = _goal_room_stays(e1, SupervisorConfig(goal_dwell_steps=40))
-    assert len(stays) >= 4 and set(stays) == {41}
+    assert len(stays) >= 4 and set(stays) == {42}
 
 
 # --------------------------------------------------------------------------- steering equations
@@ -436,7 +459,7 @@ def test_steer_follows_its_equations(e2, kwargs):
     sim = Simulator(e2, n_robots=12, seed=11)
     sup = Supervisor(sim.params, SupervisorConfig(**kwargs), seed=12)
     readings = sim.reset()
-    sup.reset(sim.state)
+    teacher = Teacher(sim, sup, 13)
     near_wall = 0
     for t in range(600):
         if t % 20 == 0:
@@ -445,4 +468,5 @@ def test_steer_follows_its_equations(e2, kwargs):
             near_wall += int((readings.max(axis=1) > 0.3).sum())
         _, executed, _ = sup.act(sim.state, readings, perturb=True)
         readings = sim.step(executed)
+        teacher.after_step()
     assert near_wall > 0  # the avoidance and front terms were exercised

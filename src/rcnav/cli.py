@@ -459,8 +459,8 @@ def build_parser() -> argparse.ArgumentParser:
             "--seed",
             type=_count,
             default=None,
-            help="default 0; the closed-loop drives use seed + 1 (navigation, oracle) and "
-            "seed + 2 (kidnapping); reproduce also draws its datasets and reservoirs from it",
+            help="default 0; the root of the run's seed tree: every draw (datasets, reservoirs, "
+            "each closed-loop drive) comes from a named child of it",
         )
         q.add_argument("--quiet", action="store_true", help="no progress bars")
         q.add_argument(

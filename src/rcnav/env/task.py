@@ -296,7 +296,7 @@ class NavigationTask:
             goal=int(self.goal[b]),
             rooms=rooms,
             completed=arrived,
-            shortest=arrived and self.world.is_shortest(rooms),
+            shortest=bool(arrived and self.world.is_shortest(rooms)),
             collisions=int(self.sim.state.collisions[b] - self._seg_coll[b]),
             steps=int(self.t - self.seg_start[b]),
             limit=int(self.limit[b]),

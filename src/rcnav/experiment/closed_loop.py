@@ -23,7 +23,6 @@ run counts as recovered if the robot then reaches the goal within the limit.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -38,6 +37,7 @@ from rcnav.parallel import one_blas_thread
 from rcnav.progress import progress_bar
 from rcnav.rchc.controller import Controller
 from rcnav.rchc.model import RCHC
+from rcnav.seeds import SeedTree
 from rcnav.teacher.recording import Dataset
 from rcnav.teacher.supervisor import Supervisor, SupervisorConfig
 
@@ -269,7 +269,7 @@ def is_stuck(xy: np.ndarray) -> bool:
 def closed_loop(
     model: RCHC,
     n_runs: int,
-    seed: int = 0,
+    seed: int | SeedTree = 0,
     n_robots: int | None = None,
     oracle: bool = False,
     kidnap: bool = False,
@@ -292,7 +292,7 @@ def closed_loop(
     """
     if warmup not in WARMUP_DRIVERS:
         raise ConfigError(f"closed_loop warmup: must be one of {WARMUP_DRIVERS}, got {warmup!r}")
-    checks = [("n_runs", n_runs, 1), ("seed", seed, 0)]
+    checks = [("n_runs", n_runs, 1)] + ([] if isinstance(seed, SeedTree) else [("seed", seed, 0)])
     if n_robots is not None:
         checks.append(("n_robots", n_robots, 1))
     for name, v, least in checks:
@@ -302,24 +302,20 @@ def closed_loop(
     B = int(n_robots or min(n_runs, 16))
     quota = np.full(B, n_runs // B)
     quota[: n_runs % B] += 1
-    ss_sim, ss_goal, ss_sup = np.random.SeedSequence(seed).spawn(3)
-    sim = Simulator(world, B, seed=ss_sim)
+    tree = SeedTree.of(seed)
+    sim = Simulator(world, B, seed=tree.child("simulator").sequence())
     readings = sim.reset()
     ctrl = Controller(model, B, oracle=oracle)
     rules = TaskRules(
         dwell=dwell, restart=restart, warmup=True, kidnap_delay=kidnap_delay if kidnap else None
     )
-    task = NavigationTask(sim, rules, np.random.default_rng(ss_goal))
+    task = NavigationTask(sim, rules, tree.child("task").generator())
     task.reset()
-    # the supervisor's own goal changes are switched off: it follows the task's goals
     sup = None
     warm = np.zeros(B, dtype=bool)
     if warmup == "supervisor":
-        cfg = dataclasses.replace(
-            supervisor or SupervisorConfig(), goal_dwell_steps=2**62, max_segment_steps=2**62
-        )
-        sup = Supervisor(sim.params, cfg, seed=ss_sup)
-        sup.reset(sim.state, goals=task.goal)
+        sup = Supervisor(sim.params, supervisor, seed=tree.child("supervisor").sequence())
+        sup.reset(sim.state, task.goal)
         warm[:] = True
     done = np.zeros(B, dtype=np.int64)
     runs: list[Run] = []
@@ -341,7 +337,6 @@ def closed_loop(
         true_rooms = np.column_stack([sim.state.room, sim.state.prev_room])
         cmd = ctrl.act(readings, task.goal, true_rooms)
         if warm.any():
-            sup.state.goal[:] = task.goal
             cmd = np.where(warm[:, None], sup.act(sim.state, readings, perturb=False)[0], cmd)
         readings = sim.step(cmd)
         t += 1
@@ -378,7 +373,9 @@ def closed_loop(
             ctrl.reset(np.flatnonzero(ev.restarted))
             if sup is not None:
                 sup.state.last_command[ev.restarted] = 0
-        if sup is not None:  # a new unscored segment is a warm-up, driven by the supervisor
+        if sup is not None and ev.new_goal.any():
+            # the supervisor heads for the new goals; an unscored segment is a warm-up, its own
+            sup.set_goal(np.flatnonzero(ev.new_goal), task.goal[ev.new_goal])
             warm[ev.new_goal] = ~task.scored[ev.new_goal]
     bar.close()
     runs.sort(key=lambda run: (run.robot, run.start_step))
@@ -412,7 +409,7 @@ def drive(
     model: RCHC,
     start: int,
     goal: int,
-    seed: int = 0,
+    seed: int | SeedTree = 0,
     warmup: bool = True,
     max_steps: int | None = None,
 ) -> dict:
@@ -435,9 +432,9 @@ def drive(
         )
     if start == goal:
         raise ConfigError(f"drive: start and goal are the same room ({goal})")
-    ss_sim, ss_sup, ss_pick = np.random.SeedSequence(seed).spawn(3)
-    rng = np.random.default_rng(ss_pick)
-    sim = Simulator(world, 1, seed=ss_sim)
+    tree = SeedTree.of(seed)
+    rng = tree.child("task").generator()
+    sim = Simulator(world, 1, seed=tree.child("simulator").sequence())
     ctrl = Controller(model, 1)
     sup = None
     if warmup:
@@ -451,9 +448,8 @@ def drive(
     task = NavigationTask(sim, TaskRules(dwell=GOAL_DWELL, warmup=warmup), rng, goals=[goals])
     task.reset()
     if warmup:
-        cfg = SupervisorConfig(goal_dwell_steps=2**62, max_segment_steps=2**62)
-        sup = Supervisor(sim.params, cfg, seed=ss_sup)
-        sup.reset(sim.state, goals=task.goal)
+        sup = Supervisor(sim.params, seed=tree.child("supervisor").sequence())
+        sup.reset(sim.state, task.goal)
     poses, sensors, true_rooms, predicted, contacts = [], [], [], [], []
     c0, driving = 0, False
 
@@ -478,7 +474,6 @@ def drive(
     while run is None:
         cmd = ctrl.act(readings, task.goal)
         if not driving:  # the warm-up and its dwell: the controller only listens
-            sup.state.goal[:] = task.goal
             cmd = sup.act(sim.state, readings, perturb=False)[0]
         readings = sim.step(cmd)
         ev = task.update()

@@ -19,6 +19,7 @@ from rcnav.experiment.config import ExperimentConfig
 from rcnav.parallel import job_lines, run_jobs, thread_map
 from rcnav.progress import note
 from rcnav.rchc.model import RCHC
+from rcnav.seeds import SeedTree
 from rcnav.teacher.recording import Dataset
 
 
@@ -33,7 +34,14 @@ def _timed(fn: Callable[..., Any], **kw: Any) -> tuple[Any, float]:
     return fn(**kw), time.perf_counter() - t
 
 
-def oracle_drive(model: RCHC, n_runs: int, seed: int, **kw: Any) -> ClosedLoopResult:
+def drive_seed(seed: int, name: str, k: int | None = None) -> SeedTree:
+    """The node of experiment seed `seed`'s tree that closed-loop drive `name` (k) draws from:
+    "development" (the report's navigation and its oracle-rooms twin), "kidnapping", "held-out"."""
+    node = SeedTree(seed).child("drive", name)
+    return node if k is None else node.child(k)
+
+
+def oracle_drive(model: RCHC, n_runs: int, seed: int | SeedTree, **kw: Any) -> ClosedLoopResult:
     """The oracle ablation's drive: the true rooms as the navigation's input."""
     return closed_loop(model, n_runs, seed=seed, oracle=True, desc="eval: oracle rooms", **kw)
 
@@ -94,7 +102,7 @@ def evaluate(
             closed_loop,
             model,
             cfg.kidnap_runs,
-            seed=seed + 2,
+            seed=drive_seed(seed, "kidnapping"),
             kidnap=True,
             desc="eval: kidnapping",
             **drive_protocol(cfg),
@@ -103,7 +111,7 @@ def evaluate(
         closed_loop,
         model,
         n_runs,
-        seed=seed + 1,
+        seed=drive_seed(seed, "development"),
         desc="eval: navigation",
         keep_trace=keep_trace,
         **drive_protocol(cfg),
@@ -113,7 +121,7 @@ def evaluate(
             oracle_drive,
             model,
             n_runs,
-            seed + 1,
+            drive_seed(seed, "development"),
             **drive_protocol(cfg),
         )
     t = time.perf_counter()

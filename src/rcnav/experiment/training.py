@@ -19,6 +19,7 @@ from rcnav.progress import note
 from rcnav.rchc.controller import Controller
 from rcnav.rchc.fitting import NavigationFit
 from rcnav.rchc.model import RCHC
+from rcnav.seeds import SeedTree
 from rcnav.teacher.recording import Dataset, record
 from rcnav.teacher.supervisor import SupervisorConfig
 
@@ -126,7 +127,7 @@ def _recording_plan(cfg: ExperimentConfig, seeds: dict[str, int]) -> list[_Recor
         _Recording(
             cfg.nav_samples,
             nav_robots,
-            member_nav_seed(seeds["nav"], k),
+            member_nav_seed(seeds["root"], k),
             cfg.perturb,
             f"data: navigation, member {k}",
             sup,
@@ -136,19 +137,26 @@ def _recording_plan(cfg: ExperimentConfig, seeds: dict[str, int]) -> list[_Recor
     return plan
 
 
+#: the training's recordings: their keys in `_seeds` and their names in the seed tree
+_RECORDING_SEEDS = {
+    "loc": "localization",
+    "nav": "navigation",
+    "test": "test",
+    "test_p": "test perturbed",
+    "start": "fresh starts",
+}
+
+
+def training_seeds(seed: int) -> SeedTree:
+    """The node of the seed tree all of a training's draws come from."""
+    return SeedTree(seed).child("train")
+
+
 def _seeds(seed: int) -> dict[str, int]:
-    """The training's seeds (the recordings' and the recovery rounds' root)."""
-    ss = np.random.SeedSequence(seed)
-    s_loc, s_nav, s_test, s_rounds, s_test_p = (int(s.generate_state(1)[0]) for s in ss.spawn(5))
-    s_start = int(np.random.SeedSequence([s_rounds, 2000]).spawn(2)[0].generate_state(1)[0])
-    return {
-        "loc": s_loc,
-        "nav": s_nav,
-        "test": s_test,
-        "test_p": s_test_p,
-        "rounds": s_rounds,
-        "start": s_start,
-    }
+    """The recordings' seeds (children of `training_seeds`) and the experiment seed."""
+    tree = training_seeds(seed)
+    out = {key: tree.child("data", name).integer() for key, name in _RECORDING_SEEDS.items()}
+    return {**out, "root": seed}
 
 
 class StageTimer:
@@ -235,17 +243,17 @@ def recovery_round(
     fit: NavigationFit,
     cfg: ExperimentConfig,
     r: int,
-    s_rounds: int,
+    seeds: SeedTree,
     progress: bool,
     bar_position: int | None = None,
 ) -> Dataset:
     """Stage 'recovery round' r on `fit`'s model, in place: the controller drives for a while
     (masked out of the targets), then the supervisor takes over and demonstrates the recovery
     from where the controller strayed; the navigation readout is refitted with the round's data
-    (the navigation states the controller computed on the drive). Returns the round's data."""
-    s_rec, s_hand = (
-        int(x.generate_state(1)[0]) for x in np.random.SeedSequence([s_rounds, 3000 + r]).spawn(2)
-    )
+    (the navigation states the controller computed on the drive). Returns the round's data.
+    Its draws come from `seeds` (the member's node of the seed tree), child ("recovery", r)."""
+    node = seeds.child("recovery", r)
+    s_rec, s_hand = node.child("data").integer(), node.child("handover").integer()
     samples = cfg.recovery_samples if r == 0 else cfg.later_recovery_samples
     driver = ControllerDriver(
         fit.model, cfg.recovery_robots, tuple(cfg.recovery_steps), s_hand, keep_features=True
@@ -276,16 +284,17 @@ def train_member(
     member: RCHC,
     nav_sets: Sequence[Dataset],
     cfg: ExperimentConfig,
-    s_rounds: int,
+    seeds: SeedTree,
     timer: StageTimer,
     bar_position: int | None = None,
 ) -> list[Dataset]:
-    """One navigation member: its fit, then its recovery rounds. Returns its datasets."""
+    """One navigation member: its fit, then its recovery rounds (draws from `seeds`, the
+    member's node of the seed tree). Returns its datasets."""
     with timer.stage("train_navigation"):
         fit = fit_member(member, nav_sets)
     with timer.stage("recovery"):
         for r in range(cfg.recovery_rounds):
-            recovery_round(world, fit, cfg, r, s_rounds, timer.progress, bar_position)
+            recovery_round(world, fit, cfg, r, seeds, timer.progress, bar_position)
     return fit.datasets
 
 
@@ -310,14 +319,18 @@ def train(
         model.fit_localization([rec.loc])
     if cfg.nav_members == 1:
         note("fit navigation", progress)
-        member_sets = [train_member(world, model, rec.member_nav[0], cfg, seeds["rounds"], timer)]
+        # a member's node is named by its reservoir draw: member k of an ensemble is the model
+        # trained alone with that draw
+        tree = training_seeds(cfg.seed).child("member", model.config.nav_draw)
+        member_sets = [train_member(world, model, rec.member_nav[0], cfg, tree, timer)]
     else:
         note(f"train {cfg.nav_members} navigation members", progress)
         t, rounds_before = time.perf_counter(), timer.timings.get("recovery", 0.0)
 
         def then(member: RCHC, line: int | None) -> list[Dataset]:
             k = member.config.nav_draw - model.config.nav_draw
-            return train_member(world, member, rec.member_nav[k], cfg, seeds["rounds"], timer, line)
+            tree = training_seeds(cfg.seed).child("member", member.config.nav_draw)
+            return train_member(world, member, rec.member_nav[k], cfg, tree, timer, line)
 
         draws = _train_draws(model, cfg.nav_members, workers, then)
         model = RCHC.side_by_side([m for m, _ in draws])
@@ -358,9 +371,9 @@ def train(
     )
 
 
-def member_nav_seed(s_nav: int, k: int) -> int:
-    """Seed of navigation member k's own recording (k >= 1; member 0 has the seed's, `s_nav`)."""
-    return int(np.random.SeedSequence([s_nav, 77, k]).generate_state(1)[0])
+def member_nav_seed(seed: int, k: int) -> int:
+    """Seed of navigation member k's own recording (k >= 1; member 0 has the navigation data's)."""
+    return training_seeds(seed).child("member", k, "data", "navigation").integer()
 
 
 def _train_draws(

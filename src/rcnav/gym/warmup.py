@@ -9,7 +9,6 @@ observations of the warm-up (goal B) are returned, for a policy to listen to.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -58,10 +57,7 @@ class Warmups:
 
     def __init__(self, core: NavCore):
         self.core = core
-        # the supervisor follows the given goal: its own goal changes are switched off
-        self.config = dataclasses.replace(
-            core.config.supervisor, goal_dwell_steps=2**62, max_segment_steps=2**62
-        )
+        self.config = core.config.supervisor
         self.fields = shared_fields(core, self.config)
         self._sups: dict[int, Supervisor] = {}
 

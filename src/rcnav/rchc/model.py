@@ -33,6 +33,7 @@ from rcnav.fileio import npz_path
 from rcnav.parallel import one_blas_thread
 from rcnav.rchc.config import HierarchyConfig
 from rcnav.rchc.fitting import NavigationFit
+from rcnav.seeds import SeedTree
 from rcnav.teacher.recording import Dataset, is_number
 
 MODEL_FORMAT = "rc-hc"
@@ -101,7 +102,7 @@ class RCHC:
     def create(cls, world: World, config: HierarchyConfig | None = None) -> RCHC:
         """Fresh random reservoirs sized for `world` (no readouts yet)."""
         config = config or HierarchyConfig()
-        seed_loc = int(np.random.SeedSequence(config.seed).spawn(1)[0].generate_state(1)[0])
+        seed_loc = SeedTree(config.seed).child("reservoir", "localization").integer()
         loc = Reservoir(config.loc.reservoir_config(world_sensor_count(), seed_loc))
         nav, mem = _navigation_reservoirs(world, config)
         return cls(world, config, loc, nav, mem=mem)
@@ -428,10 +429,9 @@ def _draw_reservoirs(
     world: World, config: HierarchyConfig, draw: int
 ) -> tuple[Reservoir, Reservoir | None]:
     """Draw `draw` of the navigation and memory reservoirs of `config`'s seed for `world`."""
-    children = np.random.SeedSequence(config.seed).spawn(3)[1:]
-    if draw:
-        children = np.random.SeedSequence([config.seed, draw]).spawn(2)
-    seed_nav, seed_mem = (int(s.generate_state(1)[0]) for s in children)
+    tree = SeedTree(config.seed).child("reservoir")
+    seed_nav = tree.child("navigation", draw).integer()
+    seed_mem = tree.child("memory", draw).integer()
     R, G = world.n_rooms, len(world.goal_rooms)
     n_rooms = 2 * R + trace_size(world, config)
     n_nav = world_sensor_count() + n_rooms + G

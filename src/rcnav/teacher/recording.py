@@ -12,12 +12,14 @@ import numpy as np
 
 from rcnav.env.robot import RobotParams, SensorParams
 from rcnav.env.simulator import SimState, Simulator
+from rcnav.env.task import NavigationTask
 from rcnav.env.world import World, check_world_stamp
 from rcnav.errors import ConfigError, FileFormatError
 from rcnav.fileio import load_bundle, save_bundle
 from rcnav.parallel import single_blas_thread
 from rcnav.progress import progress_bar
-from rcnav.teacher.supervisor import Supervisor, SupervisorConfig
+from rcnav.seeds import SeedTree
+from rcnav.teacher.supervisor import Supervisor, SupervisorConfig, task_rules
 
 DATASET_KIND = "rcnav-dataset"
 #: 2: the sidecar's body hash is required; version 1 files (some without it) are still read.
@@ -197,11 +199,13 @@ def record(
         raise ConfigError(f"robots: must be a positive integer, got {n_robots!r}")
     n_robots = int(min(n_robots, n_samples))
     T = -(-int(n_samples) // n_robots)
-    sim_ss, sup_ss = np.random.SeedSequence(seed).spawn(2)
-    sim = Simulator(world, n_robots, robot, sensors, seed=sim_ss)
-    sup = Supervisor(sim.params, supervisor, seed=sup_ss)
+    tree = SeedTree(seed)
+    sim = Simulator(world, n_robots, robot, sensors, seed=tree.child("simulator").sequence())
+    sup = Supervisor(sim.params, supervisor, seed=tree.child("supervisor").sequence())
     readings = sim.reset()
-    sup.reset(sim.state)
+    task = NavigationTask(sim, task_rules(sup.config), tree.child("task").generator())
+    task.reset()
+    sup.reset(sim.state, task.goal)
     B, n_s = n_robots, sim.params.sensors.n_sensors
     lim = sim.params.robot.max_speed
     out = {
@@ -219,21 +223,24 @@ def record(
         ):
             cmd, executed, perturbed = sup.act(sim.state, readings, perturb=perturb)
             if driver is not None:
-                d = np.asarray(driver(readings, sup.state.goal, sim.state), dtype=np.float64)
+                d = np.asarray(driver(readings, task.goal, sim.state), dtype=np.float64)
                 drives = ~np.isnan(d).any(axis=1)
                 executed = np.where(drives[:, None], np.clip(d, -lim, lim), executed)
                 if mask_driver:
                     perturbed = perturbed | drives
             out["sensors"][t] = readings
-            out["goal"][t] = sup.state.goal
+            out["goal"][t] = task.goal
             out["room"][t] = sim.state.room
             out["prev_room"][t] = sim.state.prev_room
             out["pose"][t] = sim.state.pose
-            out["segment"][t] = sup.state.segment
+            out["segment"][t] = task.segment
             out["command"][t] = cmd
             out["executed"][t] = executed
             out["perturbed"][t] = perturbed
             readings = sim.step(executed)
+            new = task.update().new_goal
+            if new.any():
+                sup.set_goal(np.flatnonzero(new), task.goal[new])
     arrays = {k: np.ascontiguousarray(np.swapaxes(v, 0, 1)) for k, v in out.items()}
     meta = {
         "world": {"name": world.name, "source": world.source, "sha256": world.sha256},

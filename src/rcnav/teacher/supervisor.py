@@ -5,10 +5,10 @@ ties broken by the smallest room id), so the same junction and goal always give 
 Steering: inside the current room the robot follows the descent direction of a geodesic distance
 field towards a point just beyond the next doorway (fields are computed once per world on a grid,
 costlier near walls), blended with a linear Braitenberg avoidance on the 8 IR readings. In the goal
-room it drives towards random interior points (the next one whenever it reaches one) for
-`goal_dwell_steps` steps (0: until it reaches the first), then a new goal room is drawn (among the
-world's goal rooms, or among all rooms with `goal_set="all"`, which covers every room and door for
-localization).
+room it drives towards random interior points (the next one whenever it reaches one). Its goals
+come from outside (`reset`, `set_goal`): the navigation task (`rcnav.env.task`) gives them, as it
+does the controller's; `goal_set`, `goal_dwell_steps` and `max_segment_steps` are the rules of
+the task under which the supervisor's demonstrations are recorded (`task_rules`).
 """
 
 from __future__ import annotations
@@ -26,15 +26,8 @@ from scipy.sparse.csgraph import dijkstra
 from rcnav.configio import Range, check_ranges
 from rcnav.env.geometry import min_distance_to_segments
 from rcnav.env.simulator import SimParams, SimState
-from rcnav.env.world import World
+from rcnav.env.task import GOAL_SETS, TaskRules, goal_choices
 from rcnav.errors import ConfigError
-
-GOAL_SETS = ("goal", "all")
-
-
-def goal_choices(world: World, goal_set: str) -> np.ndarray:
-    """Room ids the supervisor draws goals from: the world's goal rooms, or every room."""
-    return world.goal_rooms if goal_set == "goal" else world.room_ids
 
 
 @dataclass(frozen=True)
@@ -67,14 +60,14 @@ class SupervisorConfig:
     interior_points: int = 12
     """Random interior points drawn per room."""
     goal_set: str = "goal"
-    """Rooms the next goal is drawn from: goal (the world's goal rooms) or all."""
+    """Rooms the recording's next goal is drawn from: goal (the world's goal rooms) or all."""
     arrive_radius: float = 8.0
     """Distance (cm) at which an interior point counts as reached."""
     goal_dwell_steps: int = 150
-    """Steps in a goal room before the next goal (the evaluation's dwell, so that the data hold
-    its turn back at a doorway just entered); 0: at the first interior point reached."""
+    """Steps in a goal room before the recording's next goal (the evaluation's dwell, so that the
+    data hold its turn back at a doorway just entered); 0: on entering it."""
     max_segment_steps: int = 6000
-    """Steps after which a route segment is given up and a new goal drawn."""
+    """Steps after which a recording's route segment is given up and a new goal drawn."""
     noise_start_prob: float = 0.003
     """Probability per step that a perturbation burst starts."""
     noise_min_len: int = 15
@@ -375,13 +368,9 @@ class SupervisorState:
 
     goal: np.ndarray
     interior: np.ndarray
-    segment_steps: np.ndarray
     burst_left: np.ndarray
     burst_offset: np.ndarray
     last_command: np.ndarray
-    segment: np.ndarray
-    in_goal_steps: np.ndarray
-    dwell: np.ndarray
 
 
 class Supervisor:
@@ -406,11 +395,7 @@ class Supervisor:
         c, world = self.config, params.world
         # the kernels' fixed arguments
         self._lim = float(params.robot.max_speed)
-        self._goal_limits = (
-            float(c.arrive_radius),
-            c.goal_dwell_steps > 0,
-            int(c.max_segment_steps),
-        )
+        self._arrive_radius = float(c.arrive_radius)
         self._tables = (
             world.index_lut,
             world.next_room,
@@ -430,41 +415,23 @@ class Supervisor:
         )
         self.state: SupervisorState | None = None
 
-    def reset(self, sim_state: SimState, goals: np.ndarray | None = None) -> None:
-        """Start an episode: goals (B,) given, or drawn among the other goal rooms."""
+    def reset(self, sim_state: SimState, goals: np.ndarray) -> None:
+        """Start an episode towards goal room ids (B,)."""
         B = sim_state.n_robots
         self.state = SupervisorState(
             goal=np.zeros(B, dtype=np.int64),
             interior=np.zeros(B, dtype=np.int64),
-            segment_steps=np.zeros(B, dtype=np.int64),
             burst_left=np.zeros(B, dtype=np.int64),
             burst_offset=np.zeros((B, 2)),
             last_command=np.zeros((B, 2)),
-            segment=np.zeros(B, dtype=np.int64),
-            in_goal_steps=np.zeros(B, dtype=np.int64),
-            dwell=np.full(B, self.config.goal_dwell_steps, dtype=np.int64),
         )
-        if goals is None:
-            self._new_goal(np.ones(B, dtype=bool), sim_state.room)
-        else:
-            self.state.goal[:] = goals
-            self.state.interior[:] = self.rng.integers(0, self.config.interior_points, B)
-
-    def _new_goal(self, which: np.ndarray, current: np.ndarray) -> None:
-        st, goals = self.state, goal_choices(self.params.world, self.config.goal_set)
-        for b in np.flatnonzero(which):
-            options = goals[goals != current[b]]
-            st.goal[b] = self.rng.choice(options)
-            st.interior[b] = self.rng.integers(0, self.config.interior_points)
-            st.segment_steps[b] = 0
-            st.segment[b] += 1
+        self.set_goal(np.arange(B), goals)
 
     def set_goal(self, index: np.ndarray, goals: np.ndarray) -> None:
-        """Give robots `index` new goal rooms (a new route segment each)."""
-        st = self.state
-        st.goal[index] = goals
-        st.segment[index] += 1
-        st.segment_steps[index] = 0
+        """Give robots `index` (K,) new goal room ids (K,), each with a random interior point."""
+        index = np.asarray(index, dtype=np.int64).reshape(-1)
+        self.state.goal[index] = goals
+        self.state.interior[index] = self.rng.integers(0, self.config.interior_points, index.size)
 
     def steer(self, sim_state: SimState, readings: np.ndarray) -> np.ndarray:
         """The supervisor's wheel commands (B, 2) for the current states and readings.
@@ -505,7 +472,7 @@ class Supervisor:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Supervisor commands (B, 2), executed commands (B, 2) and the perturbation mask (B,)."""
         cfg, st = self.config, self.state
-        self._advance_goals(sim_state)
+        self._next_points(sim_state)
         cmd = self.steer(sim_state, readings)
         st.last_command = cmd
         executed = cmd
@@ -535,30 +502,31 @@ class Supervisor:
             )
         return cmd, executed, perturbed
 
-    def _advance_goals(self, sim_state: SimState) -> None:
-        """Draw a new goal for robots that finished their goal room visit (or timed out)."""
-        cfg, st = self.config, self.state
-        B = sim_state.n_robots
-        near, done = np.zeros(B, dtype=bool), np.zeros(B, dtype=bool)
-        _goal_progress(
+    def _next_points(self, sim_state: SimState) -> None:
+        """A new interior point for robots that reached theirs (rather than circling it)."""
+        near = np.zeros(sim_state.n_robots, dtype=bool)
+        _at_point(
             sim_state.room,
             sim_state.pose,
-            st.goal,
-            st.interior,
+            self.state.goal,
+            self.state.interior,
             self.fields.interior_xy,
             self.params.world.index_lut,
-            st.segment_steps,
-            st.in_goal_steps,
-            st.dwell,
-            self._goal_limits,
+            self._arrive_radius,
             near,
-            done,
         )
         if near.any():
-            # reached before the dwell ends: on to another point, rather than circling this one
-            st.interior[near] = self.rng.integers(0, cfg.interior_points, int(near.sum()))
-        if done.any():
-            self._new_goal(done, sim_state.room)
+            n = int(near.sum())
+            self.state.interior[near] = self.rng.integers(0, self.config.interior_points, n)
+
+
+def task_rules(config: SupervisorConfig) -> TaskRules:
+    """The rules of the task the supervisor's demonstrations are recorded under."""
+    return TaskRules(
+        dwell=int(config.goal_dwell_steps),
+        goal_set=config.goal_set,
+        max_steps=int(config.max_segment_steps),
+    )
 
 
 @numba.njit(cache=True, nogil=True)
@@ -581,38 +549,18 @@ def _apply_bursts(
 
 
 @numba.njit(cache=True, nogil=True)
-def _goal_progress(
+def _at_point(
     room: np.ndarray,
     pose: np.ndarray,
     goal: np.ndarray,
     interior: np.ndarray,
     interior_xy: np.ndarray,
     lut: np.ndarray,
-    segment_steps: np.ndarray,
-    in_goal_steps: np.ndarray,
-    dwell: np.ndarray,
-    limits: tuple,
+    arrive_radius: float,
     near: np.ndarray,
-    done: np.ndarray,
 ) -> None:
-    """One step of the goal-room bookkeeping (B,), in place; near / done: the robots to redraw.
-
-    A robot in its goal room counts its steps there; with a dwell it is done once they exceed
-    its dwell and near while it is within `arrive_radius` of its interior point before that;
-    without one it is done on reaching the point. Any robot is done past `max_segment_steps`.
-    """
-    arrive_radius, use_dwell, max_segment_steps = limits
+    """near (B,): the robot is in its goal room within `arrive_radius` of its interior point."""
     for b in range(len(room)):
-        segment_steps[b] += 1
-        in_goal = room[b] == goal[b]
-        in_goal_steps[b] = in_goal_steps[b] + 1 if in_goal else 0
-        target = interior_xy[_index(lut, goal[b]), interior[b]]
-        at_point = in_goal and math.hypot(pose[b, 0] - target[0], pose[b, 1] - target[1]) < (
-            arrive_radius
-        )
-        if use_dwell:
-            arrived = in_goal_steps[b] > dwell[b]
-            near[b] = at_point and not arrived
-        else:
-            arrived = at_point
-        done[b] = arrived or segment_steps[b] > max_segment_steps
+        if room[b] == goal[b]:
+            target = interior_xy[_index(lut, goal[b]), interior[b]]
+            near[b] = math.hypot(pose[b, 0] - target[0], pose[b, 1] - target[1]) < arrive_radius
