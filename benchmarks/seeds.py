@@ -12,8 +12,9 @@ Per seed: the defaults trained as `rcnav reproduce` trains them, then the develo
 report) and two held-out drives (drives "held-out" 1 and 2 of the seed's tree).
 One JSON line a seed: "loc" (test drive current / previous), "dev", "held_out"
 ([completed, shortest, runs with a collision] a drive), "closed_loop_loc", "oracle",
-"kidnapping", "train_s", "total_s". Last line: JSON of the totals over the seeds, with the
-overrides and the whole configuration driven ("config", seed and runs aside).
+"kidnapping" (the random protocol: [recovered, runs]), "kidnapping_paper", "train_s",
+"total_s". Last line: JSON of the totals over the seeds, with the overrides and the whole
+configuration driven ("config", seed and runs aside).
 """
 
 import dataclasses
@@ -34,6 +35,8 @@ from rcnav.experiment.training import train
 from rcnav.parallel import run_jobs
 
 HELD_OUT = (1, 2)
+#: each kidnapping protocol's key in a seed's line: [recovered, runs]
+_KIDNAP_KEYS = {"random": "kidnapping", "paper": "kidnapping_paper"}
 
 
 def _counts(summary: dict) -> list[int]:
@@ -64,7 +67,11 @@ def one_seed(world, seed: int, runs: int, base: ExperimentConfig | None = None) 
         "held_out": held,
         "closed_loop_loc": nav["closed_loop_localization"]["current_accuracy"],
         "oracle": _counts(rep["navigation_oracle_rooms"]),
-        "kidnapping": [rep["kidnapping"]["recovered"], rep["kidnapping"]["runs"]],
+        **{
+            key: [k["recovered"], k["runs"]]
+            for protocol, k in rep.get("kidnapping", {}).items()
+            for key in [_KIDNAP_KEYS[protocol]]
+        },
         "train_s": round(train_s, 1),
         "total_s": round(time.perf_counter() - t, 1),
     }
@@ -88,10 +95,11 @@ def totals(rows: list[dict]) -> dict:
             all(h[0] == r["runs"] for h in r["held_out"]) for r in rows
         ),
         "oracle_completed": sum(r["oracle"][0] for r in rows),
-        "kidnapping": [
-            sum(r["kidnapping"][0] for r in rows),
-            sum(r["kidnapping"][1] for r in rows),
-        ],
+        **{
+            key: [sum(r[key][0] for r in rows), sum(r[key][1] for r in rows)]
+            for key in _KIDNAP_KEYS.values()
+            if all(key in r for r in rows)
+        },
         "loc_mean": np.mean([r["loc"] for r in rows], axis=0).round(4).tolist(),
         "closed_loop_loc_mean": round(float(np.mean([r["closed_loop_loc"] for r in rows])), 4),
         "total_s": round(sum(r["total_s"] for r in rows), 1),

@@ -98,6 +98,16 @@ def _check_report(report, world_name, seed=0):
     assert ("Where runs first left a shortest path" in markdown_report(report)) == bool(
         nav["wrong_doorways"]
     )
+    assert set(kid) == {"paper", "random"}
+    for k in kid.values():
+        _check_kidnapping(k)
+    assert isinstance(report["wall_time_s"], float) and report["wall_time_s"] > 0
+    assert report["config"]["nav_runs"] == QUICK.nav_runs
+    assert report["config"]["loc_samples"] == QUICK.loc_samples
+
+
+def _check_kidnapping(kid):
+    """One protocol's kidnapping block: counts, rooms moved to and recovery times agree."""
     assert _is_int(kid["runs"]) and _is_int(kid["recovered"])
     assert 0 <= kid["recovered"] <= kid["runs"] == QUICK.kidnap_runs
     if "runs_detail" in kid:  # a kidnapping drive ran
@@ -106,9 +116,18 @@ def _check_report(report, world_name, seed=0):
         assert sum(v["recovered"] for v in by_room.values()) == kid["recovered"]
         moved = [r["kidnapped_to"] for r in kid["runs_detail"]]
         assert {k: v["runs"] for k, v in by_room.items()} == {str(m): moved.count(m) for m in moved}
-    assert isinstance(report["wall_time_s"], float) and report["wall_time_s"] > 0
-    assert report["config"]["nav_runs"] == QUICK.nav_runs
-    assert report["config"]["loc_samples"] == QUICK.loc_samples
+        runs = kid["runs_detail"]
+        back = [r["relocalized"] for r in runs if r["relocalized"] >= 0]
+        assert kid["relocalized"] == len(back)
+        goal = [r["steps"] - r["kidnap_step"] for r in runs if r["completed"]]
+        for q, steps in ((kid["steps_to_relocalize"], back), (kid["steps_to_goal"], goal)):
+            if steps:
+                assert q["n"] == len(steps) and min(steps) <= q["median"] <= q["p90"] <= max(steps)
+            else:
+                assert q is None
+        for r in runs:
+            assert 0 < r["kidnap_step"] < r["steps"] or not r["completed"]
+            assert r["relocalized"] < r["steps"] - r["kidnap_step"] or not r["completed"]
 
 
 def _check_outputs(out, report):
@@ -161,7 +180,8 @@ def test_evaluate_prints_a_summary_line_or_json(e1_run, capsys):
     assert nav["runs"] == QUICK.nav_runs
     assert 0 <= nav["shortest_path"] <= nav["completed"] <= nav["runs"]
     assert "runs_detail" not in nav
-    assert rep["kidnapping"]["runs"] == QUICK.kidnap_runs
+    assert {k["runs"] for k in rep["kidnapping"].values()} == {QUICK.kidnap_runs}
+    assert all("runs_detail" not in k for k in rep["kidnapping"].values())
 
 
 def test_reproduce_e2_quick_averages_two_navigation_members(tmp_path, capsys, e2):
@@ -318,7 +338,8 @@ def test_reproduce_user_world(tmp_path, two_room_text):
     report = json.loads((out / "report.json").read_text())
     assert "kidnapping" not in report
     assert not (out / "kidnapping.png").exists()
-    report["kidnapping"] = {"runs": QUICK.kidnap_runs, "recovered": 0}  # for _check_report
+    blank = {"runs": QUICK.kidnap_runs, "recovered": 0}
+    report["kidnapping"] = {"paper": blank, "random": blank}  # for _check_report
     _check_report(report, "two")
     _check_outputs(out, report)
     assert set(report["navigation"]["per_route"]) <= {"1->2", "2->1"}
@@ -403,7 +424,7 @@ def _fake_report(world: str) -> dict:
             "failure_categories": {"ok": 5, "detour": 2, "timeout": 3},
             "closed_loop_localization": {"current_accuracy": 0.25, "previous_accuracy": 0.75},
         },
-        "kidnapping": {"runs": 4, "recovered": 1, "collisions": 0},
+        "kidnapping": {"random": {"runs": 4, "recovered": 1, "collisions": 0}},
     }
 
 
@@ -414,7 +435,7 @@ def test_markdown_report_puts_paper_beside_ours():
     assert rows["Navigation, shortest path"] == ("5 / 10", "63 / 63")
     assert rows["Navigation, task completion"] == ("7 / 10", "63 / 63")
     assert rows["Navigation, collisions (contact events)"] == ("3", "0")
-    assert rows["Kidnapping, recovered"][0] == "1 / 4"
+    assert rows["Kidnapping (random protocol), recovered"][0] == "1 / 4"
     p = PAPER_RESULTS["e1"]
     assert (p["current_accuracy"], p["shortest_path"], p["runs"]) == (0.975, 63, 63)
     perturbed = "Localization on a test drive with perturbation bursts, current / previous"
@@ -422,9 +443,9 @@ def test_markdown_report_puts_paper_beside_ours():
     rep = _fake_report("e1")
     rep["localization_perturbed"] = {"current_accuracy": 0.75, "previous_accuracy": 0.5}
     assert _table(markdown_report(rep))[perturbed] == ("75.00 % / 50.00 %", "-")
-    by_room = "Kidnapping, recovered by the room moved to"
+    by_room = "Kidnapping (random protocol), recovered by the room moved to"
     assert by_room not in rows
-    rep["kidnapping"]["by_room_moved_to"] = {
+    rep["kidnapping"]["random"]["by_room_moved_to"] = {
         "2": {"runs": 3, "recovered": 1},
         "4": {"runs": 1, "recovered": 0},
     }
@@ -1063,10 +1084,11 @@ def test_evaluation_does_not_depend_on_the_worker_count(e1):
     reps, poses = [], []
     for workers in (1, 2, 3):
         rep, raw = evaluate(tr.model, cfg, tr.test_set, seed=0, workers=workers)
-        assert {"eval_navigation", "eval_oracle", "eval_kidnapping"} <= set(rep["timings"])
+        want = {"eval_navigation", "eval_oracle", "eval_kidnapping_paper", "eval_kidnapping_random"}
+        assert want <= set(rep["timings"])
         reps.append(_strip_timings(rep))
         poses.append(raw["navigation"].poses)
-    assert reps[0]["kidnapping"]["runs"] == 2 and "navigation_oracle_rooms" in reps[0]
+    assert reps[0]["kidnapping"]["paper"]["runs"] == 2 and "navigation_oracle_rooms" in reps[0]
     assert reps[1] == reps[0] and reps[2] == reps[0]
     np.testing.assert_array_equal(poses[1], poses[0])
     np.testing.assert_array_equal(poses[2], poses[0])
@@ -1243,7 +1265,8 @@ def test_warmup_option_reaches_every_closed_loop_drive(e1, monkeypatch):
     model = RCHC.create(e1, HierarchyConfig(seed=1))
     cfg = dataclasses.replace(cfg, kidnap_runs=2, oracle=True)
     evaluation.evaluate(model, cfg, None, seed=0, workers=1)
-    assert len(seen) == 3 and all(w == "controller" for w, _ in seen)
+    # navigation, oracle, and a kidnapping drive a protocol
+    assert len(seen) == 4 and all(w == "controller" for w, _ in seen)
     assert all(s == cfg.supervisor for _, s in seen)
 
 
@@ -1286,3 +1309,16 @@ def test_a_new_run_removes_an_earlier_runs_model_and_figures_first(tmp_path):
         (out / name).write_text("old")
     start_output_dir(out)
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]  # not rcnav's: left alone
+
+
+def test_kidnap_protocols_are_chosen_by_name(e1):
+    """`--kidnap-protocols` (a short form of --set) picks the kidnapping drives; a protocol
+    that does not exist, none at all or one twice is refused, naming the field."""
+    from rcnav.cli import build_parser, experiment_config
+
+    argv = ["reproduce", "--world", "e1", "--out", "x", "--kidnap-protocols", "paper"]
+    assert experiment_config(build_parser().parse_args(argv)).kidnap_protocols == ("paper",)
+    assert ExperimentConfig().kidnap_protocols == ("paper", "random")
+    for bad in (("corridor",), (), ("paper", "paper"), "paper"):
+        with pytest.raises(ConfigError, match="ExperimentConfig.kidnap_protocols"):
+            ExperimentConfig(kidnap_protocols=bad)

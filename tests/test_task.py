@@ -120,7 +120,13 @@ def test_warm_up_segments_are_not_scored(e1):
 
 @pytest.mark.parametrize(
     "kwargs",
-    [{"dwell": -1}, {"goal_set": "corners"}, {"max_steps": 0}, {"kidnap_delay": True}],
+    [
+        {"dwell": -1},
+        {"goal_set": "corners"},
+        {"max_steps": 0},
+        {"kidnap_delay": True},
+        {"kidnap_to": "corridor"},
+    ],
 )
 def test_bad_rules_are_refused(kwargs):
     with pytest.raises(ConfigError, match="TaskRules"):
@@ -132,3 +138,24 @@ def test_goal_sequence_must_name_rooms(e1):
     sim.reset()
     with pytest.raises(ConfigError, match="goals"):
         NavigationTask(sim, goals=[[99]])
+
+
+def test_the_paper_protocol_puts_the_robot_in_another_goal_room(e1, e2):
+    """Fig. 6c: from goal room 3 with the new goal 1, E1's robot can only land in room 2; in
+    every world the room is a goal room, neither the goal nor where the run began."""
+    sim = Simulator(e1, 1, seed=0)
+    sim.reset(rooms=[3])
+    task = NavigationTask(sim, TaskRules(kidnap_delay=5, kidnap_to="paper"), goals=[[1]])
+    task.reset()
+    assert task.kidnap_options(0) == [2]
+    random = NavigationTask(sim, TaskRules(kidnap_delay=5), goals=[[1]])
+    random.reset()
+    assert set(random.kidnap_options(0)) == set(e1.room_ids.tolist()) - {1, 3}
+    _, runs, log = drive(e2, TaskRules(dwell=10, kidnap_delay=7, kidnap_to="paper"), 3000)
+    assert runs
+    for r in runs:
+        assert r.kidnapped_to in e2.goal_rooms and r.kidnapped_to != r.goal
+        assert r.kidnap_step == 7
+    for ev, (before_room, _), room, goal, _ in log:
+        for b in np.flatnonzero(ev.kidnapped):
+            assert room[b] in e2.goal_rooms and room[b] not in (goal[b], before_room[b])

@@ -196,20 +196,23 @@ def _evaluate(args: argparse.Namespace) -> int:
         workers=args.workers,
         keep_trace=bool(args.animate),
     )
-    for block in ("navigation", "kidnapping"):
-        if block in rep:
-            rep[block].pop("runs_detail", None)
+    rep.get("navigation", {}).pop("runs_detail", None)
+    for block in rep.get("kidnapping", {}).values():
+        block.pop("runs_detail", None)
     if args.animate:
         _animate_runs(world, raw["navigation"], args.animate, args.out, not args.quiet)
     if args.json:
         print(json.dumps(rep, indent=2))
     else:
         nav = rep["navigation"]
-        kid = rep.get("kidnapping")
+        kid = "".join(
+            f"; kidnapping ({p}) {k['recovered']}/{k['runs']} recovered"
+            for p, k in rep.get("kidnapping", {}).items()
+        )
         print(
             f"{world.name}: navigation {nav['shortest_path']}/{nav['runs']} shortest, "
             f"{nav['completed']}/{nav['runs']} completed, {nav['collisions']} collisions"
-            + (f"; kidnapping {kid['recovered']}/{kid['runs']} recovered" if kid else "")
+            + kid
             + " (--json: the whole report)"
         )
     return 0
@@ -298,7 +301,8 @@ _frames = _int_from(0, "an integer in [0, 1000]", 1000)
 #: short flags, each an alias of `--set PATH=VALUE`: (flag, path, type or choices, help)
 _ALIASES = (
     ("--nav-runs", "nav_runs", _positive_int, "scored navigation runs (default: the paper's)"),
-    ("--kidnap-runs", "kidnap_runs", _count, "scored kidnapping runs (0: none)"),
+    ("--kidnap-runs", "kidnap_runs", _count, "scored kidnapping runs a protocol (0: none)"),
+    ("--kidnap-protocols", "kidnap_protocols", str, "kidnapping protocols, e.g. paper,random"),
     ("--warmup", "warmup", WARMUP_DRIVERS, "who drives the unscored warm-up segments"),
     ("--recovery-rounds", "recovery_rounds", _count, "rounds of supervisor recoveries"),
     ("--recovery-samples", "recovery_samples", _positive_int, "samples of the first round"),

@@ -9,8 +9,10 @@ times out after its time limit (`time_limit` of its route, or a fixed number of 
 `restart` a timed-out robot is moved to a random pose in a random goal room (fresh state) and
 begins an unscored warm-up segment; with `warmup` every robot's first segment is one too. With
 `kidnap_delay` a robot is moved, that many steps after a scored segment's goal was given, to a
-random pose in a random room that is neither its current room nor its goal. Every finished
-scored segment becomes a `Run`.
+random pose in a room drawn by `kidnap_to`: "random", any room (corridors included) that is
+neither its current room nor its goal; "paper", as in the paper's Fig. 6c, another goal room that
+is neither its goal nor the room the segment began in (in E1 from room 3 with the new goal 1 the
+robot lands in room 2). Every finished scored segment becomes a `Run`.
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ from rcnav.errors import ConfigError
 
 #: where goals are drawn: among the world's goal rooms or among all its rooms
 GOAL_SETS = ("goal", "all")
+#: where a kidnapped robot is put down (`TaskRules.kidnap_to`)
+KIDNAP_PROTOCOLS = ("paper", "random")
 
 
 def time_limit(
@@ -92,6 +96,8 @@ class TaskRules:
     """a robot's first segment, and the one after a restart, is an unscored warm-up"""
     kidnap_delay: int | None = None
     """steps after a scored segment's goal is given at which the robot is kidnapped; None: never"""
+    kidnap_to: str = "random"
+    """where a kidnapped robot is put down: "random" (any other room) or "paper" (Fig. 6c)"""
 
     def __post_init__(self) -> None:
         for name, least in (("dwell", 0), ("max_steps", 1), ("kidnap_delay", 1)):
@@ -100,6 +106,10 @@ class TaskRules:
                 continue
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < least:
                 raise ConfigError(f"TaskRules.{name}: must be an integer >= {least}, got {v!r}")
+        if self.kidnap_to not in KIDNAP_PROTOCOLS:
+            raise ConfigError(
+                f"TaskRules.kidnap_to: must be one of {KIDNAP_PROTOCOLS}, got {self.kidnap_to!r}"
+            )
         if self.goal_set not in GOAL_SETS:
             raise ConfigError(
                 f"TaskRules.goal_set: must be one of {GOAL_SETS}, got {self.goal_set!r}"
@@ -122,6 +132,10 @@ class Run:
     kidnapped_to: int = 0
     start_step: int = 0
     stuck: bool = False
+    kidnap_step: int = -1
+    """steps into the run at which the robot was kidnapped; -1: not kidnapped"""
+    relocalized: int = -1
+    """steps from the kidnap until the predicted current room was right; -1: not measured"""
 
     def category(self) -> str:
         """'ok', 'detour' (not shortest), 'timeout', 'stuck' (timed out standing) or 'collision'."""
@@ -177,6 +191,7 @@ class NavigationTask:
         self._dwell_left = np.full(B, -1, dtype=np.int64)
         self._kidnap_at = np.full(B, -1, dtype=np.int64)
         self._kidnapped_to = np.zeros(B, dtype=np.int64)
+        self._kidnap_step = np.full(B, -1, dtype=np.int64)
         self._seg_coll = np.zeros(B, dtype=np.int64)
         self._last_room = np.zeros(B, dtype=np.int64)
         self._rooms: list[list[int]] = [[] for _ in range(B)]
@@ -218,6 +233,7 @@ class NavigationTask:
         self._last_room[b] = r
         self._seg_coll[b] = self.sim.state.collisions[b]
         self._kidnapped_to[b] = 0
+        self._kidnap_step[b] = -1
         self.limit[b] = self._limit(b, self.world.route(start, int(self.goal[b])))
         delay = self.rules.kidnap_delay
         self._kidnap_at[b] = delay if delay is not None and self.scored[b] else -1
@@ -249,16 +265,27 @@ class NavigationTask:
                 self._end(b, bool(arrived[b]), bool(timeout[b]), bool(left[b]), ev)
         return ev
 
-    def _kidnap(self, b: int, ev: TaskEvents) -> None:
+    def kidnap_options(self, b: int) -> list[int]:
+        """Rooms robot b may be put down in if it is kidnapped now (`TaskRules.kidnap_to`)."""
         r, goal, ids = int(self.sim.state.room[b]), int(self.goal[b]), self.world.room_ids
-        options = [x for x in ids if x != r and x != goal] or [x for x in ids if x != goal]
-        dest = int(self.rng.choice(options))
+        if self.rules.kidnap_to == "paper":
+            away = (r, int(self._rooms[b][0]), goal)
+            options = [int(x) for x in self.world.goal_rooms if x not in away]
+            if options:
+                return options
+        # a two-room world leaves only the robot's own room
+        return [int(x) for x in ids if x != r and x != goal] or [int(x) for x in ids if x != goal]
+
+    def _kidnap(self, b: int, ev: TaskEvents) -> None:
+        goal = int(self.goal[b])
+        dest = int(self.rng.choice(self.kidnap_options(b)))
         self.sim.teleport([b], sample_poses(self.sim.params, [dest], self.rng))
         self._kidnapped_to[b] = dest
         self._kidnap_at[b] = -1
         self._rooms[b] = [dest]
         self._last_room[b] = dest
         elapsed = self.t - int(self.seg_start[b])
+        self._kidnap_step[b] = elapsed
         self.limit[b] = elapsed + self._limit(b, self.world.route(dest, goal))
         ev.kidnapped[b] = True
 
@@ -302,11 +329,13 @@ class NavigationTask:
             limit=int(self.limit[b]),
             kidnapped_to=kid,
             start_step=int(self.seg_start[b]),
+            kidnap_step=int(self._kidnap_step[b]),
         )
 
 
 __all__ = [
     "GOAL_SETS",
+    "KIDNAP_PROTOCOLS",
     "GoalDistance",
     "NavigationTask",
     "Run",

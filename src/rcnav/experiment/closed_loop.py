@@ -49,6 +49,8 @@ STUCK_STEPS = 1000
 STUCK_CM = 5.0
 #: who drives the warm-up segments of `closed_loop`
 WARMUP_DRIVERS = ("supervisor", "controller")
+#: steps after a new goal at which a kidnapping run's robot is moved (about one second)
+KIDNAP_DELAY = 30
 
 
 @dataclass
@@ -158,18 +160,36 @@ class ClosedLoopResult:
         }
 
     def kidnapping_summary(self) -> dict:
-        """Counts of a kidnapping drive: runs, recovered, collisions, and by the room moved to."""
+        """A kidnapping drive: runs, recovered, collisions, by the room moved to, and the steps
+        from the kidnap until the predicted room is right again and until the goal (median,
+        90th percentile)."""
         by_room: dict[str, dict[str, int]] = {}
         for r in sorted(self.runs, key=lambda r: r.kidnapped_to):
             d = by_room.setdefault(str(r.kidnapped_to), {"runs": 0, "recovered": 0})
             d["runs"] += 1
             d["recovered"] += int(r.completed)
+        kidnapped = [r for r in self.runs if r.kidnapped_to]
         return {
             "runs": len(self.runs),
             "recovered": sum(r.completed for r in self.runs),
             "collisions": sum(r.collisions for r in self.runs),
             "by_room_moved_to": by_room,
+            "relocalized": sum(r.relocalized >= 0 for r in kidnapped),
+            "steps_to_relocalize": _quantiles(
+                [r.relocalized for r in kidnapped if r.relocalized >= 0]
+            ),
+            "steps_to_goal": _quantiles(
+                [r.steps - r.kidnap_step for r in kidnapped if r.completed]
+            ),
         }
+
+
+def _quantiles(steps: list[int]) -> dict[str, float] | None:
+    """Median and 90th percentile of step counts; None if there are none."""
+    if not steps:
+        return None
+    q = np.percentile(np.asarray(steps, dtype=np.float64), [50, 90])
+    return {"median": float(q[0]), "p90": float(q[1]), "n": len(steps)}
 
 
 def _per_route(runs: list[Run]) -> dict[str, dict[str, int]]:
@@ -274,7 +294,8 @@ def closed_loop(
     oracle: bool = False,
     kidnap: bool = False,
     dwell: int = GOAL_DWELL,
-    kidnap_delay: int = 30,
+    kidnap_delay: int = KIDNAP_DELAY,
+    kidnap_to: str = "random",
     restart: bool = True,
     progress: bool = False,
     desc: str = "closed loop",
@@ -307,7 +328,11 @@ def closed_loop(
     readings = sim.reset()
     ctrl = Controller(model, B, oracle=oracle)
     rules = TaskRules(
-        dwell=dwell, restart=restart, warmup=True, kidnap_delay=kidnap_delay if kidnap else None
+        dwell=dwell,
+        restart=restart,
+        warmup=True,
+        kidnap_delay=kidnap_delay if kidnap else None,
+        kidnap_to=kidnap_to,
     )
     task = NavigationTask(sim, rules, tree.child("task").generator())
     task.reset()
@@ -332,6 +357,10 @@ def closed_loop(
         total=n_runs, desc=desc, disable=not progress, unit="run", position=bar_position
     )
     dl = model.config.loc.d_t
+    # per robot: the step of its last kidnap (-1: none in this run), the steps until its
+    # predicted current room was right again (-1: not yet)
+    kidnap_t = np.full(B, -1, dtype=np.int64)
+    reloc = np.full(B, -1, dtype=np.int64)
     t = 0
     while (done < quota).any() and t < max_steps:
         true_rooms = np.column_stack([sim.state.room, sim.state.prev_room])
@@ -358,9 +387,16 @@ def closed_loop(
             pdef = live & (sim.state.prev_room > 0)
             prev_ok += int(((pr[:, 1] == sim.state.prev_room) & pdef).sum())
             prev_n += int(pdef.sum())
+            back = (kidnap_t >= 0) & (reloc < 0) & (pr[:, 0] == sim.state.room)
+            reloc[back] = t - kidnap_t[back]
         ev = task.update()
+        kidnap_t[ev.kidnapped] = t
+        reloc[ev.kidnapped] = -1
         for run in ev.runs:
             b = run.robot
+            if run.kidnapped_to:
+                run.relocalized = int(reloc[b])
+                kidnap_t[b] = reloc[b] = -1
             if done[b] >= quota[b]:
                 continue
             n = min(run.steps, STUCK_STEPS)

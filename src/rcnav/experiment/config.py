@@ -12,6 +12,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from rcnav.configio import Range, check_ranges, from_mapping
+from rcnav.env.task import KIDNAP_PROTOCOLS
 from rcnav.env.world import World
 from rcnav.errors import ConfigError
 from rcnav.experiment.closed_loop import WARMUP_DRIVERS
@@ -100,7 +101,9 @@ class ExperimentConfig:
     """Scored closed-loop navigation runs; 0: the paper's count (63 in E1, 23 in E2), else 10 a
     route."""
     kidnap_runs: int = 12
-    """Scored kidnapping runs (Fig. 6c); 0: none."""
+    """Scored kidnapping runs of each protocol (Fig. 6c); 0: none."""
+    kidnap_protocols: tuple[str, ...] = ("paper", "random")
+    """Kidnapping drives: paper (put down in another goal room, Fig. 6c), random (any room)."""
     oracle: bool = True
     """Also drive with the true rooms as the navigation's input (the oracle ablation)."""
     warmup: str = "supervisor"
@@ -166,6 +169,17 @@ class ExperimentConfig:
             raise ConfigError(
                 "ExperimentConfig.recovery_steps: need 1 <= controller min <= max and "
                 f"1 <= supervisor min <= max, got {self.recovery_steps!r}"
+            )
+        kp = self.kidnap_protocols
+        if not (
+            isinstance(kp, tuple)
+            and kp
+            and len(set(kp)) == len(kp)
+            and all(p in KIDNAP_PROTOCOLS for p in kp)
+        ):
+            raise ConfigError(
+                f"ExperimentConfig.kidnap_protocols: one or more of {KIDNAP_PROTOCOLS}, each once, "
+                f"got {kp!r}"
             )
         for name in ("nav_robots", "nav_runs", "kidnap_runs", "start_samples", "seed"):
             v = getattr(self, name)

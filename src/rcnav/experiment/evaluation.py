@@ -34,11 +34,17 @@ def _timed(fn: Callable[..., Any], **kw: Any) -> tuple[Any, float]:
     return fn(**kw), time.perf_counter() - t
 
 
-def drive_seed(seed: int, name: str, k: int | None = None) -> SeedTree:
+def drive_seed(seed: int, name: str, k: int | str | None = None) -> SeedTree:
     """The node of experiment seed `seed`'s tree that closed-loop drive `name` (k) draws from:
-    "development" (the report's navigation and its oracle-rooms twin), "kidnapping", "held-out"."""
+    "development" (the report's navigation and its oracle-rooms twin), "kidnapping" (the random
+    protocol; "kidnapping", "paper" the paper's), "held-out" (1, 2)."""
     node = SeedTree(seed).child("drive", name)
     return node if k is None else node.child(k)
+
+
+def kidnap_seed(seed: int, protocol: str) -> SeedTree:
+    """The node a kidnapping drive of `protocol` draws from (`drive_seed`)."""
+    return drive_seed(seed, "kidnapping", None if protocol == "random" else protocol)
 
 
 def oracle_drive(model: RCHC, n_runs: int, seed: int | SeedTree, **kw: Any) -> ClosedLoopResult:
@@ -95,16 +101,17 @@ def evaluate(
     cfg = cfg.resolve(world)
     n_runs = cfg.nav_runs
     drives: dict[str, Callable[..., ClosedLoopResult]] = {}
-    if cfg.kidnap_runs:
-        # first: its runs are the longest (a goal reached, the kidnap, another goal), so the
+    for protocol in cfg.kidnap_protocols if cfg.kidnap_runs else ():
+        # first: their runs are the longest (a goal reached, the kidnap, another goal), so the
         # others can share the second worker meanwhile
-        drives["kidnapping"] = partial(
+        drives[f"kidnapping {protocol}"] = partial(
             closed_loop,
             model,
             cfg.kidnap_runs,
-            seed=drive_seed(seed, "kidnapping"),
+            seed=kidnap_seed(seed, protocol),
             kidnap=True,
-            desc="eval: kidnapping",
+            kidnap_to=protocol,
+            desc=f"eval: kidnapping, {protocol}",
             **drive_protocol(cfg),
         )
     drives["navigation"] = partial(
@@ -139,12 +146,12 @@ def evaluate(
         orc, timings["eval_oracle"] = results["oracle"]
         out["navigation_oracle_rooms"] = _drive_summary(orc, model.world)
         del out["navigation_oracle_rooms"]["closed_loop_localization"]
-    if "kidnapping" in results:
-        kid, timings["eval_kidnapping"] = results["kidnapping"]
-        out["kidnapping"] = {
+    for protocol in cfg.kidnap_protocols if cfg.kidnap_runs else ():
+        kid, timings[f"eval_kidnapping_{protocol}"] = results[f"kidnapping {protocol}"]
+        out.setdefault("kidnapping", {})[protocol] = {
             **kid.kidnapping_summary(),
             "runs_detail": [dataclasses.asdict(r) for r in kid.runs],
         }
-        raw["kidnapping"] = kid
+        raw.setdefault("kidnapping", {})[protocol] = kid
     out["timings"] = timings
     return out, raw

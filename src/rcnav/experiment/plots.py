@@ -350,3 +350,34 @@ def kidnap_figure(world: World, result: ClosedLoopResult, before: int = 300) -> 
         fontsize=10,
     )
     return fig
+
+
+def kidnap_recovery_figure(results: dict[str, ClosedLoopResult]) -> plt.Figure:
+    """Per kidnapping protocol, the share of kidnapped runs whose predicted current room is right
+    again (left) and whose goal is reached (right) within t seconds of the kidnap."""
+    fig, axes = plt.subplots(1, 2, figsize=(9.0, 3.6), sharey=True)
+    for k, (protocol, res) in enumerate(results.items()):
+        runs = [r for r in res.runs if r.kidnapped_to]
+        if not runs:
+            continue
+        reloc = [r.relocalized for r in runs if r.relocalized >= 0]
+        goal = [r.steps - r.kidnap_step for r in runs if r.completed]
+        for ax, steps in zip(axes, (reloc, goal), strict=True):
+            t = np.sort(np.asarray(steps, dtype=float)) * res.dt
+            share = np.arange(1, len(t) + 1) / len(runs)
+            ax.step(
+                np.r_[0.0, t],
+                np.r_[0.0, share],
+                where="post",
+                color=PATH_COLOURS[k],
+                label=f"{protocol} ({len(steps)} / {len(runs)})",
+            )
+    for ax, what in zip(axes, ("predicted room right again", "goal reached"), strict=True):
+        ax.set_xlabel("seconds after the kidnap")
+        ax.set_title(what, fontsize=10)
+        ax.set_ylim(0, 1.02)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right", fontsize=8)
+    axes[0].set_ylabel("share of kidnapped runs")
+    fig.tight_layout()
+    return fig

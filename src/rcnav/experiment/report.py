@@ -53,15 +53,21 @@ def markdown_report(report: dict[str, Any]) -> str:
             "-" if paper.get("collisions") is None else str(paper["collisions"]),
         ),
     ]
-    if "kidnapping" in report:
-        k = report["kidnapping"]
-        rows.append(("Kidnapping, recovered", frac(k["recovered"], k["runs"]), "shown (Fig. 6c)"))
+    for protocol, k in report.get("kidnapping", {}).items():
+        paper_cell = "shown (Fig. 6c)" if protocol == "paper" else "-"
+        name = f"Kidnapping ({protocol} protocol)"
+        rows.append((f"{name}, recovered", frac(k["recovered"], k["runs"]), paper_cell))
+        for key, what in (("steps_to_relocalize", "room right again"), ("steps_to_goal", "goal")):
+            q = k.get(key)
+            if q:
+                cell = f"median {q['median']:.0f}, 90th percentile {q['p90']:.0f} (n = {q['n']})"
+                rows.append((f"{name}, steps from the kidnap until the {what}", cell, "-"))
         if k.get("by_room_moved_to"):
             cells = [
                 f"{room}: {frac(v['recovered'], v['runs'])}"
                 for room, v in k["by_room_moved_to"].items()
             ]
-            rows.append(("Kidnapping, recovered by the room moved to", ", ".join(cells), "-"))
+            rows.append((f"{name}, recovered by the room moved to", ", ".join(cells), "-"))
     if "localization_perturbed" in report:
         lp = report["localization_perturbed"]
         rows.insert(
@@ -186,6 +192,11 @@ FIGURE_CAPTIONS = {
         "A kidnapping run (cf. Fig. 6c): soon after its new goal the robot is taken and put "
         "down in another room (triangles), from where it has to find the goal.",
     ),
+    "kidnap_recovery.png": (
+        "recovery times after a kidnap",
+        "After each kidnap: the share of runs whose predicted current room is right again "
+        "(left) and whose goal is reached (right) within a given time, per protocol.",
+    ),
 }
 
 
@@ -227,13 +238,14 @@ _PROTOCOL = (
     "random pose in a random goal room, zeroed reservoir states, a new warm-up), so every run "
     "starts in a goal room. Completion: the goal room is reached within 3x the doorway path "
     "length at 70 % top speed + 20 s. Shortest path: the rooms visited form a shortest path of "
-    "the door graph. Kidnapping: 30 steps after a new goal, the robot is moved to a random room "
-    "other than its current one and the goal."
+    "the door graph. Kidnapping: 30 steps after a new goal, the robot is moved to a random pose "
+    "in another room: protocol paper, another goal room, neither the goal nor the one the run "
+    "began in (Fig. 6c); protocol random, any room but its current one and the goal."
 )
 
 
 #: the figures `write_figures` may write, and the files of a finished reproduction's report
-FIGURES = ("localization.png", "trajectories.png", "kidnapping.png")
+FIGURES = ("localization.png", "trajectories.png", "kidnapping.png", "kidnap_recovery.png")
 REPORT_FILES = ("report.json", "report.md")
 
 
@@ -252,7 +264,10 @@ def write_figures(out: Path, world: World, model: RCHC, raw: dict[str, Any]) -> 
         plots.runs_figure(world, nav, "RC-HC closed-loop runs"), out / "trajectories.png"
     )
     names.append("trajectories.png")
-    if "kidnapping" in raw and raw["kidnapping"].runs:
-        plots.save_figure(plots.kidnap_figure(world, raw["kidnapping"]), out / "kidnapping.png")
-        names.append("kidnapping.png")
+    kid = {p: r for p, r in raw.get("kidnapping", {}).items() if r.runs}
+    if kid:
+        shown = kid.get("paper") or next(iter(kid.values()))
+        plots.save_figure(plots.kidnap_figure(world, shown), out / "kidnapping.png")
+        plots.save_figure(plots.kidnap_recovery_figure(kid), out / "kidnap_recovery.png")
+        names += ["kidnapping.png", "kidnap_recovery.png"]
     return names
