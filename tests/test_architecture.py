@@ -23,7 +23,8 @@ LAYERS = {
     "rchc": 4,
     "experiment": 5,
     "gym": 5,
-    "cli": 6,
+    "cli_args": 6,
+    "cli": 7,
 }
 
 

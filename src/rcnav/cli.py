@@ -3,15 +3,21 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
-from collections.abc import Callable, Sequence
-from typing import Any
+from collections.abc import Sequence
 
-from rcnav.configio import parse_assignment
+from rcnav.cli_args import (
+    Parser,
+    add_config_options,
+    add_eval_options,
+    experiment_config,
+    frame_count,
+    nonnegative_int,
+    robot_count,
+    sample_count,
+    seed_count,
+)
 from rcnav.errors import ConfigError, FileFormatError, RcnavError
-from rcnav.experiment.closed_loop import WARMUP_DRIVERS
-from rcnav.experiment.config import PRESETS
 
 
 def _world_check(args: argparse.Namespace) -> int:
@@ -76,43 +82,6 @@ def _dataset_show(args: argparse.Namespace) -> int:
     path = save_figure(dataset_figure(world, data, args.sequences, args.steps), args.out)
     print(f"wrote {path}")
     return 0
-
-
-class _SetAction(argparse.Action):
-    """`--set PATH=VALUE` and its short aliases: (path, value) pairs in command-line order."""
-
-    def __init__(self, *args: Any, path: str | None = None, **kw: Any) -> None:
-        self.path = path
-        super().__init__(*args, **kw)
-
-    def __call__(self, parser, namespace, values, option_string=None) -> None:
-        sets = list(getattr(namespace, "sets", None) or [])
-        if self.path is None:
-            sets.append(parse_assignment(values))
-        else:
-            sets.append((self.path, self.const if self.nargs == 0 else values))
-        namespace.sets = sets
-
-
-def experiment_config(args: argparse.Namespace):
-    """The configuration the options name: the preset (default: rcnav's defaults), `--config
-    FILE`, `--quick`'s sizes, then each `--set` and short alias in command-line order."""
-    from rcnav.configio import load_toml, set_path
-    from rcnav.experiment.config import ExperimentConfig
-
-    cfg = ExperimentConfig.preset(getattr(args, "preset", None) or "rcnav")
-    if getattr(args, "config", None):
-        cfg = load_toml(cfg, args.config)
-    if getattr(args, "quick", False):
-        cfg = cfg.with_quick_sizes()
-    for path, value in getattr(args, "sets", None) or []:
-        if path == "dtype":  # --dtype: every reservoir
-            cfg = dataclasses.replace(cfg, hierarchy=cfg.hierarchy.with_dtype(value))
-        else:
-            cfg = set_path(cfg, path, value)
-    if getattr(args, "seed", None) is not None:
-        cfg = dataclasses.replace(cfg, seed=args.seed)
-    return cfg
 
 
 def _config_show(args: argparse.Namespace) -> int:
@@ -272,47 +241,6 @@ def _drive(args: argparse.Namespace) -> int:
 FIGURE_OUT_HELP = "figure file, in the format its suffix names (.png, .pdf, .svg; none: .png)"
 
 
-def _int_from(lowest: int, what: str, highest: int = 2**63 - 1) -> Callable[[str], int]:
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            v = lowest - 1
-        if not lowest <= v <= highest:
-            shown = text if len(text) <= 40 else f"{text[:20]}...({len(text)} characters)"
-            raise argparse.ArgumentTypeError(f"expected {what}, got {shown!r}")
-        return v
-
-    return parse
-
-
-_positive_int = _int_from(1, "a positive integer")
-_count = _int_from(0, "an integer >= 0")
-_seeds = _int_from(1, "an integer in [1, 10000]", 10_000)
-_workers = _int_from(1, "an integer in [1, 256]", 256)
-_samples = _int_from(1, "an integer in [1, 20000000]", 20_000_000)
-_robots = _int_from(1, "an integer in [1, 1024]", 1024)
-_frames = _int_from(0, "an integer in [0, 1000]", 1000)
-
-
-#: short flags, each an alias of `--set PATH=VALUE`: (flag, path, type or choices, help)
-_ALIASES = (
-    ("--nav-runs", "nav_runs", _positive_int, "scored navigation runs (default: the paper's)"),
-    ("--kidnap-runs", "kidnap_runs", _count, "scored kidnapping runs (0: none)"),
-    ("--warmup", "warmup", WARMUP_DRIVERS, "who drives the unscored warm-up segments"),
-    ("--recovery-rounds", "recovery_rounds", _count, "rounds of supervisor recoveries"),
-    ("--recovery-samples", "recovery_samples", _positive_int, "samples of the first round"),
-    ("--later-recovery-samples", "later_recovery_samples", _positive_int, "of each later round"),
-    ("--nav-robots", "nav_robots", _positive_int, "robots recording the navigation data"),
-    ("--loc-units", "hierarchy.loc.n_units", _positive_int, "localization reservoir size"),
-    ("--loc-samples", "loc_samples", _positive_int, "localization training samples"),
-    ("--nav-samples", "nav_samples", _positive_int, "navigation training samples"),
-    ("--nav-members", "nav_members", _positive_int, "navigation draws averaged"),
-    ("--memory-units", "memory_units", _positive_int, "memory reservoir size"),
-    ("--dtype", "dtype", ("float64", "float32"), "every reservoir's weights and states"),
-)
-
-
 def package_version() -> str:
     """The installed package's version (its metadata), else the source tree's `__version__`."""
     from importlib.metadata import PackageNotFoundError, version
@@ -344,19 +272,11 @@ Each command's options: rcnav COMMAND --help
 """
 
 
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line (the usage is in --help)."""
-
-    def error(self, message: str):  # type: ignore[override]
-        print(f"{self.prog}: error: {message} (see --help)", file=sys.stderr)
-        sys.exit(2)
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     from rcnav.experiment.ablations import ABLATIONS
 
-    p = _Parser(
+    p = Parser(
         prog="rcnav",
         description=DESCRIPTION,
         epilog=EXAMPLES,
@@ -384,12 +304,12 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--world", required=True, help="built-in name or TOML path")
     g.add_argument(
         "--samples",
-        type=_samples,
+        type=sample_count,
         default=PAPER_SIZES["loc_train"],
         help="control steps to record in all (default: the paper's 500,000)",
     )
-    g.add_argument("--seed", type=_count, default=0, help="seed of the drives (default 0)")
-    g.add_argument("--robots", type=_robots, default=32, help="robots recorded at once")
+    g.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the drives (default 0)")
+    g.add_argument("--robots", type=robot_count, default=32, help="robots recorded at once")
     g.add_argument("--no-perturb", action="store_true", help="no noise-injection bursts")
     g.add_argument(
         "--out",
@@ -406,70 +326,11 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("dataset", help="a dataset's .npz (its .json sidecar beside it)")
     d.add_argument("--out", required=True, help=FIGURE_OUT_HELP)
     d.add_argument("--world", default=None, help="world (default: the one the dataset names)")
-    d.add_argument("--sequences", type=_seeds, default=2, help="sequences to draw (default 2)")
+    d.add_argument("--sequences", type=seed_count, default=2, help="sequences to draw (default 2)")
     d.add_argument(
-        "--steps", type=_samples, default=6000, help="first steps of each (default 6000)"
+        "--steps", type=sample_count, default=6000, help="first steps of each (default 6000)"
     )
     d.set_defaults(func=_dataset_show)
-
-    def add_config_options(q: argparse.ArgumentParser) -> None:
-        q.add_argument(
-            "--preset",
-            choices=PRESETS,
-            default=None,
-            help="start from a named configuration: rcnav (the defaults) or paper (the paper's "
-            "system as written; docs/decisions.md)",
-        )
-        q.add_argument(
-            "--config",
-            metavar="FILE.toml",
-            default=None,
-            help="start from this configuration file (as `rcnav config show` writes it)",
-        )
-        q.add_argument(
-            "--set",
-            action=_SetAction,
-            metavar="PATH=VALUE",
-            help="set any configuration field, dotted (hierarchy.loc.n_units=400); repeatable, "
-            "applied in order after --config; see `rcnav config show`",
-        )
-        q.add_argument("--quick", action="store_true", help="a small smoke-sized run")
-        short = q.add_argument_group("short forms of --set")
-        for flag, path, kind, text in _ALIASES:
-            extra = {"choices": kind} if isinstance(kind, tuple) else {"type": kind}
-            short.add_argument(
-                flag,
-                action=_SetAction,
-                path=path,
-                metavar=path.split(".")[-1].upper(),
-                help=text,
-                **extra,
-            )
-        short.add_argument(
-            "--shared-nav-data",
-            action=_SetAction,
-            path="member_nav_data",
-            nargs=0,
-            const="false",
-            help="member_nav_data=false: every navigation member on the first recording",
-        )
-
-    def add_eval_options(q: argparse.ArgumentParser) -> None:
-        q.add_argument(
-            "--seed",
-            type=_count,
-            default=None,
-            help="default 0; the root of the run's seed tree: every draw (datasets, reservoirs, "
-            "each closed-loop drive) comes from a named child of it",
-        )
-        q.add_argument("--quiet", action="store_true", help="no progress bars")
-        q.add_argument(
-            "--workers",
-            type=_workers,
-            default=None,
-            help="processes for the recordings and closed-loop drives (default: one per core; "
-            "the results do not depend on it)",
-        )
 
     cs = sub.add_parser("config", help="show the configuration a run uses").add_subparsers(
         dest="config_command", required=True
@@ -479,14 +340,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     show.add_argument("--world", default=None, help="resolve the per-world choices for it")
     show.add_argument("--bare", action="store_true", help="no field docs as comments")
-    show.add_argument("--seed", type=_count, default=None, help="the run's seed (default 0)")
+    show.add_argument(
+        "--seed", type=nonnegative_int, default=None, help="the run's seed (default 0)"
+    )
     add_config_options(show)
     show.set_defaults(func=_config_show)
 
     r = sub.add_parser("reproduce", help="datasets, training, evaluation, report and figures")
     r.add_argument("--world", default="e1", help="built-in name or TOML path (default e1)")
     r.add_argument("--out", required=True, help="output directory")
-    r.add_argument("--seeds", type=_seeds, default=1, help="random reservoirs to try")
+    r.add_argument("--seeds", type=seed_count, default=1, help="random reservoirs to try")
     r.add_argument(
         "--ablations",
         nargs="?",
@@ -505,7 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--world", required=True, help="the model's world: built-in name or TOML path")
     e.add_argument(
         "--animate",
-        type=_frames,
+        type=frame_count,
         default=0,
         metavar="N",
         help="animate the first N navigation runs as --out/run_000.gif, ... (default 0: none)",
@@ -527,7 +390,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     dr.add_argument(
         "--seed",
-        type=_count,
+        type=nonnegative_int,
         default=0,
         help="seed of the start pose, noise and warm-up (default 0)",
     )

@@ -33,17 +33,16 @@ at most 15 % non-zero entries (a sparse W, stacked or not) is run as a compresse
 weights, so a saved and loaded reservoir runs the same way.
 Persistence stores the weight arrays themselves and loads them as they are (no regeneration), so a
 saved model does not depend on numpy's random streams; shapes and dtype are checked against the
-stored config.
+stored config. Bundles of named modules (`save_modules`, `load_modules`) are
+`rcnav.esn.persistence`, re-exported here.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numba
@@ -51,17 +50,17 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rcnav.errors import ConfigError, FileFormatError
-from rcnav.esn.readout import Readout
-from rcnav.fileio import load_bundle, save_bundle
+from rcnav.esn.persistence import (
+    ESN_FORMAT_VERSION,
+    ESN_KIND,
+    ESN_LEGACY_VERSIONS,
+    load_modules,
+    save_modules,
+)
 from rcnav.parallel import one_blas_thread, thread_map
 
 LEAK_FORMS = ("paper", "standard")
 DTYPES = {"float64": np.float64, "float32": np.float32}
-
-ESN_KIND = "rcnav.esn"
-#: 2: the sidecar's body hash is required; version 1 files (some without it) are still read.
-ESN_FORMAT_VERSION = 2
-ESN_LEGACY_VERSIONS = (1,)
 
 # `run` splits a batch into halves of >= 8 sequences from this much work (B T N^2) on
 _THREAD_WORK = 50_000_000
@@ -492,60 +491,14 @@ def _generate_weights(c: ReservoirConfig) -> tuple[np.ndarray, np.ndarray, np.nd
     return W_in, W, bias
 
 
-# ESN bundles: one or more named modules (reservoir + readout) in one .npz + JSON pair.
-
-_MODULE_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_-]*$")
-
-
-def save_modules(
-    path: str | Path,
-    modules: Mapping[str, tuple[Reservoir, Readout]],
-    extra_meta: Mapping[str, Any] | None = None,
-) -> Path:
-    """Save named (reservoir, readout) modules to one bundle; arrays are '<name>.W', ..."""
-    if not modules:
-        raise ConfigError("no modules to save")
-    arrays: dict[str, np.ndarray] = {}
-    meta_modules: dict[str, Any] = {}
-    for name, (res, ro) in modules.items():
-        if not _MODULE_NAME.match(name):
-            raise ConfigError(f"module name must match {_MODULE_NAME.pattern}, got {name!r}")
-        if ro.n_features != res.n_units:
-            raise ConfigError(
-                f"module {name!r}: readout has {ro.n_features} features, reservoir "
-                f"{res.n_units} units"
-            )
-        arrays.update(res.to_arrays(f"{name}."))
-        arrays.update(ro.to_arrays(f"{name}.readout."))
-        meta_modules[name] = {"reservoir": res.to_meta(), "readout": ro.to_meta()}
-    meta = {"modules": meta_modules, "extra": dict(extra_meta or {})}
-    return save_bundle(path, ESN_KIND, ESN_FORMAT_VERSION, arrays, meta)
-
-
-def load_modules(
-    path: str | Path,
-) -> tuple[dict[str, tuple[Reservoir, Readout]], dict[str, Any]]:
-    """Load a bundle from `save_modules`: ({name: (reservoir, readout)}, extra_meta)."""
-    arrays, meta = load_bundle(path, ESN_KIND, ESN_FORMAT_VERSION, legacy=ESN_LEGACY_VERSIONS)
-    src = str(path)
-    modules_meta = meta.get("modules")
-    if not isinstance(modules_meta, dict) or not modules_meta:
-        raise FileFormatError(f"{src}: field 'modules' is missing or empty")
-    out: dict[str, tuple[Reservoir, Readout]] = {}
-    for name, m in modules_meta.items():
-        if not isinstance(m, dict) or not isinstance(m.get("reservoir"), dict):
-            raise FileFormatError(f"{src}: field 'modules.{name}.reservoir' is missing")
-        if not isinstance(m.get("readout"), dict):
-            raise FileFormatError(f"{src}: field 'modules.{name}.readout' is missing")
-        res = Reservoir.from_arrays(arrays, m["reservoir"], f"{name}.", f"{src} [{name}]")
-        ro = Readout.from_arrays(arrays, m["readout"], f"{name}.readout.", f"{src} [{name}]")
-        if ro.n_features != res.n_units:
-            raise FileFormatError(
-                f"{src} [{name}]: readout has {ro.n_features} features, reservoir "
-                f"{res.n_units} units"
-            )
-        out[name] = (res, ro)
-    extra = meta.get("extra", {})
-    if not isinstance(extra, dict):
-        raise FileFormatError(f"{src}: field 'extra' must be a JSON object")
-    return out, extra
+__all__ = [
+    "DTYPES",
+    "ESN_FORMAT_VERSION",
+    "ESN_KIND",
+    "ESN_LEGACY_VERSIONS",
+    "LEAK_FORMS",
+    "Reservoir",
+    "ReservoirConfig",
+    "load_modules",
+    "save_modules",
+]

@@ -1,0 +1,166 @@
+"""The command line's options: value parsers, `--set` and its short aliases, and the
+configuration they name (`experiment_config`); `rcnav.cli` builds the commands from them."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from collections.abc import Callable
+from typing import Any
+
+from rcnav.configio import parse_assignment
+from rcnav.experiment.closed_loop import WARMUP_DRIVERS
+from rcnav.experiment.config import PRESETS
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (the usage is in --help)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        print(f"{self.prog}: error: {message} (see --help)", file=sys.stderr)
+        sys.exit(2)
+
+
+class SetAction(argparse.Action):
+    """`--set PATH=VALUE` and its short aliases: (path, value) pairs in command-line order."""
+
+    def __init__(self, *args: Any, path: str | None = None, **kw: Any) -> None:
+        self.path = path
+        super().__init__(*args, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        sets = list(getattr(namespace, "sets", None) or [])
+        if self.path is None:
+            sets.append(parse_assignment(values))
+        else:
+            sets.append((self.path, self.const if self.nargs == 0 else values))
+        namespace.sets = sets
+
+
+def experiment_config(args: argparse.Namespace):
+    """The configuration the options name: the preset (default: rcnav's defaults), `--config
+    FILE`, `--quick`'s sizes, then each `--set` and short alias in command-line order."""
+    from rcnav.configio import load_toml, set_path
+    from rcnav.experiment.config import ExperimentConfig
+
+    cfg = ExperimentConfig.preset(getattr(args, "preset", None) or "rcnav")
+    if getattr(args, "config", None):
+        cfg = load_toml(cfg, args.config)
+    if getattr(args, "quick", False):
+        cfg = cfg.with_quick_sizes()
+    for path, value in getattr(args, "sets", None) or []:
+        if path == "dtype":  # --dtype: every reservoir
+            cfg = dataclasses.replace(cfg, hierarchy=cfg.hierarchy.with_dtype(value))
+        else:
+            cfg = set_path(cfg, path, value)
+    if getattr(args, "seed", None) is not None:
+        cfg = dataclasses.replace(cfg, seed=args.seed)
+    return cfg
+
+
+def int_from(lowest: int, what: str, highest: int = 2**63 - 1) -> Callable[[str], int]:
+    """An argparse type: integers in [lowest, highest], else an error saying it expected `what`."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            v = lowest - 1
+        if not lowest <= v <= highest:
+            shown = text if len(text) <= 40 else f"{text[:20]}...({len(text)} characters)"
+            raise argparse.ArgumentTypeError(f"expected {what}, got {shown!r}")
+        return v
+
+    return parse
+
+
+positive_int = int_from(1, "a positive integer")
+nonnegative_int = int_from(0, "an integer >= 0")
+seed_count = int_from(1, "an integer in [1, 10000]", 10_000)
+worker_count = int_from(1, "an integer in [1, 256]", 256)
+sample_count = int_from(1, "an integer in [1, 20000000]", 20_000_000)
+robot_count = int_from(1, "an integer in [1, 1024]", 1024)
+frame_count = int_from(0, "an integer in [0, 1000]", 1000)
+
+
+#: short flags, each an alias of `--set PATH=VALUE`: (flag, path, type or choices, help)
+ALIASES = (
+    ("--nav-runs", "nav_runs", positive_int, "scored navigation runs (default: the paper's)"),
+    ("--kidnap-runs", "kidnap_runs", nonnegative_int, "scored kidnapping runs (0: none)"),
+    ("--warmup", "warmup", WARMUP_DRIVERS, "who drives the unscored warm-up segments"),
+    ("--recovery-rounds", "recovery_rounds", nonnegative_int, "rounds of supervisor recoveries"),
+    ("--recovery-samples", "recovery_samples", positive_int, "samples of the first round"),
+    ("--later-recovery-samples", "later_recovery_samples", positive_int, "of each later round"),
+    ("--nav-robots", "nav_robots", positive_int, "robots recording the navigation data"),
+    ("--loc-units", "hierarchy.loc.n_units", positive_int, "localization reservoir size"),
+    ("--loc-samples", "loc_samples", positive_int, "localization training samples"),
+    ("--nav-samples", "nav_samples", positive_int, "navigation training samples"),
+    ("--nav-members", "nav_members", positive_int, "navigation draws averaged"),
+    ("--memory-units", "memory_units", positive_int, "memory reservoir size"),
+    ("--dtype", "dtype", ("float64", "float32"), "every reservoir's weights and states"),
+)
+
+
+def add_config_options(q: argparse.ArgumentParser) -> None:
+    """The options `experiment_config` reads: --preset, --config, --set, --quick and the short
+    forms of --set (`ALIASES`, --shared-nav-data)."""
+    q.add_argument(
+        "--preset",
+        choices=PRESETS,
+        default=None,
+        help="start from a named configuration: rcnav (the defaults) or paper (the paper's "
+        "system as written; docs/decisions.md)",
+    )
+    q.add_argument(
+        "--config",
+        metavar="FILE.toml",
+        default=None,
+        help="start from this configuration file (as `rcnav config show` writes it)",
+    )
+    q.add_argument(
+        "--set",
+        action=SetAction,
+        metavar="PATH=VALUE",
+        help="set any configuration field, dotted (hierarchy.loc.n_units=400); repeatable, "
+        "applied in order after --config; see `rcnav config show`",
+    )
+    q.add_argument("--quick", action="store_true", help="a small smoke-sized run")
+    short = q.add_argument_group("short forms of --set")
+    for flag, path, kind, text in ALIASES:
+        extra = {"choices": kind} if isinstance(kind, tuple) else {"type": kind}
+        short.add_argument(
+            flag,
+            action=SetAction,
+            path=path,
+            metavar=path.split(".")[-1].upper(),
+            help=text,
+            **extra,
+        )
+    short.add_argument(
+        "--shared-nav-data",
+        action=SetAction,
+        path="member_nav_data",
+        nargs=0,
+        const="false",
+        help="member_nav_data=false: every navigation member on the first recording",
+    )
+
+
+def add_eval_options(q: argparse.ArgumentParser) -> None:
+    """The options of the commands that run closed-loop drives: --seed, --quiet, --workers."""
+    q.add_argument(
+        "--seed",
+        type=nonnegative_int,
+        default=None,
+        help="default 0; the root of the run's seed tree: every draw (datasets, reservoirs, "
+        "each closed-loop drive) comes from a named child of it",
+    )
+    q.add_argument("--quiet", action="store_true", help="no progress bars")
+    q.add_argument(
+        "--workers",
+        type=worker_count,
+        default=None,
+        help="processes for the recordings and closed-loop drives (default: one per core; "
+        "the results do not depend on it)",
+    )

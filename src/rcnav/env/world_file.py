@@ -1,0 +1,468 @@
+"""World TOML files: reading, validating, built-in worlds, and the world stamp of saved files.
+
+`parse_world` checks every field (WorldError naming the file and the field), then the geometry as
+a whole: rooms that tile the free space without overlaps, doors on both rooms' boundaries and clear
+of the walls, walls that part the rooms as the doors say, and a connected door graph. The public
+names here are re-exported by `rcnav.env.world`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import reprlib
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+from rcnav.errors import FileFormatError, WorldError
+
+if TYPE_CHECKING:
+    from rcnav.env.world import World
+
+BUILTIN_WORLDS = ("e1", "e2", "e2-symmetric")
+#: Smallest distance (cm) from a door centre to any wall: the robot (radius 5 cm) must fit through.
+MIN_DOOR_CLEARANCE = 6.0
+_ON_BOUNDARY_TOL = 0.5
+_GRID_STEP = 1.0
+# the coarser grid of the walls' check (`_validate_walls`), and the smallest part of a room it
+# reports as cut off (cm^2; less than a robot fits in)
+_WALL_GRID_STEP = 2.0
+_MIN_PART_AREA = 100.0
+#: Largest world side (cm) and room id a world file may give (the room lookup table, the grids).
+MAX_SIZE = 10_000.0
+MAX_ROOM_ID = 100_000
+#: Largest |coordinate| (cm) a world file may give, door centres included.
+MAX_COORDINATE = 1e6
+#: Most vertices one room polygon or wall may have, and all rooms and walls of a world together.
+MAX_POLYGON_VERTICES = 1_000
+MAX_WORLD_VERTICES = 5_000
+# most sample points of the coverage check's grid (`_validate_geometry`): larger worlds get a
+# coarser grid than `_GRID_STEP`
+_MAX_GRID_POINTS = 2_000_000
+_BOM = "\ufeff"
+# the keys a world file may hold, at the top and in each table
+_KEYS = {
+    "": {"name", "size", "walls", "rooms", "doors"},
+    "walls": {"points"},
+    "rooms": {"id", "polygon", "goal"},
+    "doors": {"rooms", "center"},
+}
+
+
+def _orient(ax, ay, bx, by, cx, cy) -> np.ndarray:
+    """Sign of the turn a -> b -> c (-1, 0, 1), 0 within 1e-12."""
+    v = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+    return np.where(np.abs(v) < 1e-12, 0, np.sign(v))
+
+
+def _self_intersecting(poly: np.ndarray) -> bool:
+    """Whether two edges of a polygon (n, 2) that are not neighbours touch or cross."""
+    n = len(poly)
+    a, b = poly, np.roll(poly, -1, axis=0)
+    lo, hi = np.minimum(a, b) - 1e-12, np.maximum(a, b) + 1e-12
+    for i in range(n - 2):
+        j = np.arange(i + 2, n - 1 if i == 0 else n)  # edges after i that are not its neighbours
+        if j.size == 0:
+            continue
+        p1, p2, p3, p4 = a[i], b[i], a[j], b[j]
+        o1 = _orient(*p1, *p2, p3[:, 0], p3[:, 1])
+        o2 = _orient(*p1, *p2, p4[:, 0], p4[:, 1])
+        o3 = _orient(p3[:, 0], p3[:, 1], p4[:, 0], p4[:, 1], *p1)
+        o4 = _orient(p3[:, 0], p3[:, 1], p4[:, 0], p4[:, 1], *p2)
+
+        def on(lo_, hi_, c):  # c (k, 2) or (2,) within the boxes lo_, hi_
+            return np.all((lo_ <= c) & (c <= hi_), axis=-1)
+
+        touch = (
+            ((o1 == 0) & on(lo[i], hi[i], p3))
+            | ((o2 == 0) & on(lo[i], hi[i], p4))
+            | ((o3 == 0) & on(lo[j], hi[j], p1))
+            | ((o4 == 0) & on(lo[j], hi[j], p2))
+        )
+        if np.any(((o1 != o2) & (o3 != o4)) | touch):
+            return True
+    return False
+
+
+def _point_segment_distance(p: np.ndarray, segs: np.ndarray) -> np.ndarray:
+    """Distances from point p (2,) to each segment (S, 4)."""
+    a, b = segs[:, :2], segs[:, 2:]
+    ab = b - a
+    denom = np.maximum((ab**2).sum(1), 1e-300)
+    t = np.clip(((p - a) * ab).sum(1) / denom, 0.0, 1.0)
+    return np.hypot(*(a + t[:, None] * ab - p).T)
+
+
+def _polygon_edges(poly: np.ndarray) -> np.ndarray:
+    return np.hstack([poly, np.roll(poly, -1, axis=0)])
+
+
+def _short(value: object) -> str:
+    """A repr of a value from a file, cut short (deep or long values stay one short line)."""
+    r = reprlib.Repr()
+    r.maxlevel, r.maxlist, r.maxdict, r.maxstring, r.maxother = 3, 6, 4, 60, 60
+    return r.repr(value)
+
+
+class _Reader:
+    """Typed access to parsed TOML that names the file and the field in every error."""
+
+    def __init__(self, source: str):
+        self.source = source
+        self.vertices = 0  # of the rooms and walls read so far
+
+    def fail(self, where: str, msg: str) -> WorldError:
+        return WorldError(f"{self.source}: {where}: {msg}")
+
+    def number(self, value, where: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.fail(where, f"expected a number, got {_short(value)}")
+        try:
+            v = float(value)
+        except OverflowError:  # an integer beyond any float
+            v = float("inf")
+        if not np.isfinite(v):
+            raise self.fail(where, f"must be finite, got {_short(value)}")
+        return v
+
+    def coordinate(self, value, where: str) -> float:
+        v = self.number(value, where)
+        if abs(v) > MAX_COORDINATE:
+            raise self.fail(where, f"coordinates must be within +-{MAX_COORDINATE:g} cm, got {v:g}")
+        return v
+
+    def points(self, value, where: str, min_len: int, count: bool = True) -> np.ndarray:
+        if not isinstance(value, list) or len(value) < min_len:
+            raise self.fail(where, f"expected a list of at least {min_len} [x, y] points")
+        if count:
+            if len(value) > MAX_POLYGON_VERTICES:
+                raise self.fail(
+                    where, f"{len(value)} points; at most {MAX_POLYGON_VERTICES} are allowed"
+                )
+            self.vertices += len(value)
+            if self.vertices > MAX_WORLD_VERTICES:
+                raise self.fail(
+                    where,
+                    f"the rooms and walls have more than {MAX_WORLD_VERTICES} points in all",
+                )
+        out = []
+        for k, p in enumerate(value):
+            if not isinstance(p, list) or len(p) != 2:
+                raise self.fail(f"{where}[{k}]", f"expected [x, y], got {_short(p)}")
+            out.append(
+                [self.coordinate(p[0], f"{where}[{k}]"), self.coordinate(p[1], f"{where}[{k}]")]
+            )
+        return np.array(out, dtype=np.float64)
+
+    def table_list(self, doc: dict, key: str) -> list:
+        value = doc.get(key, [])
+        if not isinstance(value, list) or not all(isinstance(t, dict) for t in value):
+            raise self.fail(key, f"expected an array of tables [[{key}]]")
+        return value
+
+
+def parse_world(text: str, source: str = "<string>") -> World:
+    """Parse and validate world TOML text; raises WorldError naming `source` and the field."""
+    # imported here, not above: rcnav.env.world imports this module to re-export its names
+    from rcnav.env.world import Door, Room, World, polygon_area
+
+    r = _Reader(source)
+    try:
+        # a byte-order mark (as some editors write) is no TOML; it is read past
+        doc = tomllib.loads(text.removeprefix(_BOM))
+    except tomllib.TOMLDecodeError as e:
+        raise WorldError(f"{source}: bad TOML: {e}") from None
+    except RecursionError:
+        raise WorldError(f"{source}: bad TOML: arrays or tables nested too deeply") from None
+    except ValueError as e:  # an integer of thousands of digits
+        raise WorldError(f"{source}: bad TOML: {e}") from None
+
+    name = doc.get("name")
+    if not isinstance(name, str) or not name:
+        raise r.fail("name", "expected a non-empty string")
+    size_raw = doc.get("size")
+    if not isinstance(size_raw, list) or len(size_raw) != 2:
+        raise r.fail("size", "expected [width, height]")
+    size = (r.number(size_raw[0], "size[0]"), r.number(size_raw[1], "size[1]"))
+    if min(size) <= 0 or max(size) > MAX_SIZE:
+        raise r.fail(
+            "size", f"width and height must be positive and at most {MAX_SIZE:g}, got {list(size)}"
+        )
+    w, h = size
+
+    def check_inside(pts: np.ndarray, where: str) -> None:
+        bad = np.flatnonzero((pts[:, 0] < 0) | (pts[:, 0] > w) | (pts[:, 1] < 0) | (pts[:, 1] > h))
+        if bad.size:
+            p = pts[bad[0]]
+            raise r.fail(
+                f"{where}[{bad[0]}]", f"point ({p[0]:g}, {p[1]:g}) outside size {w:g} x {h:g}"
+            )
+
+    walls = []
+    for i, wall in enumerate(r.table_list(doc, "walls")):
+        pts = r.points(wall.get("points"), f"walls[{i}].points", 2)
+        check_inside(pts, f"walls[{i}].points")
+        if np.any(np.hypot(*np.diff(pts, axis=0).T) == 0):
+            raise r.fail(f"walls[{i}].points", "zero-length segment")
+        walls.append(pts)
+
+    rooms: list[Room] = []
+    seen: set[int] = set()
+    for i, room in enumerate(r.table_list(doc, "rooms")):
+        rid = room.get("id")
+        if isinstance(rid, bool) or not isinstance(rid, int) or not 0 < rid <= MAX_ROOM_ID:
+            raise r.fail(
+                f"rooms[{i}].id",
+                f"expected a positive integer (at most {MAX_ROOM_ID}), got {_short(rid)}",
+            )
+        if rid in seen:
+            raise r.fail(f"rooms[{i}].id", f"duplicate room id {rid}")
+        seen.add(rid)
+        poly = r.points(room.get("polygon"), f"rooms[{i}].polygon", 3)
+        if len(poly) > 3 and np.array_equal(poly[0], poly[-1]):
+            poly = poly[:-1]  # an explicitly closed ring
+        check_inside(poly, f"rooms[{i}].polygon")
+        if polygon_area(poly) <= 0:
+            raise r.fail(f"rooms[{i}].polygon", "zero area")
+        if _self_intersecting(poly):
+            raise r.fail(f"rooms[{i}].polygon", "self-intersecting")
+        goal = room.get("goal", False)
+        if not isinstance(goal, bool):
+            raise r.fail(f"rooms[{i}].goal", f"expected true or false, got {_short(goal)}")
+        rooms.append(Room(id=rid, polygon=poly, goal=goal))
+    if len(rooms) < 2:
+        raise r.fail("rooms", f"need at least 2 rooms, got {len(rooms)}")
+    n_goal = sum(room.goal for room in rooms)
+    if n_goal < 2:
+        raise r.fail("rooms", f"need at least two goal rooms (goal = true), got {n_goal}")
+
+    doors = []
+    for i, door in enumerate(r.table_list(doc, "doors")):
+        pair = door.get("rooms")
+        if (
+            not isinstance(pair, list)
+            or len(pair) != 2
+            or not all(isinstance(x, int) and not isinstance(x, bool) for x in pair)
+        ):
+            raise r.fail(f"doors[{i}].rooms", f"expected two room ids, got {_short(pair)}")
+        for x in pair:
+            if x not in seen:
+                raise r.fail(f"doors[{i}].rooms", f"unknown room id {x}")
+        if pair[0] == pair[1]:
+            raise r.fail(f"doors[{i}].rooms", f"a door joins two different rooms, got {pair}")
+        if any(set(pair) == set(d.rooms) for d in doors):
+            raise r.fail(f"doors[{i}].rooms", f"a second door between rooms {pair}")
+        c = r.points([door.get("center")], f"doors[{i}].center", 1, count=False)[0]
+        check_inside(c[None], f"doors[{i}].center")
+        doors.append(Door(rooms=(pair[0], pair[1]), center=(float(c[0]), float(c[1]))))
+
+    for key in sorted(set(doc) - _KEYS[""]):
+        raise r.fail(key, f"unknown key (a world file has {', '.join(sorted(_KEYS['']))})")
+    for table in ("walls", "rooms", "doors"):
+        for i, t in enumerate(r.table_list(doc, table)):
+            for key in sorted(set(t) - _KEYS[table]):
+                raise r.fail(
+                    f"{table}[{i}].{key}",
+                    f"unknown key (a [[{table}]] table has {', '.join(sorted(_KEYS[table]))})",
+                )
+
+    world = World(
+        name=name,
+        size=size,
+        walls=tuple(walls),
+        rooms=tuple(rooms),
+        doors=tuple(doors),
+        source=source,
+        sha256=hashlib.sha256(text.encode()).hexdigest(),
+    )
+    _validate_geometry(world, r)
+    return world
+
+
+def _validate_geometry(world: World, r: _Reader) -> None:
+    """Coverage, overlaps, doors on both boundaries and clear of walls, connected door graph."""
+    by_id = {room.id: k for k, room in enumerate(world.rooms)}
+    for i, d in enumerate(world.doors):
+        c = np.array(d.center)
+        for rid in d.rooms:
+            dist = _point_segment_distance(c, _polygon_edges(world.rooms[by_id[rid]].polygon)).min()
+            if dist > _ON_BOUNDARY_TOL:
+                raise r.fail(
+                    f"doors[{i}].center",
+                    f"({c[0]:g}, {c[1]:g}) is not on the boundary of room {rid} "
+                    f"({dist:.2f} cm away)",
+                )
+        clearance = _point_segment_distance(c, world.segments).min()
+        if clearance < MIN_DOOR_CLEARANCE:
+            raise r.fail(
+                f"doors[{i}].center",
+                f"({c[0]:g}, {c[1]:g}) is {clearance:.1f} cm from a wall; the robot needs "
+                f">= {MIN_DOOR_CLEARANCE:g} cm",
+            )
+
+    # Sample the world on a grid of cell centres; skip samples on or near a room edge.
+    w, h = world.size
+    step = max(_GRID_STEP, float(np.sqrt(w * h / _MAX_GRID_POINTS)))
+    xs = np.arange(step / 2, w, step) + 0.013
+    ys = np.arange(step / 2, h, step) + 0.017
+    gx, gy = np.meshgrid(xs[xs < w], ys[ys < h])
+    pts = np.column_stack([gx.ravel(), gy.ravel()])
+    from rcnav.env.geometry import count_containing, min_distance_to_segments
+
+    verts, offsets = world.polygon_arrays
+    edges = np.concatenate([_polygon_edges(room.polygon) for room in world.rooms])
+    near = min_distance_to_segments(pts, np.ascontiguousarray(edges)) < 0.05
+    counts, first, second = count_containing(pts, verts, offsets)
+    over = np.flatnonzero((counts > 1) & ~near)
+    if over.size:
+        k = over[0]
+        a, b = world.rooms[first[k]].id, world.rooms[second[k]].id
+        j = [room.id for room in world.rooms].index(b)
+        raise r.fail(
+            f"rooms[{j}].polygon",
+            f"room {b} overlaps room {a} near ({pts[k, 0]:.1f}, {pts[k, 1]:.1f})",
+        )
+    gap = np.flatnonzero((counts == 0) & ~near)
+    if gap.size:
+        k = gap[0]
+        raise r.fail(
+            "rooms",
+            f"rooms do not cover the free space: ({pts[k, 0]:.1f}, {pts[k, 1]:.1f}) is in no room",
+        )
+
+    n_comp, _ = connected_components(csr_matrix(world.adjacency.astype(float)), directed=False)
+    if n_comp > 1:
+        raise r.fail(
+            "doors", f"the door graph is not connected ({n_comp} separate groups of rooms)"
+        )
+    _validate_walls(world, r)
+
+
+def _validate_walls(world: World, r: _Reader) -> None:
+    """The walls part the rooms as the doors say: no room cut in two, and no two rooms open onto
+    each other where no door joins them (checked on a grid of cell centres and the straight
+    links between neighbouring cells that no wall crosses)."""
+    w, h = world.size
+    step = max(_WALL_GRID_STEP, max(w, h) / 1000)
+    xs = np.arange(step / 2, w, step) + 0.011
+    ys = np.arange(step / 2, h, step) + 0.019
+    gx, gy = np.meshgrid(xs, ys)
+    room = world.locate(np.stack([gx, gy], axis=-1))
+    ny, nx = room.shape
+    idx = np.arange(ny * nx).reshape(ny, nx)
+    links = np.concatenate(
+        [
+            np.column_stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()]),
+            np.column_stack([idx[:-1].ravel(), idx[1:].ravel()]),
+        ]
+    )
+    pts = np.column_stack([gx.ravel(), gy.ravel()])
+    rid = room.ravel()
+    a, b = links[:, 0], links[:, 1]
+    open_ = (rid[a] > 0) & (rid[b] > 0) & ~_blocked_links(xs, ys, world.segments)
+    # rooms that open onto each other without a door
+    cross = open_ & (rid[a] != rid[b])
+    if cross.any():
+        pairs = np.unique(np.sort(np.column_stack([rid[a][cross], rid[b][cross]]), axis=1), axis=0)
+        doors = {frozenset(d.rooms) for d in world.doors}
+        for p, q in pairs:
+            if frozenset((int(p), int(q))) not in doors:
+                k = np.flatnonzero(cross & (np.minimum(rid[a], rid[b]) == p))[0]
+                x, y = (pts[a[k]] + pts[b[k]]) / 2
+                raise r.fail(
+                    "walls",
+                    f"rooms {p} and {q} open onto each other near ({x:.1f}, {y:.1f}) with no "
+                    "wall between them, but no door joins them",
+                )
+    # each room one piece
+    inside = open_ & (rid[a] == rid[b])
+    g = csr_matrix((np.ones(int(inside.sum())), (a[inside], b[inside])), shape=(ny * nx,) * 2)
+    _, label = connected_components(g, directed=False)
+    for room_obj in world.rooms:
+        cells = np.flatnonzero(rid == room_obj.id)
+        parts, counts = np.unique(label[cells], return_counts=True)
+        big = parts[counts * step * step >= _MIN_PART_AREA]
+        if len(big) > 1:
+            k = cells[label[cells] == big[np.argmin(counts[np.isin(parts, big)])]][0]
+            raise r.fail(
+                "walls",
+                f"walls cut room {room_obj.id} into {len(big)} parts (one of them near "
+                f"({pts[k, 0]:.1f}, {pts[k, 1]:.1f})); a room must be one open space (robots "
+                "are placed at random in it; a closed obstacle's inside counts as a part)",
+            )
+
+
+def _blocked_links(xs: np.ndarray, ys: np.ndarray, segs: np.ndarray) -> np.ndarray:
+    """Whether each link between neighbouring points of the grid (xs, ys) touches or crosses any
+    of segs (S, 4): the links along rows (ny, nx - 1), then those along columns (ny - 1, nx),
+    raveled; each segment is checked against the links within a cell of its bounding box only."""
+    ny, nx = len(ys), len(xs)
+    rows = np.zeros((ny, max(nx - 1, 0)), dtype=bool)
+    cols = np.zeros((max(ny - 1, 0), nx), dtype=bool)
+    for x1, y1, x2, y2 in segs:
+        c0 = max(int(np.searchsorted(xs, min(x1, x2))) - 2, 0)
+        c1 = min(int(np.searchsorted(xs, max(x1, x2))) + 2, nx)
+        r0 = max(int(np.searchsorted(ys, min(y1, y2))) - 2, 0)
+        r1 = min(int(np.searchsorted(ys, max(y1, y2))) + 2, ny)
+        gx, gy = np.meshgrid(xs[c0:c1], ys[r0:r1])
+        seg = (x1, y1, x2, y2)
+        rows[r0:r1, c0 : c1 - 1] |= _touches(gx[:, :-1], gy[:, :-1], gx[:, 1:], gy[:, 1:], seg)
+        cols[r0 : r1 - 1, c0:c1] |= _touches(gx[:-1], gy[:-1], gx[1:], gy[1:], seg)
+    return np.concatenate([rows.ravel(), cols.ravel()])
+
+
+def _touches(px, py, qx, qy, seg: tuple[float, float, float, float]) -> np.ndarray:
+    """Whether each segment p -> q (arrays of one shape) touches or crosses `seg`."""
+    x1, y1, x2, y2 = seg
+
+    def orient(ax, ay, bx, by, cx, cy):
+        return np.sign((bx - ax) * (cy - ay) - (by - ay) * (cx - ax))
+
+    d1 = orient(x1, y1, x2, y2, px, py)
+    d2 = orient(x1, y1, x2, y2, qx, qy)
+    d3 = orient(px, py, qx, qy, x1, y1)
+    d4 = orient(px, py, qx, qy, x2, y2)
+    return (d1 * d2 <= 0) & (d3 * d4 <= 0)
+
+
+def check_world_stamp(stamp: object, world: World, source: str, made: str) -> None:
+    """Check a saved file's field 'world' (name, source, sha256) against `world`: FileFormatError
+    naming `source` and saying where the file was `made` ("recorded", "trained")."""
+    if not isinstance(stamp, dict):
+        raise FileFormatError(
+            f"{source}: field 'world' must be a JSON object (name, source, sha256), "
+            f"got {_short(stamp)}"
+        )
+    if stamp.get("sha256") != world.sha256:
+        raise FileFormatError(
+            f"{source}: field 'world.sha256' does not match world {world.name!r} "
+            f"({world.source}): it was {made} in {_short(stamp.get('name'))}"
+        )
+
+
+def builtin_world_path(name: str) -> Path:
+    """Path of a built-in world file by name (one of `BUILTIN_WORLDS`)."""
+    return Path(str(resources.files("rcnav.env") / "worlds" / f"{name}.toml"))
+
+
+def load_world(spec: str | Path) -> World:
+    """Load a world by built-in name (e1, e2, e2-symmetric) or by path to a TOML file."""
+    spec_s = str(spec)
+    if spec_s in BUILTIN_WORLDS:
+        path = builtin_world_path(spec_s)
+        return parse_world(path.read_text(encoding="utf-8"), source=spec_s)
+    path = Path(spec_s)
+    if not path.is_file():
+        raise WorldError(
+            f"{spec_s}: no such world file (built-in worlds: {', '.join(BUILTIN_WORLDS)})"
+        )
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise WorldError(f"{spec_s}: cannot read ({e})") from None
+    return parse_world(text, source=str(path))
