@@ -91,7 +91,7 @@ ALIASES = (
         "--kidnap-runs",
         "kidnap_runs",
         nonnegative_int,
-        "scored kidnapping runs a protocol (0: none)",
+        "kidnapping runs a protocol (0: none)",
     ),
     ("--kidnap-protocols", "kidnap_protocols", str, "kidnapping protocols, e.g. paper,random"),
     ("--warmup", "warmup", WARMUP_DRIVERS, "who drives the unscored warm-up segments"),
