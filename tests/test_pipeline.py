@@ -98,7 +98,7 @@ def _check_report(report, world_name, seed=0):
     assert ("Where runs first left a shortest path" in markdown_report(report)) == bool(
         nav["wrong_doorways"]
     )
-    assert set(kid) == {"paper", "random"}
+    assert set(kid) == set(report["config"]["kidnap_protocols"]) <= {"paper", "random"}
     for k in kid.values():
         _check_kidnapping(k)
     assert isinstance(report["wall_time_s"], float) and report["wall_time_s"] > 0
@@ -339,7 +339,7 @@ def test_reproduce_user_world(tmp_path, two_room_text):
     assert "kidnapping" not in report
     assert not (out / "kidnapping.png").exists()
     blank = {"runs": QUICK.kidnap_runs, "recovered": 0}
-    report["kidnapping"] = {"paper": blank, "random": blank}  # for _check_report
+    report["kidnapping"] = {p: blank for p in report["config"]["kidnap_protocols"]}
     _check_report(report, "two")
     _check_outputs(out, report)
     assert set(report["navigation"]["per_route"]) <= {"1->2", "2->1"}
@@ -1265,8 +1265,8 @@ def test_warmup_option_reaches_every_closed_loop_drive(e1, monkeypatch):
     model = RCHC.create(e1, HierarchyConfig(seed=1))
     cfg = dataclasses.replace(cfg, kidnap_runs=2, oracle=True)
     evaluation.evaluate(model, cfg, None, seed=0, workers=1)
-    # navigation, oracle, and a kidnapping drive a protocol
-    assert len(seen) == 4 and all(w == "controller" for w, _ in seen)
+    # navigation, oracle, from any room, and a kidnapping drive a protocol
+    assert len(seen) == 5 and all(w == "controller" for w, _ in seen)
     assert all(s == cfg.supervisor for _, s in seen)
 
 
@@ -1318,7 +1318,21 @@ def test_kidnap_protocols_are_chosen_by_name(e1):
 
     argv = ["reproduce", "--world", "e1", "--out", "x", "--kidnap-protocols", "paper"]
     assert experiment_config(build_parser().parse_args(argv)).kidnap_protocols == ("paper",)
-    assert ExperimentConfig().kidnap_protocols == ("paper", "random")
+    assert ExperimentConfig().kidnap_protocols is None  # auto
+    assert ExperimentConfig().resolve(e1).kidnap_protocols == ("paper", "random")
     for bad in (("corridor",), (), ("paper", "paper"), "paper"):
         with pytest.raises(ConfigError, match="ExperimentConfig.kidnap_protocols"):
             ExperimentConfig(kidnap_protocols=bad)
+
+
+def test_the_paper_kidnapping_needs_three_goal_rooms(tmp_path, two_room_text):
+    """In a world of two goal rooms the paper's protocol has nowhere to put the robot: auto
+    leaves it out, asking for it is refused, naming the field and the world."""
+    from rcnav.env.world import load_world
+
+    world = load_world(_user_world(tmp_path, two_room_text))
+    assert ExperimentConfig().resolve(world).kidnap_protocols == ("random",)
+    with pytest.raises(ConfigError, match="kidnap_protocols: 'paper' needs three goal rooms"):
+        ExperimentConfig(kidnap_protocols=("paper",)).resolve(world)
+    none = ExperimentConfig(kidnap_protocols=("paper",), kidnap_runs=0).resolve(world)
+    assert none.kidnap_protocols == ("paper",)

@@ -12,7 +12,9 @@ begins an unscored warm-up segment; with `warmup` every robot's first segment is
 random pose in a room drawn by `kidnap_to`: "random", any room (corridors included) that is
 neither its current room nor its goal; "paper", as in the paper's Fig. 6c, another goal room that
 is neither its goal nor the room the segment began in (in E1 from room 3 with the new goal 1 the
-robot lands in room 2). Every finished scored segment becomes a `Run`.
+robot lands in room 2). With `any_start` every scored segment is preceded by an unscored one to
+a room drawn among all rooms (intermediate ones included), so that scored runs start anywhere.
+Every finished scored segment becomes a `Run`.
 """
 
 from __future__ import annotations
@@ -98,6 +100,8 @@ class TaskRules:
     """steps after a scored segment's goal is given at which the robot is kidnapped; None: never"""
     kidnap_to: str = "random"
     """where a kidnapped robot is put down: "random" (any other room) or "paper" (Fig. 6c)"""
+    any_start: bool = False
+    """scored segments begin anywhere: each follows an unscored one to a room drawn among all"""
 
     def __post_init__(self) -> None:
         for name, least in (("dwell", 0), ("max_steps", 1), ("kidnap_delay", 1)):
@@ -212,11 +216,18 @@ class NavigationTask:
         self.scored[:] = not self.rules.warmup
         for b in range(self.n_robots):
             r = int(st.room[b])
-            self.goal[b] = self.sequence[b, 0] if self.sequence is not None else self._draw_goal(r)
+            self.goal[b] = (
+                self.sequence[b, 0] if self.sequence is not None else self._draw_goal(b, r)
+            )
             self._begin(b, r, r)
 
-    def _draw_goal(self, current: int) -> int:
-        return int(self.rng.choice(self.choices[self.choices != current]))
+    def _draw_goal(self, b: int, current: int) -> int:
+        """A goal for robot b's next segment: with `any_start` a goal room if it is scored, any
+        room if not; else one of `choices`; never the room it begins in."""
+        choices = self.choices
+        if self.rules.any_start:
+            choices = self.world.goal_rooms if self.scored[b] else self.world.room_ids
+        return int(self.rng.choice(choices[choices != current]))
 
     def _limit(self, b: int, rooms: list[int]) -> int:
         if self.rules.max_steps is not None:
@@ -294,14 +305,18 @@ class NavigationTask:
         st, rules = self.sim.state, self.rules
         r = int(st.room[b])
         if arrived or timeout:
-            if self.scored[b]:
+            was_scored = bool(self.scored[b])
+            if was_scored:
                 ev.runs.append(self._run(b, arrived))
             if timeout and rules.restart:
                 r = int(self.rng.choice(self.world.goal_rooms))
                 self.sim.teleport([b], sample_poses(self.sim.params, [r], self.rng), fresh=True)
                 self.restarts += 1
                 ev.restarted[b] = True
-            self.scored[b] = arrived or not rules.restart
+            if rules.any_start:  # a scored segment after each arrival of an unscored one
+                self.scored[b] = arrived and not was_scored
+            else:
+                self.scored[b] = arrived or not rules.restart
             self._dwell_left[b] = rules.dwell if arrived else 0
         if self._dwell_left[b] != 0:
             return
@@ -311,7 +326,10 @@ class NavigationTask:
             self.done[b] = True
             self._dwell_left[b] = -1
             return
-        self.goal[b] = self.sequence[b, k] if self.sequence is not None else self._draw_goal(start)
+        if self.sequence is not None:
+            self.goal[b] = self.sequence[b, k]
+        else:
+            self.goal[b] = self._draw_goal(b, start)
         self._begin(b, start, int(st.room[b]))
         ev.new_goal[b] = True
 

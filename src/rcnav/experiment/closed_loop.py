@@ -296,6 +296,7 @@ def closed_loop(
     dwell: int = GOAL_DWELL,
     kidnap_delay: int = KIDNAP_DELAY,
     kidnap_to: str = "random",
+    any_start: bool = False,
     restart: bool = True,
     progress: bool = False,
     desc: str = "closed loop",
@@ -333,6 +334,7 @@ def closed_loop(
         warmup=True,
         kidnap_delay=kidnap_delay if kidnap else None,
         kidnap_to=kidnap_to,
+        any_start=any_start,
     )
     task = NavigationTask(sim, rules, tree.child("task").generator())
     task.reset()

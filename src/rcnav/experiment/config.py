@@ -44,6 +44,7 @@ QUICK: dict[str, Any] = {
     "recovery_robots": 2,
     "nav_runs": 8,
     "kidnap_runs": 2,
+    "any_start_runs": 4,
     "oracle": False,
 }
 #: the fewest control steps a recording gives each of its robots
@@ -102,8 +103,12 @@ class ExperimentConfig:
     route."""
     kidnap_runs: int = 12
     """Scored kidnapping runs of each protocol (Fig. 6c); 0: none."""
-    kidnap_protocols: tuple[str, ...] = ("paper", "random")
-    """Kidnapping drives: paper (put down in another goal room, Fig. 6c), random (any room)."""
+    any_start_runs: int | None = None
+    """Scored runs of the drive from any room (intermediate ones included) to the goal rooms;
+    auto: one a (start room, other goal room) pair; 0: none."""
+    kidnap_protocols: tuple[str, ...] | None = None
+    """Kidnapping drives: paper (put down in another goal room, Fig. 6c; needs three goal
+    rooms), random (any room); auto: both where the world has three goal rooms, else random."""
     oracle: bool = True
     """Also drive with the true rooms as the navigation's input (the oracle ablation)."""
     warmup: str = "supervisor"
@@ -135,6 +140,7 @@ class ExperimentConfig:
         "memory_units": (1, MAX_UNITS),
         "nav_runs": (0, 100_000),
         "kidnap_runs": (0, 100_000),
+        "any_start_runs": (0, 100_000),
         "seed": (0, 2**63 - 1),
     }
 
@@ -171,7 +177,7 @@ class ExperimentConfig:
                 f"1 <= supervisor min <= max, got {self.recovery_steps!r}"
             )
         kp = self.kidnap_protocols
-        if not (
+        if kp is not None and not (
             isinstance(kp, tuple)
             and kp
             and len(set(kp)) == len(kp)
@@ -181,6 +187,12 @@ class ExperimentConfig:
                 f"ExperimentConfig.kidnap_protocols: one or more of {KIDNAP_PROTOCOLS}, each once, "
                 f"got {kp!r}"
             )
+        if self.any_start_runs is not None:
+            v = self.any_start_runs
+            if not (isinstance(v, int | np.integer) and not isinstance(v, bool) and v >= 0):
+                raise ConfigError(
+                    f"ExperimentConfig.any_start_runs: must be an integer >= 0 or auto, got {v!r}"
+                )
         for name in ("nav_robots", "nav_runs", "kidnap_runs", "start_samples", "seed"):
             v = getattr(self, name)
             if not (isinstance(v, int | np.integer) and not isinstance(v, bool) and v >= 0):
@@ -240,7 +252,14 @@ class ExperimentConfig:
     @property
     def is_resolved(self) -> bool:
         """Whether every per-world choice is made (`resolve` returns it unchanged)."""
-        auto = ("nav_samples", "recovery_rounds", "recovery_samples", "later_recovery_samples")
+        auto = (
+            "nav_samples",
+            "recovery_rounds",
+            "recovery_samples",
+            "later_recovery_samples",
+            "any_start_runs",
+            "kidnap_protocols",
+        )
         return (
             all(getattr(self, n) is not None for n in (*auto, "nav_members", "loc_supervisor"))
             and self.memory_units is None
@@ -289,11 +308,30 @@ class ExperimentConfig:
             memory_units=None,
             scale_nav_ridge=False,
             nav_runs=runs,
+            kidnap_protocols=self._kidnap_protocols(world),
+            any_start_runs=(
+                self.any_start_runs
+                if self.any_start_runs is not None
+                else world.n_rooms * len(world.goal_rooms) - len(world.goal_rooms)
+            ),
             loc_supervisor=self.loc_supervisor or self.supervisor,
             hierarchy=dataclasses.replace(h, nav_members=members, seed=self.seed),
         )
         out.check_resources()
         return out
+
+    def _kidnap_protocols(self, world: World) -> tuple[str, ...]:
+        """The kidnapping protocols run in `world`; the paper's is refused without a third goal
+        room to move the robot to."""
+        if self.kidnap_protocols is None:
+            return KIDNAP_PROTOCOLS if len(world.goal_rooms) >= 3 else ("random",)
+        if "paper" in self.kidnap_protocols and self.kidnap_runs and len(world.goal_rooms) < 3:
+            raise ConfigError(
+                f"ExperimentConfig.kidnap_protocols: 'paper' needs three goal rooms (the goal, "
+                f"where the run began, a third to move the robot to); world {world.name!r} has "
+                f"{len(world.goal_rooms)}"
+            )
+        return self.kidnap_protocols
 
     def check_resources(self) -> None:
         """Refuse, naming the fields, a resolved configuration whose recordings leave a robot

@@ -37,7 +37,7 @@ def _timed(fn: Callable[..., Any], **kw: Any) -> tuple[Any, float]:
 def drive_seed(seed: int, name: str, k: int | str | None = None) -> SeedTree:
     """The node of experiment seed `seed`'s tree that closed-loop drive `name` (k) draws from:
     "development" (the report's navigation and its oracle-rooms twin), "kidnapping" (the random
-    protocol; "kidnapping", "paper" the paper's), "held-out" (1, 2)."""
+    protocol; "kidnapping", "paper" the paper's), "any-start", "held-out" (1, 2)."""
     node = SeedTree(seed).child("drive", name)
     return node if k is None else node.child(k)
 
@@ -55,6 +55,19 @@ def oracle_drive(model: RCHC, n_runs: int, seed: int | SeedTree, **kw: Any) -> C
 def _drive_summary(res: ClosedLoopResult, world: World) -> dict[str, Any]:
     """A drive's counts for the report, with the doorways by which its runs went wrong."""
     return {**res.summary(), "wrong_doorways": wrong_doorways(world, res.runs)}
+
+
+def any_start_summary(res: ClosedLoopResult) -> dict[str, Any]:
+    """The drive from any room: its counts, per route and per start room."""
+    s = res.summary()
+    per_start: dict[str, dict[str, int]] = {}
+    for r in sorted(res.runs, key=lambda r: r.start_room):
+        d = per_start.setdefault(str(r.start_room), {"runs": 0, "completed": 0, "shortest": 0})
+        d["runs"] += 1
+        d["completed"] += int(r.completed)
+        d["shortest"] += int(r.completed and r.shortest)
+    keep = ("runs", "completed", "shortest_path", "runs_with_collision", "per_route")
+    return {**{k: s[k] for k in keep}, "per_start": per_start}
 
 
 def evaluate(
@@ -123,6 +136,16 @@ def evaluate(
         keep_trace=keep_trace,
         **drive_protocol(cfg),
     )
+    if cfg.any_start_runs:
+        drives["any start"] = partial(
+            closed_loop,
+            model,
+            cfg.any_start_runs,
+            seed=drive_seed(seed, "any-start"),
+            any_start=True,
+            desc="eval: navigation from any room",
+            **drive_protocol(cfg),
+        )
     if cfg.oracle:
         drives["oracle"] = partial(
             oracle_drive,
@@ -146,6 +169,9 @@ def evaluate(
         orc, timings["eval_oracle"] = results["oracle"]
         out["navigation_oracle_rooms"] = _drive_summary(orc, model.world)
         del out["navigation_oracle_rooms"]["closed_loop_localization"]
+    if "any start" in results:
+        anyr, timings["eval_navigation_any_start"] = results["any start"]
+        out["navigation_any_start"] = any_start_summary(anyr)
     for protocol in cfg.kidnap_protocols if cfg.kidnap_runs else ():
         kid, timings[f"eval_kidnapping_{protocol}"] = results[f"kidnapping {protocol}"]
         out.setdefault("kidnapping", {})[protocol] = {

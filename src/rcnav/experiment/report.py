@@ -53,6 +53,22 @@ def markdown_report(report: dict[str, Any]) -> str:
             "-" if paper.get("collisions") is None else str(paper["collisions"]),
         ),
     ]
+    if "navigation_any_start" in report:
+        a = report["navigation_any_start"]
+        rows.append(
+            (
+                "Navigation from any room (intermediate ones included), shortest / completed",
+                f"{frac(a['shortest_path'], a['runs'])}, {frac(a['completed'], a['runs'])}",
+                "expected (Sec. III)",
+            )
+        )
+        if a.get("per_start"):
+            cells = [
+                f"{room}: {frac(v['completed'], v['runs'])}" for room, v in a["per_start"].items()
+            ]
+            rows.append(
+                ("Navigation from any room, completed by start room", ", ".join(cells), "-")
+            )
     for protocol, k in report.get("kidnapping", {}).items():
         paper_cell = "shown (Fig. 6c)" if protocol == "paper" else "-"
         name = f"Kidnapping ({protocol} protocol)"
