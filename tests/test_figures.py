@@ -71,9 +71,12 @@ def test_runs_figure_names_each_run_in_its_colour(e1):
 
 def test_kidnap_figure_marks_its_events_distinctly(e1):
     before, after = _line(130, 60, 135, 70, 40), _line(30, 120, 40, 60, 60)
-    run = _run(0, 3, 2, 70, kidnapped_to=1, start_step=20)
+    run = _run(0, 3, 2, 70, kidnapped_to=1, start_step=20, kidnap_step=20, relocalized=5)
     fig = plots.kidnap_figure(e1, _result([np.vstack([before, after])], [run]), before=20)
-    legend = _legend(fig)
+    legend = fig.legends[0]
+    legend = {
+        t.get_text(): h for t, h in zip(legend.get_texts(), legend.legend_handles, strict=True)
+    }
     names = ["start, 20 steps before the new goal", "taken, 20 steps after it"]
     names += ["put down (room 1)", "end"]
     assert set(names) <= set(legend) and "moved by hand" in legend
@@ -83,6 +86,39 @@ def test_kidnap_figure_marks_its_events_distinctly(e1):
     ax = fig.axes[0]
     spots = {tuple(np.round(ln.get_xydata()[0], 6)) for ln in ax.lines if len(ln.get_xydata())}
     assert tuple(np.round(before[-1, :2], 6)) in spots and tuple(after[0, :2]) in spots
+    assert "recovered in 2 s (room right after 0 s)" in ax.get_title()
+    plots.plt.close(fig)
+
+
+def test_kidnap_figure_shows_several_runs_and_a_failure(e1):
+    """Up to four runs, a panel each, a failed one among them when there is one; each title says
+    where the robot was moved, whether it recovered and when its room was right again."""
+    paths, runs = [], []
+    for b in range(6):
+        paths.append(np.vstack([_line(130, 60, 135, 70, 40), _line(30, 120, 40, 60, 60)]))
+        done = b != 4
+        runs.append(
+            Run(
+                b,
+                3,
+                2,
+                [1, 4, 2],
+                done,
+                done,
+                0,
+                70,
+                100,
+                kidnapped_to=1,
+                start_step=20,
+                kidnap_step=20,
+                relocalized=-1 if b == 4 else 10,
+            )
+        )
+    fig = plots.kidnap_figure(e1, _result(paths, runs), before=20)
+    titles = [ax.get_title() for ax in fig.axes if ax.get_visible()]
+    assert len(titles) == 4 and all("moved to 1" in t for t in titles)
+    assert sum("not recovered (room never right)" in t for t in titles) == 1
+    assert sum("recovered in" in t for t in titles) == 3
     plots.plt.close(fig)
 
 

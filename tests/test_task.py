@@ -159,3 +159,22 @@ def test_the_paper_protocol_puts_the_robot_in_another_goal_room(e1, e2):
     for ev, (before_room, _), room, goal, _ in log:
         for b in np.flatnonzero(ev.kidnapped):
             assert room[b] in e2.goal_rooms and room[b] not in (goal[b], before_room[b])
+
+
+def test_any_start_scores_runs_from_every_kind_of_room(e2):
+    """With `any_start` each scored run follows an unscored segment to a room drawn among all,
+    so scored runs begin in intermediate rooms too, always towards another goal room."""
+    rules = TaskRules(dwell=5, any_start=True, warmup=True)
+    _, runs, log = drive(e2, rules, 6000, n_robots=8)
+    assert len(runs) >= 8
+    starts = {r.start_room for r in runs}
+    assert starts - set(e2.goal_rooms.tolist())  # some start in an intermediate room
+    for r in runs:
+        assert r.goal in e2.goal_rooms and r.goal != r.start_room
+    # scored and unscored segments alternate: no robot scores two runs back to back
+    by_robot: dict[int, list] = {}
+    for r in runs:
+        by_robot.setdefault(r.robot, []).append(r)
+    for rs in by_robot.values():
+        for a, b in zip(rs, rs[1:], strict=False):
+            assert b.start_step > a.start_step + a.steps + 5  # a dwell and a relocation between

@@ -312,15 +312,33 @@ TAKEN = {"marker": "^", "ms": 10, "mfc": "white", "mec": "crimson", "mew": 2.0}
 PUT_DOWN = {"marker": "v", "ms": 10, "mfc": "crimson", "mec": "k"}
 
 
-def kidnap_figure(world: World, result: ClosedLoopResult, before: int = 300) -> plt.Figure:
-    """Like Fig. 6c: a kidnapping run (from `before` steps before its new goal), the move by
-    hand dashed, with start, taken, put down and end marked."""
-    run = next((r for r in result.runs if r.completed), result.runs[0])
+def _kidnap_picks(runs: list, n: int) -> list:
+    """Up to n kidnapping runs to show: recovered ones and, if there is one, a failure."""
+    done = [r for r in runs if r.completed]
+    failed = [r for r in runs if not r.completed]
+    picks = done[: n - 1] + failed[:1] if failed else done[:n]
+    return picks + [r for r in runs if r not in picks][: n - len(picks)]
+
+
+def _kidnap_title(run, dt: float) -> str:
+    """'goal 1, moved to 2: recovered in 25 s (room right after 3 s)' and the like."""
+    if run.relocalized >= 0:
+        room = f"room right after {run.relocalized * dt:.0f} s"
+    else:
+        room = "room never right"
+    if run.completed:
+        return f"goal {run.goal}, moved to {run.kidnapped_to}: recovered in " + (
+            f"{(run.steps - run.kidnap_step) * dt:.0f} s ({room})"
+        )
+    return f"goal {run.goal}, moved to {run.kidnapped_to}: not recovered ({room})"
+
+
+def _draw_kidnap_run(ax: plt.Axes, world: World, result: ClosedLoopResult, run, before: int):
+    """One kidnapping run on `ax`: its path from `before` steps before its new goal, the move
+    by hand dashed. Returns (steps shown before the new goal, steps from it to the kidnap)."""
     first = max(0, run.start_step - before)
     p = result.poses[run.robot, first : run.start_step + run.steps, :2]
     jumps = np.flatnonzero(np.hypot(*np.diff(p, axis=0).T) > 2.0)
-    h = 6 * world.size[1] / world.size[0] + 0.3
-    fig, ax = plt.subplots(figsize=(8.6, max(h, 4.0)))
     draw_world(ax, world)
     colour = PATH_COLOURS[0]
     bounds = [0, *(jumps + 1), len(p)]
@@ -333,22 +351,42 @@ def kidnap_figure(world: World, result: ClosedLoopResult, before: int = 300) -> 
     ax.plot(*p[0], ls="", mec=colour, zorder=6, **START)
     ax.plot(*p[-1], ls="", mfc=colour, zorder=6, **END)
     lead = run.start_step - first
-    after = f", {jumps[0] + 1 - lead} steps after it" if len(jumps) and jumps[0] >= lead else ""
+    return lead, (int(jumps[0]) + 1 - lead if len(jumps) and jumps[0] >= lead else None)
+
+
+def kidnap_figure(
+    world: World, result: ClosedLoopResult, before: int = 300, max_runs: int = 4
+) -> plt.Figure:
+    """Like Fig. 6c, for up to `max_runs` kidnapping runs side by side: each from `before` steps
+    before its new goal, the move by hand dashed, start, taken, put down and end marked, and
+    whether and when it recovered in its title."""
+    picks = _kidnap_picks(list(result.runs), max_runs)
+    cols = min(2, len(picks))
+    rows = -(-len(picks) // cols)
+    w = 4.6 * cols + 2.2
+    h = rows * (4.2 * world.size[1] / world.size[0] + 0.6)
+    fig, axes = plt.subplots(rows, cols, figsize=(w, max(h, 3.6)), squeeze=False)
+    for ax in axes.flat[len(picks) :]:
+        ax.set_visible(False)
+    lead = after = None
+    for ax, run in zip(axes.flat, picks, strict=False):
+        shown = _draw_kidnap_run(ax, world, result, run, before)
+        if lead is None:
+            lead, after = shown
+        ax.set_title(_kidnap_title(run, result.dt), fontsize=9)
+    first = picks[0]
+    taken = f", {after} steps after it" if after is not None else ""
     handles = [
         Line2D([], [], ls="", mec="k", label=f"start, {lead} steps before the new goal", **START),
-        Line2D([], [], ls="", label=f"taken{after}", **TAKEN),
-        Line2D([], [], ls="", label=f"put down (room {run.kidnapped_to})", **PUT_DOWN),
+        Line2D([], [], ls="", label=f"taken{taken}", **TAKEN),
+        Line2D([], [], ls="", label=f"put down (room {first.kidnapped_to})", **PUT_DOWN),
         Line2D([], [], color="crimson", ls="--", lw=1, label="moved by hand"),
         Line2D([], [], ls="", mfc="0.5", label="end", **END),
         progress_handle(),
         *world_legend_handles(),
     ]
-    _legend(ax, handles)
-    ax.set_title(
-        f"kidnapping: new goal room {run.goal}, moved to room {run.kidnapped_to}, "
-        f"{'recovered' if run.completed else 'not recovered'}",
-        fontsize=10,
-    )
+    fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.12 if rows == 1 else 0.07, 1, 1))
     return fig
 
 
