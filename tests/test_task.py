@@ -165,7 +165,7 @@ def test_any_start_scores_runs_from_every_kind_of_room(e2):
     """With `any_start` each scored run follows an unscored segment to a room drawn among all,
     so scored runs begin in intermediate rooms too, always towards another goal room."""
     rules = TaskRules(dwell=5, any_start=True, warmup=True)
-    _, runs, log = drive(e2, rules, 6000, n_robots=8)
+    _, runs, log = drive(e2, rules, 8000, n_robots=12)
     assert len(runs) >= 8
     starts = {r.start_room for r in runs}
     assert starts - set(e2.goal_rooms.tolist())  # some start in an intermediate room

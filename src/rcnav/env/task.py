@@ -336,7 +336,7 @@ class NavigationTask:
     def _run(self, b: int, arrived: bool) -> Run:
         rooms, kid = list(self._rooms[b]), int(self._kidnapped_to[b])
         return Run(
-            robot=b,
+            robot=int(b),
             start_room=kid or rooms[0],
             goal=int(self.goal[b]),
             rooms=rooms,
