@@ -13,7 +13,8 @@ random pose in a room drawn by `kidnap_to`: "random", any room (corridors includ
 neither its current room nor its goal; "paper", as in the paper's Fig. 6c, another goal room that
 is neither its goal nor the room the segment began in (in E1 from room 3 with the new goal 1 the
 robot lands in room 2). With `any_start` every scored segment is preceded by an unscored one to
-a room drawn among all rooms (intermediate ones included), so that scored runs start anywhere.
+its start room: the robots take (start room, goal room) pairs in turn from a shuffled cycle of
+every pair (intermediate rooms included as starts), so that each pair is driven about as often.
 Every finished scored segment becomes a `Run`.
 """
 
@@ -101,7 +102,8 @@ class TaskRules:
     kidnap_to: str = "random"
     """where a kidnapped robot is put down: "random" (any other room) or "paper" (Fig. 6c)"""
     any_start: bool = False
-    """scored segments begin anywhere: each follows an unscored one to a room drawn among all"""
+    """scored segments begin anywhere: each follows an unscored one to its start room, the
+    (start room, goal room) pairs taken in turn from a shuffled cycle of all of them"""
 
     def __post_init__(self) -> None:
         for name, least in (("dwell", 0), ("max_steps", 1), ("kidnap_delay", 1)):
@@ -199,6 +201,11 @@ class NavigationTask:
         self._seg_coll = np.zeros(B, dtype=np.int64)
         self._last_room = np.zeros(B, dtype=np.int64)
         self._rooms: list[list[int]] = [[] for _ in range(B)]
+        # any_start: every (start, goal) pair, the cycle's order and place, each robot's next goal
+        self._pairs = [(int(a), int(g)) for a in self.world.room_ids for g in self.world.goal_rooms]
+        self._pairs = [(a, g) for a, g in self._pairs if a != g]
+        self._cycle: list[int] = []
+        self._next_goal = np.zeros(B, dtype=np.int64)
 
     @property
     def n_robots(self) -> int:
@@ -222,12 +229,32 @@ class NavigationTask:
             self._begin(b, r, r)
 
     def _draw_goal(self, b: int, current: int) -> int:
-        """A goal for robot b's next segment: with `any_start` a goal room if it is scored, any
-        room if not; else one of `choices`; never the room it begins in."""
-        choices = self.choices
+        """A goal for robot b's next segment, never the room it begins in: one of `choices`, or
+        with `any_start` the next pair's start room (unscored) or its goal room (scored)."""
         if self.rules.any_start:
-            choices = self.world.goal_rooms if self.scored[b] else self.world.room_ids
-        return int(self.rng.choice(choices[choices != current]))
+            return self._next_pair(b, current)
+        return int(self.rng.choice(self.choices[self.choices != current]))
+
+    def _first_elsewhere(self, b: int, current: int) -> None:
+        """any_start: a first (warm-up) segment must drive somewhere, so a pair that starts where
+        the robot already is goes back into the cycle for later and another is taken."""
+        for _ in range(len(self._pairs)):
+            if self.goal[b] != current:
+                return
+            self._cycle.insert(0, self._pairs.index((current, int(self._next_goal[b]))))
+            self.goal[b] = self._next_pair(b, current)
+
+    def _next_pair(self, b: int, current: int) -> int:
+        """any_start: the start room of robot b's next pair (unscored segments; it may be where
+        the robot is) or the pair's goal room (scored ones)."""
+        goals = self.world.goal_rooms
+        if self.scored[b]:
+            g = int(self._next_goal[b])
+            return g if g and g != current else int(self.rng.choice(goals[goals != current]))
+        if not self._cycle:
+            self._cycle = list(self.rng.permutation(len(self._pairs))[::-1])
+        start, self._next_goal[b] = self._pairs[self._cycle.pop()]
+        return start
 
     def _limit(self, b: int, rooms: list[int]) -> int:
         if self.rules.max_steps is not None:
