@@ -78,7 +78,7 @@ def test_kidnap_figure_marks_its_events_distinctly(e1):
         t.get_text(): h for t, h in zip(legend.get_texts(), legend.legend_handles, strict=True)
     }
     names = ["start, 20 steps before the new goal", "taken, 20 steps after it"]
-    names += ["put down (room 1)", "end"]
+    names += ["put down (its room in the title)", "end"]
     assert set(names) <= set(legend) and "moved by hand" in legend
     markers = [(legend[n].get_marker(), to_rgb(legend[n].get_markerfacecolor())) for n in names]
     assert len(set(markers)) == len(names)

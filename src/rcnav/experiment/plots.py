@@ -374,12 +374,11 @@ def kidnap_figure(
         if lead is None:
             lead, after = shown
         ax.set_title(_kidnap_title(run, result.dt), fontsize=9)
-    first = picks[0]
     taken = f", {after} steps after it" if after is not None else ""
     handles = [
         Line2D([], [], ls="", mec="k", label=f"start, {lead} steps before the new goal", **START),
         Line2D([], [], ls="", label=f"taken{taken}", **TAKEN),
-        Line2D([], [], ls="", label=f"put down (room {first.kidnapped_to})", **PUT_DOWN),
+        Line2D([], [], ls="", label="put down (its room in the title)", **PUT_DOWN),
         Line2D([], [], color="crimson", ls="--", lw=1, label="moved by hand"),
         Line2D([], [], ls="", mfc="0.5", label="end", **END),
         progress_handle(),
