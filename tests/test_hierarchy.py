@@ -841,3 +841,34 @@ def test_default_memory_reservoir_is_sparse_and_the_papers_modules_dense(e1):
     assert m.mem._csr is not None
     for res in (m.loc, m.nav):
         assert np.count_nonzero(res.W) == res.W.size and res._csr is None
+
+
+def test_without_the_previous_room_the_navigation_never_reads_it(e1, e1_data, e1_model):
+    """`previous_room_input=False`: the previous room's code and its trace are zero among the
+    navigation inputs, offline and in the controller alike, so changing the (true) previous room
+    changes no command; with it (the default) it does."""
+    m = RCHC.create(e1, HierarchyConfig(seed=3, previous_room_input=False))
+    m.fit_localization([e1_data])
+    m.fit_navigation([e1_data])
+    R = e1.n_rooms
+    rooms = m.nav_rooms(m.held_loc(e1_data.sensors[:2, :500])[:, 4::5])
+    assert not rooms[..., R:].any() and rooms[..., :R].any()
+    # the controller computes the offline path (as for the default model)
+    data = record(e1, 4 * 300, n_robots=4, seed=98)
+    cmds, _ = _run_controller(m, data.sensors, data.goal)
+    u = m.nav_inputs(
+        data.sensors[:, 4::5], m.nav_rooms(m.held_loc(data.sensors)[:, 4::5]), data.goal[:, 4::5]
+    )
+    X = np.concatenate([m.nav.run(u), m.mem.run(u)], axis=-1)
+    want = np.clip(m.nav_readout.predict(X) * MAX_SPEED, -MAX_SPEED, MAX_SPEED)
+    np.testing.assert_allclose(cmds[:, 4::5], want, rtol=0, atol=1e-8)
+
+    def oracle_commands(model, previous):
+        ctrl = Controller(model, 1, oracle=True)
+        true = np.array([[1, previous]])
+        return np.array([ctrl.act(data.sensors[:1, t], data.goal[:1, t], true) for t in range(60)])
+
+    np.testing.assert_array_equal(oracle_commands(m, 2), oracle_commands(m, 4))
+    assert not np.array_equal(oracle_commands(e1_model, 2), oracle_commands(e1_model, 4))
+    with pytest.raises(ConfigError, match="previous_room_input"):
+        HierarchyConfig(previous_room_input=1)

@@ -49,6 +49,16 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
             c, hierarchy=dataclasses.replace(c.hierarchy, room_trace_leak=0.0)
         ),
     ),
+    "no_previous_room": (
+        "navigation without the previous-room input (and so without its trace); the "
+        "localization module still predicts it",
+        lambda c: dataclasses.replace(
+            c,
+            hierarchy=dataclasses.replace(
+                c.hierarchy, previous_room_input=False, room_trace_leak=0.0
+            ),
+        ),
+    ),
     "no_nav_memory": (
         "the paper's single navigation reservoir (no slower memory reservoir beside it)",
         lambda c: dataclasses.replace(

@@ -168,6 +168,9 @@ class HierarchyConfig:
     """Input scaling of the goal room (one-hot +-1) in the navigation input."""
     room_trace_leak: float = 0.05
     """Leak a of the trace of the previous-room code among the navigation inputs; 0: none."""
+    previous_room_input: bool = True
+    """The navigation reads the predicted previous room (the paper's); false: its code (and so
+    its trace) is zero, though the localization module still predicts it."""
     seed: int = 0
     """Seed of the reservoirs' random weights."""
     nav_draw: int = 0
@@ -196,6 +199,11 @@ class HierarchyConfig:
             raise ConfigError(
                 "HierarchyConfig.room_trace_leak: must be in [0, 1] (0: no trace), got "
                 f"{self.room_trace_leak!r}"
+            )
+        if not isinstance(self.previous_room_input, bool):
+            raise ConfigError(
+                "HierarchyConfig.previous_room_input: must be true or false, got "
+                f"{self.previous_room_input!r}"
             )
         for name in ("nav_draw", "seed"):
             v = getattr(self, name)

@@ -83,6 +83,7 @@ class Controller:
                 if true_rooms is None:
                     raise ConfigError("oracle controller needs true_rooms")
                 loc = m.true_loc(true_rooms[:, 0], true_rooms[:, 1])
+            loc = m.room_code(loc)
             if m.trace_inputs:
                 R = m.world.n_rooms
                 self.trace = trace_step(self.trace, loc[:, R:], m.config.room_trace_leak)

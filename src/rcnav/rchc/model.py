@@ -183,11 +183,21 @@ class RCHC:
         """Navigation inputs of the previous-room trace: R, or 0 without it."""
         return trace_size(self.world, self.config)
 
+    def room_code(self, loc: np.ndarray) -> np.ndarray:
+        """The (current, previous) room codes (..., 2R) as the navigation reads them: the
+        previous room's zeroed without `previous_room_input`."""
+        if self.config.previous_room_input:
+            return loc
+        out = np.array(loc, dtype=np.float64, copy=True)
+        out[..., self.world.n_rooms :] = 0.0
+        return out
+
     def nav_rooms(self, loc: np.ndarray) -> np.ndarray:
         """Room inputs at the navigation updates: codes (B, N, 2R) -> (B, N, 2R + trace_inputs).
 
         The trace starts at zero and follows `trace_step` over the N updates of each sequence.
         """
+        loc = self.room_code(loc)
         if not self.trace_inputs:
             return loc
         R = self.world.n_rooms
