@@ -1336,3 +1336,27 @@ def test_the_paper_kidnapping_needs_three_goal_rooms(tmp_path, two_room_text):
         ExperimentConfig(kidnap_protocols=("paper",)).resolve(world)
     none = ExperimentConfig(kidnap_protocols=("paper",), kidnap_runs=0).resolve(world)
     assert none.kidnap_protocols == ("paper",)
+
+
+@pytest.mark.parametrize(
+    "extra, says",
+    [
+        (["--kidnap-protocols", "corridor"], "kidnap_protocols"),
+        (["--kidnap-runs", "-1"], "--kidnap-runs"),
+        (["--kidnap-protocols", "paper"], "'paper' needs three goal rooms"),
+    ],
+)
+def test_bad_kidnapping_options_exit_2_before_any_output(
+    tmp_path, capsys, two_room_text, extra, says
+):
+    """A protocol that does not exist, a negative count, or the paper's protocol in a world of
+    two goal rooms: one line naming it, exit 2, no output folder."""
+    out = tmp_path / "out"
+    try:
+        code = _reproduce(out, _user_world(tmp_path, two_room_text), *extra)
+    except SystemExit as e:  # argparse's own refusal
+        code = e.code
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert says in err and len(err.splitlines()) == 1
+    assert not out.exists()
