@@ -3,7 +3,8 @@
 argv: world (e1, e2 or a path), first seed, last seed, runs a drive (default: the world's
 `rcnav reproduce` runs, 63 in E1 and 23 in E2; the README's E2 figures use 69), then any
 `PATH=VALUE` to screen a variant, read as `rcnav reproduce --set` reads it (PATH a dotted path
-into the configuration: `memory_units=1600`, `hierarchy.memory.leak_rate=0.05`,
+into the configuration, or `memory_units=1600` (the memory reservoir resized, its connections a
+unit kept), `hierarchy.memory.leak_rate=0.05`,
 `loc_supervisor.goal_set=all`, which starts the unset localization supervisor from the
 defaults).
 
@@ -25,11 +26,11 @@ from functools import partial
 
 import numpy as np
 
-from rcnav.configio import parse_assignment, set_path
+from rcnav.configio import parse_assignment
 from rcnav.env.world import load_world
 from rcnav.errors import ConfigError
 from rcnav.experiment.closed_loop import closed_loop
-from rcnav.experiment.config import ExperimentConfig
+from rcnav.experiment.config import ExperimentConfig, set_setting
 from rcnav.experiment.evaluation import drive_protocol, drive_seed, evaluate
 from rcnav.experiment.training import train
 from rcnav.parallel import run_jobs
@@ -115,7 +116,7 @@ def configured(args: list[str]) -> tuple[ExperimentConfig, dict]:
             name, text = parse_assignment(arg)
             if name.split(".")[0] in ("seed", "nav_runs"):
                 raise ConfigError(f"{name}: set by the script's arguments")
-            cfg = set_path(cfg, name, text, source="seeds.py")
+            cfg = set_setting(cfg, name, text, source="seeds.py")
         except ConfigError as e:  # refused before any work
             sys.exit(f"seeds.py: {arg!r}: {e}")
         try:

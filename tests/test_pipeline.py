@@ -988,7 +988,7 @@ def test_reproduce_size_options_reach_the_config():
     default = ExperimentConfig()
     assert not cfg.member_nav_data and default.member_nav_data
     assert cfg.nav_members == 2 and default.nav_members is None
-    assert cfg.memory_units == 1200 and default.memory_units is None
+    assert cfg.hierarchy.memory.n_units == 1200 and default.hierarchy.memory.n_units == 800
     assert cfg.recovery_samples == 90_000 and default.recovery_samples is None
     assert cfg.later_recovery_samples == 70_000 and default.later_recovery_samples is None
     assert cfg.recovery_rounds == 3 and default.recovery_rounds is None
@@ -1182,41 +1182,33 @@ def test_navigation_members_train_on_recordings_of_their_own(e1):
     assert not np.array_equal(shared.model.nav_readout.W_out, tr.model.nav_readout.W_out)
 
 
-def test_memory_units_size_the_memory_reservoir_and_keep_its_connections_a_unit(e1, e2):
-    """`memory_units` sets the memory reservoir's size in every world, its sparse W keeping the
-    same expected connections a unit; a dense W stays dense, unset the hierarchy's stands, and
+def test_memory_units_size_the_memory_reservoir_and_keep_its_connections_a_unit():
+    """`memory_units` (`--memory-units`, `--set memory_units=N`) resizes the memory reservoir,
+    its sparse W keeping the same expected connections a unit; a dense W stays dense, and
     without a memory reservoir a size is refused, not ignored."""
+    from rcnav.experiment.config import set_setting
+
     mem = TINY.hierarchy.memory
-    for world in (e1, e2):
-        assert TINY.resolve(world).hierarchy.memory == mem
-        for units in (50, 200, 1600):
-            got = dataclasses.replace(TINY, memory_units=units).resolve(world).hierarchy.memory
-            assert got.n_units == units
-            assert got.connectivity * units == pytest.approx(mem.connectivity * mem.n_units)
-            assert (
-                dataclasses.replace(got, n_units=mem.n_units, connectivity=mem.connectivity) == mem
-            )
+    for units in (50, 200, 1600):
+        got = TINY.hierarchy.with_memory_units(units).memory
+        assert got.n_units == units
+        assert got.connectivity * units == pytest.approx(mem.connectivity * mem.n_units)
+        assert dataclasses.replace(got, n_units=mem.n_units, connectivity=mem.connectivity) == mem
     # the default's 800 units at 5 % become 1600 at 2.5 %, as screened
-    big = ExperimentConfig(memory_units=1600).resolve(e2).hierarchy.memory
+    big = set_setting(ExperimentConfig(), "memory_units", "1600").hierarchy.memory
     assert (big.n_units, big.connectivity) == (1600, 0.025)
-    dense = dataclasses.replace(
-        TINY,
-        hierarchy=dataclasses.replace(
-            TINY.hierarchy, memory=dataclasses.replace(mem, connectivity=1.0)
-        ),
-    )
-    assert (
-        dataclasses.replace(dense, memory_units=300).resolve(e2).hierarchy.memory.connectivity == 1
-    )
+    dense = dataclasses.replace(TINY.hierarchy, memory=dataclasses.replace(mem, connectivity=1.0))
+    assert dense.with_memory_units(300).memory.connectivity == 1
     # 5 connections a unit (100 units, 5 %) are all of 4 units' W
-    assert dataclasses.replace(TINY, memory_units=4).resolve(e1).hierarchy.memory.connectivity == 1
-    none = dataclasses.replace(TINY, hierarchy=dataclasses.replace(TINY.hierarchy, memory=None))
-    assert none.resolve(e2).hierarchy.memory is None
-    with pytest.raises(ConfigError, match="memory_units: 300 set, but hierarchy.memory is None"):
-        dataclasses.replace(none, memory_units=300)
+    assert TINY.hierarchy.with_memory_units(4).memory.connectivity == 1
+    none = dataclasses.replace(TINY.hierarchy, memory=None)
+    with pytest.raises(ConfigError, match="memory_units: 300 set, but hierarchy.memory is none"):
+        none.with_memory_units(300)
     for bad in (0, -3, 1.5, True):
-        with pytest.raises(ConfigError, match="ExperimentConfig.memory_units"):
-            dataclasses.replace(TINY, memory_units=bad)
+        with pytest.raises(ConfigError, match="memory_units: must be a positive integer"):
+            TINY.hierarchy.with_memory_units(bad)
+    with pytest.raises(ConfigError, match="memory_units: expected an integer"):
+        set_setting(TINY, "memory_units", "many")
 
 
 @pytest.mark.parametrize("members", [0, 1.5, True, "2"])
@@ -1272,7 +1264,7 @@ def test_warmup_option_reaches_every_closed_loop_drive(e1, monkeypatch):
 
 def test_an_ablation_that_cannot_apply_is_refused_before_any_output(e1, tmp_path):
     """`large_nav_memory` without a memory reservoir: refused up front, naming the variant;
-    `no_nav_memory` drops a memory size it would otherwise be refused for."""
+    `no_nav_memory` drops a resized memory reservoir too."""
     from rcnav.experiment.ablations import ABLATIONS
     from rcnav.experiment.reproduce import reproduce
 
@@ -1281,9 +1273,9 @@ def test_an_ablation_that_cannot_apply_is_refused_before_any_output(e1, tmp_path
     with pytest.raises(ConfigError, match="'large_nav_memory' does not apply.*memory_units"):
         reproduce(e1, out, none, ablations=("large_nav_memory",))
     assert not out.exists()
-    sized = dataclasses.replace(TINY, memory_units=300)
+    sized = dataclasses.replace(TINY, hierarchy=TINY.hierarchy.with_memory_units(300))
     dropped = ABLATIONS["no_nav_memory"][1](sized)
-    assert dropped.hierarchy.memory is None and dropped.memory_units is None
+    assert dropped.hierarchy.memory is None
 
 
 def test_every_ablation_gives_a_valid_config_that_differs_from_the_defaults():

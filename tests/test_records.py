@@ -86,9 +86,9 @@ def test_config_changes_name_the_dotted_fields_that_differ():
     base = json.loads(json.dumps(ExperimentConfig().to_dict()))
     new = json.loads(json.dumps(base))
     new["hierarchy"]["room_scaling"] = 0.75
-    new["memory_units"] = 1600
+    new["kidnap_runs"] = 24
     assert paired.config_changes(new, base) == {
         "hierarchy.room_scaling": [1.0, 0.75],
-        "memory_units": [None, 1600],
+        "kidnap_runs": [12, 24],
     }
     assert paired.config_changes(base, base) == {}

@@ -17,7 +17,8 @@ import seeds  # noqa: E402
 
 def test_dotted_overrides_set_nested_fields_as_the_cli_parses_them():
     cfg, out = seeds.configured(["memory_units=1600", "hierarchy.loc.spectral_radius=0.9"])
-    assert cfg.memory_units == 1600 and cfg.hierarchy.loc.spectral_radius == 0.9
+    assert cfg.hierarchy.memory.n_units == 1600 and cfg.hierarchy.loc.spectral_radius == 0.9
+    assert cfg.hierarchy.memory.connectivity == 0.025  # connections a unit kept
     assert cfg.hierarchy.nav == HierarchyConfig().nav  # the rest left as it was
     assert out == {"memory_units": 1600, "hierarchy.loc.spectral_radius": 0.9}
 
@@ -36,7 +37,7 @@ def test_a_path_through_an_unset_dataclass_field_starts_from_its_defaults():
     "arg, message",
     [
         ("nonsense=1", "nonsense: unknown field"),
-        ("memory_units.n=3", "memory_units: expected an integer"),
+        ("memory_units.n=3", "memory_units: unknown field"),
         ("seed=3", "set by the script"),
         ("novalue", "expected PATH=VALUE"),
         ("hierarchy.memory.ridge=1", "memory.ridge: not used"),

@@ -41,8 +41,8 @@ class SetAction(argparse.Action):
 def experiment_config(args: argparse.Namespace):
     """The configuration the options name: the preset (default: rcnav's defaults), `--config
     FILE`, `--quick`'s sizes, then each `--set` and short alias in command-line order."""
-    from rcnav.configio import load_toml, set_path
-    from rcnav.experiment.config import ExperimentConfig
+    from rcnav.configio import load_toml
+    from rcnav.experiment.config import ExperimentConfig, set_setting
 
     cfg = ExperimentConfig.preset(getattr(args, "preset", None) or "rcnav")
     if getattr(args, "config", None):
@@ -50,10 +50,7 @@ def experiment_config(args: argparse.Namespace):
     if getattr(args, "quick", False):
         cfg = cfg.with_quick_sizes()
     for path, value in getattr(args, "sets", None) or []:
-        if path == "dtype":  # --dtype: every reservoir
-            cfg = dataclasses.replace(cfg, hierarchy=cfg.hierarchy.with_dtype(value))
-        else:
-            cfg = set_path(cfg, path, value)
+        cfg = set_setting(cfg, path, str(value))
     if getattr(args, "seed", None) is not None:
         cfg = dataclasses.replace(cfg, seed=args.seed)
     return cfg
@@ -103,7 +100,12 @@ ALIASES = (
     ("--loc-samples", "loc_samples", positive_int, "localization training samples"),
     ("--nav-samples", "nav_samples", positive_int, "navigation training samples"),
     ("--nav-members", "nav_members", positive_int, "navigation draws averaged"),
-    ("--memory-units", "memory_units", positive_int, "memory reservoir size"),
+    (
+        "--memory-units",
+        "memory_units",
+        positive_int,
+        "memory reservoir size, connections a unit kept",
+    ),
     ("--dtype", "dtype", ("float64", "float32"), "every reservoir's weights and states"),
 )
 
@@ -129,7 +131,8 @@ def add_config_options(q: argparse.ArgumentParser) -> None:
         action=SetAction,
         metavar="PATH=VALUE",
         help="set any configuration field, dotted (hierarchy.loc.n_units=400); repeatable, "
-        "applied in order after --config; see `rcnav config show`",
+        "applied in order after --config; see `rcnav config show`; also dtype=float32 (every "
+        "reservoir) and memory_units=N (the memory reservoir, its connections a unit kept)",
     )
     q.add_argument("--quick", action="store_true", help="a small smoke-sized run")
     short = q.add_argument_group("short forms of --set")

@@ -61,9 +61,7 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
     ),
     "no_nav_memory": (
         "the paper's single navigation reservoir (no slower memory reservoir beside it)",
-        lambda c: dataclasses.replace(
-            c, memory_units=None, hierarchy=dataclasses.replace(c.hierarchy, memory=None)
-        ),
+        lambda c: dataclasses.replace(c, hierarchy=dataclasses.replace(c.hierarchy, memory=None)),
     ),
     "dense_nav_memory": (
         "the memory reservoir with a dense W (default: about 40 connections a unit)",
@@ -71,7 +69,7 @@ ABLATIONS: dict[str, tuple[str, Callable[[ExperimentConfig], ExperimentConfig]]]
     ),
     "large_nav_memory": (
         "the memory reservoir of 1600 units, about 40 connections a unit (default 800)",
-        lambda c: dataclasses.replace(c, memory_units=1600),
+        lambda c: dataclasses.replace(c, hierarchy=c.hierarchy.with_memory_units(1600)),
     ),
     "nav_spectral_radius_0.98": (
         "navigation reservoir at the paper's spectral radius 0.98 (default 0.5)",

@@ -11,7 +11,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from rcnav.configio import Range, check_ranges, from_mapping
+from rcnav.configio import Range, check_ranges, from_mapping, set_path
 from rcnav.env.task import KIDNAP_PROTOCOLS
 from rcnav.env.world import World
 from rcnav.errors import ConfigError
@@ -29,7 +29,7 @@ RECOVERY_SAMPLES_PER_ROUTE = 30_000
 #: rounds unless `nav_members` / `recovery_rounds` is set (E2's 12 routes: 2; E1's 6: 1)
 ONE_MEMBER_ROUTES = 6
 #: upper bounds of the sizes a configuration accepts
-MAX_SAMPLES, MAX_ROBOTS, MAX_UNITS = 20_000_000, 1024, 5000
+MAX_SAMPLES, MAX_ROBOTS = 20_000_000, 1024
 #: the named configurations in `experiment/presets/`
 PRESETS = ("rcnav", "paper")
 #: the sizes of a smoke-sized run (`ExperimentConfig.quick`, `--quick`)
@@ -96,8 +96,6 @@ class ExperimentConfig:
     auto: 2 in worlds of more than 6 routes between goal rooms, else 1."""
     member_nav_data: bool = True
     """Each navigation member after the first records a navigation dataset of its own."""
-    memory_units: int | None = None
-    """Size of the memory reservoir, its connections a unit kept; auto: `hierarchy.memory`'s."""
     nav_runs: int = 0
     """Scored closed-loop navigation runs; 0: the paper's count (63 in E1, 23 in E2), else 10 a
     route."""
@@ -137,7 +135,6 @@ class ExperimentConfig:
         "later_recovery_samples": (1, MAX_SAMPLES),
         "recovery_robots": (1, MAX_ROBOTS),
         "nav_members": (1, 16),
-        "memory_units": (1, MAX_UNITS),
         "nav_runs": (0, 100_000),
         "kidnap_runs": (0, 100_000),
         "any_start_runs": (0, 100_000),
@@ -146,17 +143,12 @@ class ExperimentConfig:
 
     def __post_init__(self) -> None:
         check_ranges(self, self.RANGES)
-        for name in ("nav_samples", "recovery_samples", "later_recovery_samples", "memory_units"):
+        for name in ("nav_samples", "recovery_samples", "later_recovery_samples"):
             v = getattr(self, name)
             if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
                 raise ConfigError(
                     f"ExperimentConfig.{name}: must be a positive integer or None, got {v!r}"
                 )
-        if self.memory_units is not None and self.hierarchy.memory is None:
-            raise ConfigError(
-                f"ExperimentConfig.memory_units: {self.memory_units} set, but hierarchy.memory is "
-                "None (no memory reservoir to size)"
-            )
         for name in ("loc_samples", "test_samples", "robots", "recovery_robots"):
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
@@ -262,7 +254,6 @@ class ExperimentConfig:
         )
         return (
             all(getattr(self, n) is not None for n in (*auto, "nav_members", "loc_supervisor"))
-            and self.memory_units is None
             and not self.scale_nav_ridge
             and self.nav_runs > 0
             and self.hierarchy.nav_members == self.nav_members
@@ -270,7 +261,7 @@ class ExperimentConfig:
         )
 
     def resolve(self, world: World) -> ExperimentConfig:
-        """What is run in `world`: every auto field chosen, the memory sized, the navigation
+        """What is run in `world`: every auto field chosen, the navigation
         ridge scaled to the navigation samples, the seed passed to the hierarchy."""
         if self.is_resolved:
             return self
@@ -284,14 +275,6 @@ class ExperimentConfig:
         members = self.nav_members or (2 if _many_routes(world) else 1)
         nav_samples = self.nav_samples or _auto_nav_samples(world)
         h = self.hierarchy
-        mem, units = h.memory, self.memory_units
-        if mem is not None and units is not None and units != mem.n_units:
-            c = mem.connectivity
-            if c < 1:
-                c = min(1.0, c * (mem.n_units / units))
-            h = dataclasses.replace(
-                h, memory=dataclasses.replace(mem, n_units=units, connectivity=c)
-            )
         if self.scale_nav_ridge:
             ridge = h.nav.ridge * nav_samples / PAPER_SIZES["nav_train"]
             h = dataclasses.replace(h, nav=dataclasses.replace(h.nav, ridge=ridge))
@@ -305,7 +288,6 @@ class ExperimentConfig:
             recovery_samples=first,
             later_recovery_samples=self.later_recovery_samples or first,
             nav_members=members,
-            memory_units=None,
             scale_nav_ridge=False,
             nav_runs=runs,
             kidnap_protocols=self._kidnap_protocols(world),
@@ -393,3 +375,28 @@ def _auto_nav_samples(world: World) -> int:
     least the paper's 100,000 (its density in E1, whose six routes measure about 1,000 cm)."""
     length = sum(world.path_length(world.route(a, b)) for a, b in world.routes)
     return max(PAPER_SIZES["nav_train"], int(round(100 * length / 20_000)) * 20_000)
+
+
+def _positive(text: str, where: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise ConfigError(f"{where}: expected an integer, got {text!r}") from None
+
+
+#: settings that are not one field but edit several: name -> (cfg, text) -> cfg
+SHORTCUTS = {
+    "dtype": lambda cfg, text: dataclasses.replace(cfg, hierarchy=cfg.hierarchy.with_dtype(text)),
+    "memory_units": lambda cfg, text: dataclasses.replace(
+        cfg, hierarchy=cfg.hierarchy.with_memory_units(_positive(text, "memory_units"))
+    ),
+}
+
+
+def set_setting(cfg: ExperimentConfig, path: str, text: str, source: str = "--set"):
+    """`cfg` with `path` set from `text`: a dotted field (`configio.set_path`) or one of the
+    `SHORTCUTS` (`dtype`: every reservoir; `memory_units`: the memory reservoir's size, its
+    connections a unit kept)."""
+    if path in SHORTCUTS:
+        return SHORTCUTS[path](cfg, str(text))
+    return set_path(cfg, path, text, source=source)

@@ -228,6 +228,24 @@ class HierarchyConfig:
                         f"{getattr(unused, name)!r}, got {getattr(self.memory, name)!r}"
                     )
 
+    def with_memory_units(self, units: int) -> HierarchyConfig:
+        """The memory reservoir resized to `units`, a sparse W keeping its expected connections a
+        unit (a dense one stays dense). ConfigError without a memory reservoir."""
+        mem = self.memory
+        if mem is None:
+            raise ConfigError(
+                f"memory_units: {units} set, but hierarchy.memory is none (no memory reservoir "
+                "to size)"
+            )
+        if isinstance(units, bool) or not isinstance(units, int | np.integer) or units < 1:
+            raise ConfigError(f"memory_units: must be a positive integer, got {units!r}")
+        c = mem.connectivity
+        if c < 1:
+            c = min(1.0, c * (mem.n_units / units))
+        return dataclasses.replace(
+            self, memory=dataclasses.replace(mem, n_units=int(units), connectivity=c)
+        )
+
     def with_dtype(self, dtype: str) -> HierarchyConfig:
         """Every reservoir (localization, navigation, memory) in `dtype` ("float64", "float32")."""
         if dtype not in DTYPES:
