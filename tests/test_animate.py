@@ -11,7 +11,8 @@ from PIL import Image
 
 from rcnav.cli import main
 from rcnav.experiment import animate
-from rcnav.experiment.closed_loop import closed_loop, drive
+from rcnav.experiment.closed_loop import closed_loop
+from rcnav.experiment.drive import drive
 from rcnav.rchc.config import HierarchyConfig
 from rcnav.rchc.model import RCHC
 from rcnav.teacher.recording import record

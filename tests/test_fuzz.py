@@ -33,7 +33,7 @@ from rcnav.cli import main
 from rcnav.env.world import builtin_world_path, load_world
 from rcnav.errors import RcnavError
 from rcnav.esn.reservoir import ESN_FORMAT_VERSION, ESN_KIND
-from rcnav.experiment.closed_loop import drive
+from rcnav.experiment.drive import drive
 from rcnav.fileio import file_sha256, load_bundle, save_bundle
 from rcnav.rchc.model import RCHC
 from rcnav.teacher.recording import DATASET_KIND, DATASET_VERSION, load_dataset, record

@@ -208,7 +208,7 @@ def _animate_runs(world, result, n: int, out: str, progress: bool) -> None:
 def _drive(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from rcnav.experiment.closed_loop import drive
+    from rcnav.experiment.drive import drive
     from rcnav.experiment.plots import check_figure_path, save_figure, trajectories_figure
 
     animated = Path(args.out).suffix.lower() in (".gif", ".mp4")
