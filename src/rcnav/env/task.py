@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from rcnav.env.robot import RobotParams
@@ -206,6 +207,7 @@ class NavigationTask:
         self._pairs = [(a, g) for a, g in self._pairs if a != g]
         self._cycle: list[int] = []
         self._next_goal = np.zeros(B, dtype=np.int64)
+        self._code = np.zeros(B, dtype=np.int64)
 
     @property
     def n_robots(self) -> int:
@@ -279,28 +281,32 @@ class NavigationTask:
     def update(self) -> TaskEvents:
         """Advance the task by the simulator's last step: rooms, kidnaps, arrivals, time-outs."""
         self.t += 1
-        t, st, B = self.t, self.sim.state, self.n_robots
-        room, live = st.room, ~self.done
+        B = self.n_robots
         ev = TaskEvents([], np.zeros(B, bool), np.zeros(B, bool), np.zeros(B, bool))
-        entered = live & (room != self._last_room) & (self._dwell_left < 0)
-        for b in np.flatnonzero(entered):
-            self._rooms[b].append(int(room[b]))
-        self._last_room[entered] = room[entered]
-        kidnap = live & (self._kidnap_at >= 0) & (t - self.seg_start == self._kidnap_at)
-        dwelling = live & ~kidnap & (self._dwell_left > 0)
-        stay = dwelling & (room == self.goal)
-        self._dwell_left[stay] -= 1
-        left = dwelling & ~stay
-        self._dwell_left[left] = 0
-        moving = live & ~kidnap & (self._dwell_left < 0)
-        arrived = moving & (room == self.goal)
-        timeout = moving & ~arrived & (t - self.seg_start >= self.limit)
-        ends = live & ~kidnap & ~stay & (arrived | timeout | (self._dwell_left == 0))
-        for b in np.flatnonzero(kidnap | ends):
-            if kidnap[b]:
+        code = self._code
+        n = _step_codes(
+            self.t,
+            self.sim.state.room,
+            self._last_room,
+            self._dwell_left,
+            self._kidnap_at,
+            self.seg_start,
+            self.goal,
+            self.limit,
+            self.done,
+            code,
+        )
+        if not n:
+            return ev
+        touched = np.flatnonzero(code)
+        for b in touched[(code[touched] & ENTERED) > 0]:
+            self._rooms[b].append(int(self._last_room[b]))
+        for b in touched:
+            c = int(code[b])
+            if c & KIDNAP:
                 self._kidnap(b, ev)
-            else:
-                self._end(b, bool(arrived[b]), bool(timeout[b]), bool(left[b]), ev)
+            elif c & END:
+                self._end(b, bool(c & ARRIVED), bool(c & TIMEOUT), bool(c & LEFT), ev)
         return ev
 
     def kidnap_options(self, b: int) -> list[int]:
@@ -376,6 +382,47 @@ class NavigationTask:
             start_step=int(self.seg_start[b]),
             kidnap_step=int(self._kidnap_step[b]),
         )
+
+
+#: `_step_codes`' flags of a robot's step
+ENTERED, KIDNAP, ARRIVED, TIMEOUT, LEFT, END = 1, 2, 4, 8, 16, 32
+
+
+@numba.njit(cache=True, nogil=True)
+def _step_codes(t, room, last_room, dwell_left, kidnap_at, seg_start, goal, limit, done, code):
+    """One step of the task's bookkeeping for every robot, in place; code (B,) gets each robot's
+    flags (0: nothing happened). Returns how many robots have a flag.
+
+    A robot not dwelling that changed room ENTERED it (`last_room` follows); one due for its
+    kidnap is KIDNAP (and nothing else); a dwelling robot in its goal room counts its dwell down,
+    one that left it ends its visit (LEFT, END); a moving robot in its goal room ARRIVED, else
+    past its limit timed out (TIMEOUT); a dwell that reached zero ends too (END).
+    """
+    n = 0
+    for b in range(len(room)):
+        c = 0
+        if not done[b]:
+            if dwell_left[b] < 0 and room[b] != last_room[b]:
+                last_room[b] = room[b]
+                c |= ENTERED
+            if kidnap_at[b] >= 0 and t - seg_start[b] == kidnap_at[b]:
+                c |= KIDNAP
+            elif dwell_left[b] > 0:
+                if room[b] == goal[b]:
+                    dwell_left[b] -= 1
+                else:
+                    dwell_left[b] = 0
+                    c |= LEFT | END
+            elif dwell_left[b] < 0:
+                if room[b] == goal[b]:
+                    c |= ARRIVED | END
+                elif t - seg_start[b] >= limit[b]:
+                    c |= TIMEOUT | END
+            else:
+                c |= END
+        code[b] = c
+        n += c != 0
+    return n
 
 
 __all__ = [
