@@ -2,8 +2,8 @@
 
 argv: the variant's log, the baseline's log (for example
 `benchmarks/records/e2_defaults_seeds_0-23.jsonl`, `python3 benchmarks/seeds.py e2 0 23 69` of
-the defaults; `e2_defaults_seeds_24-35.jsonl` and `_36-47.jsonl` likewise; or
-`e1_defaults_seeds_0-11.jsonl`, `seeds.py e1 0 11`: rerun and replace them whenever a default
+the defaults, or `e1_defaults_seeds_0-11.jsonl`, `seeds.py e1 0 11`; those of the 0.2.0 draws,
+before the seed tree, are in `records/v0.2.0/`: rerun and replace them whenever a default
 changes a model, which `tests/test_records.py` catches for a changed configuration). A seed's
 score is its completions over its drives (the development drive and the held-out ones); the
 seeds in both logs are compared, and must have been driven with the same runs. One line a seed

@@ -1016,6 +1016,7 @@ def test_blas_runs_on_one_thread_inside_the_pipeline(e1):
     from threadpoolctl import threadpool_info, threadpool_limits
 
     from rcnav.experiment import closed_loop as evaluation
+    from rcnav.experiment.drive import drive
     from rcnav.teacher import recording as datasets
 
     seen = []
@@ -1041,7 +1042,7 @@ def test_blas_runs_on_one_thread_inside_the_pipeline(e1):
         NavigationFit.add,
         NavigationFit.solve,
         evaluation.closed_loop,
-        evaluation.drive,
+        drive,
         evaluation.localization_accuracy,
     ):
         assert hasattr(fn, "__wrapped__"), fn.__name__
