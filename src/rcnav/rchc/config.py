@@ -10,7 +10,7 @@ import numpy as np
 
 from rcnav.configio import Range, check_ranges
 from rcnav.errors import ConfigError
-from rcnav.esn.reservoir import DTYPES, ReservoirConfig
+from rcnav.esn.config import DTYPES, ReservoirConfig
 
 
 @dataclass(frozen=True)
