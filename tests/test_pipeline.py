@@ -1353,3 +1353,18 @@ def test_bad_kidnapping_options_exit_2_before_any_output(
     err = capsys.readouterr().err.strip()
     assert says in err and len(err.splitlines()) == 1
     assert not out.exists()
+
+
+def test_the_drive_from_any_room_covers_every_pair_once(e1_run):
+    """With as many runs as (start, goal) pairs, a robot done with its share takes no more
+    pairs, so each pair is driven once (the supervisor's drives to the starts do not time out)."""
+    from rcnav.env.world import load_world
+    from rcnav.experiment.closed_loop import closed_loop
+
+    out, rc, _ = e1_run
+    assert rc == 0
+    world = load_world("e1")
+    model = RCHC.load(out / "model.npz", world)
+    pairs = {(int(a), int(g)) for a in world.room_ids for g in world.goal_rooms if a != g}
+    res = closed_loop(model, len(pairs), seed=5, n_robots=3, any_start=True)
+    assert sorted((r.start_room, r.goal) for r in res.runs) == sorted(pairs)

@@ -406,6 +406,8 @@ def closed_loop(
             runs.append(run)
             done[b] += 1
             bar.update(1)
+            if any_start and done[b] == quota[b]:
+                task.done[b] = True  # it takes no more (start, goal) pairs from the cycle
         if ev.restarted.any():
             # a fresh start, as at t = 0: zero reservoir states and a warm-up segment
             ctrl.reset(np.flatnonzero(ev.restarted))
