@@ -304,3 +304,16 @@ def load_bundle(
     if missing:
         raise FileFormatError(f"{path}: missing array(s) {', '.join(missing)}")
     return arrays, meta
+
+
+def writable_dir(out: str | Path) -> Path:
+    """Create output folder `out` and check that files can be written there, before any work;
+    ConfigError if it is a file."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{out}: exists and is not a directory (--out names the output folder)")
+    out.mkdir(parents=True, exist_ok=True)
+    fd, probe = tempfile.mkstemp(dir=out, prefix=".rcnav-write-check.")
+    os.close(fd)
+    os.unlink(probe)
+    return out

@@ -4,7 +4,6 @@ the `video` extra (imageio-ffmpeg) installs. Kept out of the numerical core, as 
 
 from __future__ import annotations
 
-import os
 import tempfile
 from pathlib import Path
 
@@ -19,7 +18,7 @@ from rcnav.env.world import World
 from rcnav.errors import ConfigError
 from rcnav.experiment import plots
 from rcnav.experiment.closed_loop import DriveRecord
-from rcnav.fileio import atomic_write_bytes
+from rcnav.fileio import atomic_write_bytes, writable_dir
 
 plt = plots.plt  # (pyplot with the file backend `plots` chose)
 
@@ -53,14 +52,7 @@ def check_animation_path(path: str | Path) -> Path:
 def start_animation_dir(out: str | Path) -> Path:
     """Create the folder animations go to and check that files can be written there (before
     the drives); ConfigError if it is a file."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"{out}: exists and is not a directory (--out names the output folder)")
-    out.mkdir(parents=True, exist_ok=True)
-    fd, probe = tempfile.mkstemp(dir=out, prefix=".rcnav-write-check.")
-    os.close(fd)
-    os.unlink(probe)
-    return out
+    return writable_dir(out)
 
 
 def ffmpeg_path() -> str:

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import os
-import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -17,7 +15,7 @@ from rcnav.experiment.config import ExperimentConfig
 from rcnav.experiment.evaluation import evaluate
 from rcnav.experiment.report import FIGURES, REPORT_FILES, markdown_report, write_figures
 from rcnav.experiment.training import train
-from rcnav.fileio import atomic_write_bytes, atomic_write_json
+from rcnav.fileio import atomic_write_bytes, atomic_write_json, writable_dir
 from rcnav.rchc.model import RCHC
 
 
@@ -141,12 +139,7 @@ def start_output_dir(out: Path) -> None:
     """Create `out`, check that files can be written there (before hours of work), and remove an
     earlier run's report, model and figures: until this run writes its report (last), the folder
     holds nothing of a run that `evaluate` could take for this one's."""
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"{out}: exists and is not a directory (--out names the output folder)")
-    out.mkdir(parents=True, exist_ok=True)
-    fd, probe = tempfile.mkstemp(dir=out, prefix=".rcnav-write-check.")
-    os.close(fd)
-    os.unlink(probe)
+    writable_dir(out)
     for name in (*REPORT_FILES, *MODEL_FILES, *FIGURES):
         (out / name).unlink(missing_ok=True)
 
