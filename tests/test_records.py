@@ -1,20 +1,20 @@
-"""The recorded baselines in benchmarks/records/ and the paired comparison that reads them."""
+"""The recorded baselines in benchmarks/records/ and the paired comparison that reads them
+(`rcnav.experiment.paired`, behind `benchmarks/paired.py` and `rcnav sweep`)."""
 
 from __future__ import annotations
 
 import json
 import math
-import sys
 from pathlib import Path
 
 import pytest
 from scipy.stats import binomtest
 
+from rcnav.errors import FileFormatError
+from rcnav.experiment import paired
 from rcnav.experiment.config import ExperimentConfig
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
-sys.path.insert(0, str(BENCHMARKS))
-import paired  # noqa: E402
 
 RECORDS = sorted((BENCHMARKS / "records").glob("*_defaults_*.jsonl"))
 
@@ -76,9 +76,9 @@ def test_compare_pairs_the_seeds_both_logs_hold():
 
 def test_compare_refuses_logs_driven_differently():
     base = {0: _row(0, 10, (10, 10))}
-    with pytest.raises(SystemExit, match="drives differ"):
+    with pytest.raises(FileFormatError, match="drives differ"):
         paired.compare({0: _row(0, 20, (20, 20), runs=20)}, base)
-    with pytest.raises(SystemExit, match="no seed in common"):
+    with pytest.raises(FileFormatError, match="no seed in common"):
         paired.compare({3: _row(3, 10, (10, 10))}, base)
 
 

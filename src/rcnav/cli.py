@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from rcnav.cli_args import (
     Parser,
@@ -13,9 +15,11 @@ from rcnav.cli_args import (
     experiment_config,
     frame_count,
     nonnegative_int,
+    positive_int,
     robot_count,
     sample_count,
     seed_count,
+    worker_count,
 )
 from rcnav.errors import ConfigError, FileFormatError, RcnavError
 
@@ -105,17 +109,32 @@ def _ablation_names(text: str) -> list[str]:
     return [t.strip() for t in text.split(",") if t.strip()]
 
 
+def _seed_span(text: str, seed: int | None) -> tuple[int | None, int]:
+    """`--seeds` K or A-B (with `--seed`) -> (first seed, None: --seed's; count)."""
+    from rcnav.experiment.sweep import seed_range
+
+    seeds = seed_range(text)
+    if "-" not in text:
+        return None, len(seeds)
+    if seed is not None and seed != seeds[0]:
+        raise ConfigError(f"--seeds {text} names its first seed; --seed {seed} disagrees")
+    return seeds[0], len(seeds)
+
+
 def _reproduce(args: argparse.Namespace) -> int:
     from rcnav.env.world import load_world
     from rcnav.experiment.reproduce import reproduce
 
     world = load_world(args.world)
     cfg = experiment_config(args)
+    first, n_seeds = _seed_span(args.seeds, args.seed)
+    if first is not None:
+        cfg = dataclasses.replace(cfg, seed=first)
     rep = reproduce(
         world,
         args.out,
         cfg,
-        n_seeds=args.seeds,
+        n_seeds=n_seeds,
         progress=not args.quiet,
         ablations=_ablation_names(args.ablations),
         workers=args.workers,
@@ -131,8 +150,6 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _load_model(args: argparse.Namespace):
-    from pathlib import Path
-
     from rcnav.env.world import load_world
     from rcnav.rchc.model import RCHC
 
@@ -189,8 +206,6 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 def _animate_runs(world, result, n: int, out: str, progress: bool) -> None:
     """Animations of the first n scored runs of a closed-loop drive: out/run_000.gif, ..."""
-    from pathlib import Path
-
     from rcnav.experiment.animate import save_animation
     from rcnav.progress import progress_bar
 
@@ -206,8 +221,6 @@ def _animate_runs(world, result, n: int, out: str, progress: bool) -> None:
 
 
 def _drive(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from rcnav.experiment.drive import drive
     from rcnav.experiment.plots import check_figure_path, save_figure, trajectories_figure
 
@@ -239,6 +252,53 @@ def _drive(args: argparse.Namespace) -> int:
         f"{res['collisions']} collisions; wrote {path}"
     )
     return 0 if res["reached"] else 1
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from rcnav.env.world import load_world
+    from rcnav.experiment.plots import save_figure, sweep_figure
+    from rcnav.experiment.sweep import (
+        CELLS,
+        check_common_sets,
+        choose_engine,
+        parse_grid,
+        plan,
+        run_sweep,
+        seed_range,
+        variants,
+    )
+    from rcnav.experiment.sweep_report import summarize, summary_markdown
+    from rcnav.fileio import atomic_write_bytes, atomic_write_json, writable_dir
+
+    world = load_world(args.world)
+    seeds = seed_range(args.seeds)
+    check_common_sets(path for path, _ in getattr(args, "sets", None) or [])
+    chosen = variants(experiment_config(args), [parse_grid(g) for g in args.grid or []])
+    runs = args.runs or chosen[0].config.resolve(world).nav_runs
+    cells = plan(world, chosen, seeds, runs)
+    names = {v.name for v in chosen}
+    if args.baseline not in names and not Path(args.baseline).is_file():
+        raise ConfigError(
+            f"--baseline {args.baseline!r}: neither a variant ({', '.join(names)}) nor a file"
+        )
+    choose_engine(args.engine, args.address)
+    out = writable_dir(args.out)
+    try:
+        done = run_sweep(world, cells, out, args.engine, args.workers, args.address, not args.quiet)
+    except KeyboardInterrupt:
+        print(f"rcnav: finished cells are kept in {out / CELLS}; the same command resumes")
+        raise
+    summary = summarize(world.name, cells, done, args.baseline)
+    summary.update(seeds=seeds, runs=runs)
+    atomic_write_json(out / "summary.json", summary)
+    atomic_write_bytes(out / "summary.md", summary_markdown(summary).encode())
+    save_figure(sweep_figure(summary), out / "paired.png")
+    for v in summary["variants"]:
+        p, c = v.get("paired"), v["completed"]
+        vs = f", {p['per_seed_mean']:+.2f} a seed against the baseline" if p else " (baseline)"
+        print(f"{v['variant']}: {c['mean']:.1f} of {v['runs_per_seed']} completed a seed{vs}")
+    print(f"wrote {out / 'summary.md'}, summary.json, paired.png")
+    return 0
 
 
 FIGURE_OUT_HELP = "figure file, in the format its suffix names (.png, .pdf, .svg; none: .png)"
@@ -352,7 +412,12 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reproduce", help="datasets, training, evaluation, report and figures")
     r.add_argument("--world", default="e1", help="built-in name or TOML path (default e1)")
     r.add_argument("--out", required=True, help="output directory")
-    r.add_argument("--seeds", type=seed_count, default=1, help="random reservoirs to try")
+    r.add_argument(
+        "--seeds",
+        default="1",
+        metavar="K|A-B",
+        help="random reservoirs to try: K seeds from --seed (default 0) on, or seeds A to B",
+    )
     r.add_argument(
         "--ablations",
         nargs="?",
@@ -409,6 +474,55 @@ def build_parser() -> argparse.ArgumentParser:
         'with pip install "rcnav[video]")',
     )
     dr.set_defaults(func=_drive)
+
+    sw = sub.add_parser(
+        "sweep",
+        help="a grid of settings over many seeds, each cell a task (Ray or local processes)",
+        description="Train and drive each (variant, seed) cell as benchmarks/seeds.py does (the "
+        "development drive and the two held-out drives); cells already in OUT are not run "
+        "again. Writes OUT/cells.jsonl, summary.md, summary.json and paired.png.",
+    )
+    sw.add_argument("--world", default="e1", help="built-in name or TOML path (default e1)")
+    sw.add_argument(
+        "--seeds", required=True, metavar="K|A-B", help="seeds 0 to K-1, or seeds A to B"
+    )
+    sw.add_argument(
+        "--grid",
+        action="append",
+        metavar="PATH=V1,V2,...",
+        help="one variant a value (several --grid: every combination), on top of --set; the "
+        "variant 'defaults' (no grid value) runs too",
+    )
+    sw.add_argument("--out", required=True, help="output folder (a sweep in it resumes)")
+    sw.add_argument(
+        "--runs", type=positive_int, default=None, help="runs a drive (default: the world's)"
+    )
+    sw.add_argument(
+        "--baseline",
+        default="defaults",
+        metavar="VARIANT|RECORD.jsonl",
+        help="what the paired comparison is against: a variant's name (default: defaults) "
+        "or a record file (benchmarks/records/*.jsonl, another sweep's cells.jsonl)",
+    )
+    sw.add_argument(
+        "--engine",
+        choices=("auto", "ray", "local"),
+        default="auto",
+        help='auto (default): Ray where installed (pip install "rcnav[sweep]"), else local '
+        "worker processes",
+    )
+    sw.add_argument(
+        "--address", default=None, help="a running Ray cluster's address (default: a local one)"
+    )
+    sw.add_argument(
+        "--workers",
+        type=worker_count,
+        default=None,
+        help="cells at once on this machine (default: one per core)",
+    )
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_config_options(sw)
+    sw.set_defaults(func=_sweep)
 
     return p
 

@@ -35,9 +35,9 @@ import os
 import signal
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
-from contextlib import AbstractContextManager, nullcontext
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from typing import ParamSpec, TypeVar
 
 from threadpoolctl import threadpool_limits
@@ -115,7 +115,7 @@ def _in_worker() -> bool:
     return _IS_WORKER
 
 
-def _pool(n: int, threads: int = 1) -> ProcessPoolExecutor:
+def worker_pool(n: int, threads: int = 1) -> ProcessPoolExecutor:
     """n forked worker processes that know they are workers, `threads` for `thread_map` each."""
     ctx = multiprocessing.get_context("fork")
     return ProcessPoolExecutor(
@@ -123,7 +123,7 @@ def _pool(n: int, threads: int = 1) -> ProcessPoolExecutor:
     )
 
 
-def _stop(ex: ProcessPoolExecutor) -> None:
+def stop_pool(ex: ProcessPoolExecutor) -> None:
     """End a pool's workers now and drop its pending jobs (after an interrupt or a failed job)."""
     for p in list((getattr(ex, "_processes", None) or {}).values()):
         p.terminate()
@@ -136,6 +136,20 @@ def _processes(n_jobs: int, workers: int | None) -> int:
     if n <= 1 or _in_worker() or "fork" not in multiprocessing.get_all_start_methods():
         return 1
     return n
+
+
+@contextmanager
+def confined(threads: int = 1) -> Iterator[None]:
+    """Context: this process acts as a worker while inside: `run_jobs` runs its jobs here one
+    after the other, `thread_map` uses `threads` threads (a sweep's cell on one core)."""
+    global _IS_WORKER, _WORKER_THREADS
+    before = _IS_WORKER, _WORKER_THREADS
+    _IS_WORKER, _WORKER_THREADS = True, threads
+    try:
+        with single_blas_thread():
+            yield
+    finally:
+        _IS_WORKER, _WORKER_THREADS = before
 
 
 def thread_count() -> int:
@@ -166,7 +180,7 @@ def background_job(fn: Callable[[], R], workers: int | None = None) -> Callable[
         return None
     key = max(_BACKGROUND, default=-1) + 1
     _BACKGROUND[key] = fn
-    ex = _pool(1, available_cores())
+    ex = worker_pool(1, available_cores())
     try:
         future = ex.submit(_run_background, key)
     except BaseException:
@@ -178,7 +192,7 @@ def background_job(fn: Callable[[], R], workers: int | None = None) -> Callable[
         try:
             return future.result()
         except BaseException:
-            _stop(ex)
+            stop_pool(ex)
             raise
         finally:
             _BACKGROUND.pop(key, None)
@@ -205,11 +219,11 @@ def run_jobs(jobs: Sequence[Callable[[], R]], workers: int | None = None) -> lis
     if _JOBS:
         raise RuntimeError("run_jobs: already running in this process")
     _JOBS = jobs
-    ex = _pool(n)
+    ex = worker_pool(n)
     try:
         return list(ex.map(_run_job, range(len(jobs))))
     except BaseException:
-        _stop(ex)
+        stop_pool(ex)
         raise
     finally:
         ex.shutdown()

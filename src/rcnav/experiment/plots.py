@@ -418,3 +418,25 @@ def kidnap_recovery_figure(results: dict[str, ClosedLoopResult]) -> plt.Figure:
     axes[0].set_ylabel("share of kidnapped runs")
     fig.tight_layout()
     return fig
+
+
+def sweep_figure(summary: dict) -> plt.Figure:
+    """A sweep's per-seed differences in completions against its baseline, one column a variant
+    (points: seeds; bar: mean +- standard error)."""
+    rows = [v for v in summary["variants"] if "paired" in v]
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.2 * len(rows) + 2.0), 3.8))
+    rng = np.random.default_rng(0)  # jitter of the points only
+    for i, v in enumerate(rows):
+        d = np.asarray(v["paired"]["diffs"], dtype=float)
+        ax.scatter(i + rng.uniform(-0.15, 0.15, d.size), d, s=14, color="0.55", zorder=2)
+        se = v["paired"]["per_seed_se"]
+        ax.errorbar(
+            i, d.mean(), yerr=se or 0.0, fmt="o", color="crimson", capsize=5, ms=6, zorder=3
+        )
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xticks(range(len(rows)), [v["variant"] for v in rows], rotation=20, ha="right")
+    ax.set_ylabel("completions a seed, minus the baseline's")
+    ax.set_title(f"{summary['world']}: against {summary['baseline']} (grey: seeds)", fontsize=10)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,245 @@
+"""`rcnav sweep`: variants from grids, cells on Ray or local processes equal to direct runs,
+resuming, interruption, the paired summary against a variant or a record file."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import sys
+from functools import partial
+
+import pytest
+
+from rcnav.cli import main
+from rcnav.env.world import load_world
+from rcnav.errors import ConfigError
+from rcnav.experiment import paired, sweep
+from rcnav.experiment.cells import TIMING_KEYS
+from rcnav.experiment.config import ExperimentConfig, set_setting
+from rcnav.experiment.sweep_report import summarize
+
+#: a cell of seconds: tiny reservoirs and recordings, two runs a drive, no kidnapping
+TINY = [
+    ("loc_samples", "12000"),
+    ("nav_samples", "8000"),
+    ("test_samples", "3000"),
+    ("start_samples", "3000"),
+    ("recovery_rounds", "0"),
+    ("kidnap_runs", "0"),
+    ("any_start_runs", "0"),
+    ("hierarchy.loc.n_units", "60"),
+    ("hierarchy.nav.n_units", "40"),
+    ("memory_units", "40"),
+]
+GRID = ("hierarchy.nav.spectral_radius", ["0.8"])
+RUNS = 2
+
+
+def tiny_config() -> ExperimentConfig:
+    cfg = ExperimentConfig.quick()
+    for path, text in TINY:
+        cfg = set_setting(cfg, path, text)
+    return cfg
+
+
+def untimed(row: dict) -> dict:
+    return {k: v for k, v in row.items() if k not in (*TIMING_KEYS, "variant", "key")}
+
+
+@pytest.fixture(scope="module")
+def world():
+    return load_world("e1")
+
+
+@pytest.fixture(scope="module")
+def cells(world):
+    return sweep.plan(world, sweep.variants(tiny_config(), [GRID]), [0, 1], RUNS)
+
+
+@pytest.fixture(scope="module")
+def ray_sweep(tmp_path_factory, world, cells):
+    """The 2-seed, 2-variant sweep on a local Ray instance: interrupted after its first cell,
+    resumed, then run once more; (folder, cells run by each call)."""
+    ray = pytest.importorskip("ray")
+    out = tmp_path_factory.mktemp("sweep")
+    ran: list[list[str]] = [[], [], []]
+
+    def stop_after_one(cell, row):
+        ran[0].append(cell.key)
+        raise KeyboardInterrupt
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            sweep.run_sweep(world, cells, out, "ray", 2, progress=False, on_cell=stop_after_one)
+        for k in (1, 2):
+            sweep.run_sweep(
+                world, cells, out, "ray", 2, progress=False, on_cell=partial(_note, ran[k])
+            )
+    finally:
+        ray.shutdown()
+    return out, ran
+
+
+def _note(keys: list[str], cell, row) -> None:
+    keys.append(cell.key)
+
+
+def test_seed_ranges():
+    assert sweep.seed_range("3") == [0, 1, 2]
+    assert sweep.seed_range("4-6") == [4, 5, 6]
+    assert sweep.seed_range("7-7") == [7]
+    for bad in ("0", "5-3", "x", "-1", "1-", "0-20000"):
+        with pytest.raises(ConfigError, match="--seeds"):
+            sweep.seed_range(bad)
+
+
+def test_grids_give_the_baseline_and_every_combination():
+    base = ExperimentConfig()
+    grids = [sweep.parse_grid("hierarchy.nav.spectral_radius=0.4,0.6"), ("perturb", ["false"])]
+    vs = sweep.variants(base, grids)
+    assert [v.name for v in vs] == [
+        "defaults",
+        "hierarchy.nav.spectral_radius=0.4 perturb=false",
+        "hierarchy.nav.spectral_radius=0.6 perturb=false",
+    ]
+    assert vs[0].config == base
+    assert vs[2].config.hierarchy.nav.spectral_radius == 0.6 and not vs[2].config.perturb
+    assert vs[2].config.hierarchy.loc == base.hierarchy.loc
+
+
+@pytest.mark.parametrize(
+    "grid, message",
+    [
+        ("nonsense=1,2", "--grid nonsense: unknown field"),
+        ("seed=1,2", "set by the sweep's --seeds"),
+        ("nav_runs=3", "--runs"),
+        ("perturb", "expected PATH=V1,V2"),
+        ("perturb=true,", "expected PATH=V1,V2"),
+        ("hierarchy.nav.spectral_radius=big", "spectral_radius"),
+    ],
+)
+def test_bad_grids_are_refused_before_any_work(grid, message):
+    with pytest.raises(ConfigError, match=message):
+        sweep.variants(ExperimentConfig(), [sweep.parse_grid(grid)])
+
+
+def test_a_cell_key_names_world_configuration_seed_and_runs(world):
+    cfg = ExperimentConfig()
+    key = sweep.cell_key(world, cfg, 0, 63)
+    assert key == sweep.cell_key(world, ExperimentConfig(), 0, 63)
+    others = {
+        sweep.cell_key(world, cfg, 1, 63),
+        sweep.cell_key(world, cfg, 0, 10),
+        sweep.cell_key(load_world("e2"), cfg, 0, 63),
+        sweep.cell_key(world, set_setting(cfg, "perturb", "false"), 0, 63),
+    }
+    assert key not in others and len(others) == 4
+
+
+def test_sweep_cells_equal_direct_runs_and_resume(ray_sweep, world, cells):
+    out, ran = ray_sweep
+    assert len(ran[0]) == 1  # stopped after its first cell
+    assert sorted(ran[0] + ran[1]) == sorted(c.key for c in cells)  # the rest, once each
+    assert ran[2] == []  # nothing left to run
+    rows = [json.loads(line) for line in (out / sweep.CELLS).read_text().splitlines()]
+    assert len(rows) == len(cells) == 4
+    by_key = {r["key"]: r for r in rows}
+    for c in cells:  # bit-identical to the cell run here, on its own
+        direct = sweep._cell_job(world, c.variant.config, c.seed, c.runs)
+        assert untimed(by_key[c.key]) == untimed(direct)
+        assert by_key[c.key]["variant"] == c.variant.name
+
+
+def test_local_processes_give_the_same_cells(ray_sweep, world, cells, tmp_path, monkeypatch):
+    out, _ = ray_sweep
+    monkeypatch.setitem(sys.modules, "ray", None)  # as without the extra
+    assert sweep.choose_engine("auto", None) == "local"
+    with pytest.raises(ConfigError, match=r"rcnav\[sweep\]"):
+        sweep.choose_engine("ray", None)
+    two = [c for c in cells if c.seed == 1]
+    done = sweep.run_sweep(world, two, tmp_path, "auto", 2, progress=False)
+    ray_rows = sweep.done_cells(out)
+    assert {k: untimed(v) for k, v in done.items()} == {
+        c.key: untimed(ray_rows[c.key]) for c in two
+    }
+
+
+def test_a_cut_off_line_is_skipped_and_the_next_one_starts_on_its_own(ray_sweep, tmp_path):
+    out, _ = ray_sweep
+    text = (out / sweep.CELLS).read_text()
+    lines = text.splitlines()
+    (tmp_path / sweep.CELLS).write_text("\n".join(lines[:2]) + "\n" + lines[2][:40])
+    assert len(sweep.done_cells(tmp_path)) == 2
+    sweep._append(tmp_path / sweep.CELLS, json.loads(lines[3]))
+    assert len(sweep.done_cells(tmp_path)) == 3
+
+
+def test_the_summary_pairs_each_variant_with_the_baseline(ray_sweep, cells):
+    out, _ = ray_sweep
+    done = sweep.done_cells(out)
+    s = summarize("e1", cells, done)
+    base, var = s["variants"]
+    assert base["variant"] == "defaults" and "paired" not in base
+    completed: dict[str, list[int]] = {}
+    for c in cells:  # seeds in order within each variant
+        completed.setdefault(c.variant.name, []).append(paired.score(done[c.key])[0])
+    diffs = [a - b for a, b in zip(completed[var["variant"]], completed["defaults"], strict=True)]
+    assert var["paired"]["diffs"] == diffs
+    assert var["completed"]["mean"] == pytest.approx(sum(completed[var["variant"]]) / 2)
+    mean = sum(diffs) / 2
+    se = math.sqrt(sum((d - mean) ** 2 for d in diffs) / 2)
+    assert var["paired"]["per_seed_mean"] == round(mean, 3)
+    assert var["paired"]["per_seed_se"] == round(se, 3)
+
+
+def test_the_command_writes_summary_and_figure_and_takes_a_record_as_baseline(
+    ray_sweep, tmp_path, capsys
+):
+    out, _ = ray_sweep
+    d = tmp_path / "sweep"
+    shutil.copytree(out, d)  # every cell is there: the command only summarizes
+    sets = [a for path, text in TINY for a in ("--set", f"{path}={text}")]
+    argv = ["sweep", "--world", "e1", "--seeds", "0-1", "--quick", *sets, "--runs", str(RUNS)]
+    argv += ["--grid", f"{GRID[0]}={','.join(GRID[1])}", "--out", str(d), "--quiet"]
+    assert main(argv) == 0
+    s = json.loads((d / "summary.json").read_text())
+    assert [v["variant"] for v in s["variants"]] == ["defaults", f"{GRID[0]}=0.8"]
+    assert (d / "paired.png").stat().st_size > 0 and "| defaults |" in (
+        d / "summary.md"
+    ).read_text()
+    assert "completed a seed" in capsys.readouterr().out
+    # against a record file: here the sweep's own cells of the baseline variant
+    record = tmp_path / "record.jsonl"
+    rows = [r for r in sweep.done_cells(out).values() if r["variant"] == "defaults"]
+    record.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert main([*argv, "--baseline", str(record)]) == 0
+    s = json.loads((d / "summary.json").read_text())
+    assert s["baseline"] == "record.jsonl"
+    assert s["variants"][0]["paired"]["diffs"] == [0, 0]  # the baseline against itself
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--seeds", "3-1"], "--seeds"),
+        (["--seeds", "2", "--grid", "perturb"], "--grid"),
+        (["--seeds", "2", "--set", "seed=4"], "--set seed: set by the sweep's --seeds"),
+        (["--seeds", "2", "--nav-runs", "4"], "--runs"),
+        (["--seeds", "2", "--baseline", "nothing"], "--baseline 'nothing'"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line_and_writes_nothing(extra, message, tmp_path, capsys):
+    d = tmp_path / "out"
+    assert main(["sweep", "--world", "e1", "--quick", "--out", str(d), *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+    assert not d.exists()
+
+
+def test_the_engine_named_without_ray_says_how_to_install_it(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)
+    argv = ["sweep", "--seeds", "1", "--quick", "--out", str(tmp_path / "o"), "--engine", "ray"]
+    assert main(argv) == 2
+    assert 'pip install "rcnav[sweep]"' in capsys.readouterr().err
