@@ -5,8 +5,12 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
+import signal
+import subprocess
 import sys
+import time
 from functools import partial
 
 import pytest
@@ -15,7 +19,7 @@ from rcnav.cli import main
 from rcnav.env.world import load_world
 from rcnav.errors import ConfigError
 from rcnav.experiment import paired, sweep
-from rcnav.experiment.cells import TIMING_KEYS
+from rcnav.experiment.cells import TIMING_KEYS, run_cell
 from rcnav.experiment.config import ExperimentConfig, set_setting
 from rcnav.experiment.sweep_report import summarize
 
@@ -147,7 +151,7 @@ def test_sweep_cells_equal_direct_runs_and_resume(ray_sweep, world, cells):
     assert len(rows) == len(cells) == 4
     by_key = {r["key"]: r for r in rows}
     for c in cells:  # bit-identical to the cell run here, on its own
-        direct = sweep._cell_job(world, c.variant.config, c.seed, c.runs)
+        direct = run_cell(world, c.variant.config, c.seed, c.runs)
         assert untimed(by_key[c.key]) == untimed(direct)
         assert by_key[c.key]["variant"] == c.variant.name
 
@@ -172,7 +176,7 @@ def test_a_cut_off_line_is_skipped_and_the_next_one_starts_on_its_own(ray_sweep,
     lines = text.splitlines()
     (tmp_path / sweep.CELLS).write_text("\n".join(lines[:2]) + "\n" + lines[2][:40])
     assert len(sweep.done_cells(tmp_path)) == 2
-    sweep._append(tmp_path / sweep.CELLS, json.loads(lines[3]))
+    sweep.append_record(tmp_path / sweep.CELLS, json.loads(lines[3]))
     assert len(sweep.done_cells(tmp_path)) == 3
 
 
@@ -243,3 +247,45 @@ def test_the_engine_named_without_ray_says_how_to_install_it(tmp_path, capsys, m
     argv = ["sweep", "--seeds", "1", "--quick", "--out", str(tmp_path / "o"), "--engine", "ray"]
     assert main(argv) == 2
     assert 'pip install "rcnav[sweep]"' in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork and signals")
+def test_ctrl_c_stops_the_command_and_keeps_the_finished_cells(tmp_path):
+    d = tmp_path / "out"
+    sets = [a for path, text in TINY for a in ("--set", f"{path}={text}")]
+    argv = ["sweep", "--seeds", "6", "--quick", *sets, "--runs", str(RUNS), "--engine", "local"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rcnav.cli", *argv, "--workers", "2", "--out", str(d)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a shell gives a command
+    )
+    try:
+        end = time.monotonic() + 300
+        while time.monotonic() < end and not sweep.done_cells(d) and proc.poll() is None:
+            time.sleep(0.2)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and err.strip().endswith("rcnav: interrupted")
+    assert "the same command resumes" in out
+    lines = (d / sweep.CELLS).read_text().splitlines()
+    assert 1 <= len(lines) < 6 and all(json.loads(line)["key"] for line in lines)
+    assert not (d / "summary.json").exists()
+
+
+def test_reproduce_takes_a_seed_range_too(tmp_path, capsys):
+    assert sweep.seed_span("3", None) == (None, 3)  # from --seed (default 0) on
+    assert sweep.seed_span("4-6", None) == (4, 3)
+    assert sweep.seed_span("4-6", 4) == (4, 3)
+    with pytest.raises(ConfigError, match="--seed 5 disagrees"):
+        sweep.seed_span("4-6", 5)
+    for bad in (["--seeds", "6-4"], ["--seeds", "0-2", "--seed", "1"]):
+        d = tmp_path / "r"
+        assert main(["reproduce", "--quick", "--out", str(d), *bad]) == 2
+        assert len(capsys.readouterr().err.strip().splitlines()) == 1 and not d.exists()

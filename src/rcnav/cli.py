@@ -109,25 +109,14 @@ def _ablation_names(text: str) -> list[str]:
     return [t.strip() for t in text.split(",") if t.strip()]
 
 
-def _seed_span(text: str, seed: int | None) -> tuple[int | None, int]:
-    """`--seeds` K or A-B (with `--seed`) -> (first seed, None: --seed's; count)."""
-    from rcnav.experiment.sweep import seed_range
-
-    seeds = seed_range(text)
-    if "-" not in text:
-        return None, len(seeds)
-    if seed is not None and seed != seeds[0]:
-        raise ConfigError(f"--seeds {text} names its first seed; --seed {seed} disagrees")
-    return seeds[0], len(seeds)
-
-
 def _reproduce(args: argparse.Namespace) -> int:
     from rcnav.env.world import load_world
     from rcnav.experiment.reproduce import reproduce
+    from rcnav.experiment.sweep import seed_span
 
     world = load_world(args.world)
     cfg = experiment_config(args)
-    first, n_seeds = _seed_span(args.seeds, args.seed)
+    first, n_seeds = seed_span(args.seeds, args.seed)
     if first is not None:
         cfg = dataclasses.replace(cfg, seed=first)
     rep = reproduce(

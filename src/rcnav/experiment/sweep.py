@@ -70,6 +70,17 @@ def seed_range(text: str) -> list[int]:
     return list(range(lo, hi + 1))
 
 
+def seed_span(text: str, seed: int | None) -> tuple[int | None, int]:
+    """`rcnav reproduce --seeds` K or A-B, with its `--seed` -> (first seed, None: --seed's;
+    how many)."""
+    seeds = seed_range(text)
+    if "-" not in text:
+        return None, len(seeds)
+    if seed is not None and seed != seeds[0]:
+        raise ConfigError(f"--seeds {text} names its first seed; --seed {seed} disagrees")
+    return seeds[0], len(seeds)
+
+
 def parse_grid(text: str) -> tuple[str, list[str]]:
     """`PATH=V1,V2,...` -> (PATH, [V1, V2, ...])."""
     path, sep, values = text.partition("=")
@@ -134,7 +145,7 @@ def done_cells(out: Path) -> dict[str, dict]:
     return {d["key"]: d for d in json_lines(path) if is_cell(d) and "key" in d}
 
 
-def _append(path: Path, row: dict) -> None:
+def append_record(path: Path, row: dict) -> None:
     """Append one record line and make it durable (a cut-off line before it is ended first)."""
     text = json.dumps(row) + "\n"
     with open(path, "ab+") as f:
@@ -265,7 +276,7 @@ def run_sweep(
     try:
         for cell, record in results:
             row = {"variant": cell.variant.name, "key": cell.key, **record}
-            _append(out / CELLS, row)
+            append_record(out / CELLS, row)
             done[cell.key] = row
             bar.update(1)
             if on_cell is not None:
