@@ -102,12 +102,24 @@ class TaskRules:
     """steps after a scored segment's goal is given at which the robot is kidnapped; None: never"""
     kidnap_to: str = "random"
     """where a kidnapped robot is put down: "random" (any other room) or "paper" (Fig. 6c)"""
+    kidnap_share: float = 1.0
+    """share of the scored segments with a kidnap, drawn segment by segment (1: every one)"""
+    kidnap_spread: int = 0
+    """the kidnap comes a uniform draw of 0 to this many steps after `kidnap_delay`"""
     any_start: bool = False
     """scored segments begin anywhere: each follows an unscored one to its start room, the
     (start room, goal room) pairs taken in turn from a shuffled cycle of all of them"""
 
     def __post_init__(self) -> None:
-        for name, least in (("dwell", 0), ("max_steps", 1), ("kidnap_delay", 1)):
+        if not 0.0 <= self.kidnap_share <= 1.0:
+            share = self.kidnap_share
+            raise ConfigError(f"TaskRules.kidnap_share: must be in [0, 1], got {share!r}")
+        for name, least in (
+            ("dwell", 0),
+            ("max_steps", 1),
+            ("kidnap_delay", 1),
+            ("kidnap_spread", 0),
+        ):
             v = getattr(self, name)
             if v is None and name != "dwell":
                 continue
@@ -275,8 +287,19 @@ class NavigationTask:
         self._kidnapped_to[b] = 0
         self._kidnap_step[b] = -1
         self.limit[b] = self._limit(b, self.world.route(start, int(self.goal[b])))
-        delay = self.rules.kidnap_delay
-        self._kidnap_at[b] = delay if delay is not None and self.scored[b] else -1
+        self._kidnap_at[b] = self._kidnap_time(b)
+
+    def _kidnap_time(self, b: int) -> int:
+        """Steps into robot b's new segment at which it is kidnapped (-1: not in this one)."""
+        rules = self.rules
+        if rules.kidnap_delay is None or not self.scored[b]:
+            return -1
+        at = rules.kidnap_delay
+        if rules.kidnap_spread:
+            at += int(self.rng.integers(0, rules.kidnap_spread + 1))
+        if rules.kidnap_share < 1.0 and self.rng.random() >= rules.kidnap_share:
+            return -1
+        return at
 
     def update(self) -> TaskEvents:
         """Advance the task by the simulator's last step: rooms, kidnaps, arrivals, time-outs."""

@@ -19,7 +19,14 @@ MEASURES = {
     "collisions": lambda r: paired.score(r)[2],
     "localization": lambda r: r["loc"][0],
     "closed_loop_loc": lambda r: r["closed_loop_loc"],
+    "kidnapping": lambda r: _share(r.get("kidnapping")),
+    "kidnapping_paper": lambda r: _share(r.get("kidnapping_paper")),
 }
+
+
+def _share(counts: list[int] | None) -> float | None:
+    """recovered / runs of a record's kidnapping counts (None: none driven)."""
+    return counts[0] / counts[1] if counts and counts[1] else None
 
 
 def _stat(values: list[float]) -> dict[str, float]:
@@ -69,8 +76,11 @@ def summarize(
             "sets": dict(configs[name].sets),
             "seeds": seeds,
             "runs_per_seed": (1 + len(by_seed[seeds[0]]["held_out"])) * by_seed[seeds[0]]["runs"],
-            **{k: _stat([f(by_seed[s]) for s in seeds]) for k, f in MEASURES.items()},
         }
+        for k, f in MEASURES.items():
+            values = [v for v in (f(by_seed[s]) for s in seeds) if v is not None]
+            if values:
+                entry[k] = _stat(values)
         if by_seed is not base:
             entry["paired"] = paired.compare(by_seed, base)
             if base_config is not None:
@@ -87,6 +97,11 @@ def _pm(stat: dict[str, float], scale: float = 1.0, digits: int = 1) -> str:
     return f"{m:.{digits}f} +- {stat['se'] * scale:.{digits}f}"
 
 
+def _kidnap_text(v: dict[str, Any]) -> str:
+    keys = ("kidnapping", "kidnapping_paper")
+    return " / ".join(_pm(v[k], 100, 0) + " %" if k in v else "-" for k in keys)
+
+
 def summary_markdown(summary: dict[str, Any]) -> str:
     """The summary as a Markdown table, one row a variant (means +- standard error over seeds)."""
     lines = [
@@ -97,8 +112,9 @@ def summary_markdown(summary: dict[str, Any]) -> str:
         "seeds, sign test).",
         "",
         "| variant | seeds | runs a seed | completed | shortest | runs with a collision | "
-        "localization | closed-loop loc. | against the baseline |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "localization | closed-loop loc. | kidnapping recovered (random / paper) | "
+        "against the baseline |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for v in summary["variants"]:
         p = v.get("paired")
@@ -112,6 +128,7 @@ def summary_markdown(summary: dict[str, Any]) -> str:
         lines.append(
             f"| {v['variant']} | {len(v['seeds'])} | {v['runs_per_seed']} | "
             f"{_pm(v['completed'])} | {_pm(v['shortest'])} | {_pm(v['collisions'])} | "
-            f"{_pm(v['localization'], 100, 2)} % | {_pm(v['closed_loop_loc'], 100, 1)} % | {vs} |"
+            f"{_pm(v['localization'], 100, 2)} % | {_pm(v['closed_loop_loc'], 100, 1)} % | "
+            f"{_kidnap_text(v)} | {vs} |"
         )
     return "\n".join(lines) + "\n"

@@ -102,6 +102,8 @@ def _recording_plan(cfg: ExperimentConfig, seeds: dict[str, int]) -> list[_Recor
     """The supervisor recordings of a training, in order: localization, navigation, the two test
     drives, the fresh starts (if any), then each further navigation member's own data."""
     sup, loc_sup = cfg.supervisor, cfg.loc_supervisor
+    # the test drives never kidnap: offline localization is scored on plain drives
+    test_sup = dataclasses.replace(loc_sup, kidnap_share=0.0)
     nav_robots = cfg.nav_robots or cfg.robots
     # few long test sequences, as in the paper's single 50,000-step test drive
     test_robots = int(np.clip(cfg.test_samples // 12_500, 1, cfg.robots))
@@ -110,9 +112,9 @@ def _recording_plan(cfg: ExperimentConfig, seeds: dict[str, int]) -> list[_Recor
             cfg.loc_samples, cfg.robots, seeds["loc"], cfg.perturb, "data: localization", loc_sup
         ),
         _Recording(cfg.nav_samples, nav_robots, seeds["nav"], cfg.perturb, "data: navigation", sup),
-        _Recording(cfg.test_samples, test_robots, seeds["test"], False, "data: test", loc_sup),
+        _Recording(cfg.test_samples, test_robots, seeds["test"], False, "data: test", test_sup),
         _Recording(
-            cfg.test_samples, test_robots, seeds["test_p"], True, "data: test, perturbed", loc_sup
+            cfg.test_samples, test_robots, seeds["test_p"], True, "data: test, perturbed", test_sup
         ),
     ]
     if cfg.start_samples:

@@ -66,6 +66,14 @@ class SupervisorConfig:
     data hold its turn back at a doorway just entered); 0: on entering it."""
     max_segment_steps: int = 6000
     """Steps after which a recording's route segment is given up and a new goal drawn."""
+    kidnap_share: float = 0.0
+    """Share of the recording's route segments in which the robot is moved to a random pose in
+    another room partway (kidnapped; the goal stays), so that a localization readout trained on
+    the recording learns to let go of the room it was in; 0: none."""
+    kidnap_delay: int = 30
+    """Earliest step of a segment at which its kidnap comes."""
+    kidnap_spread: int = 1500
+    """The kidnap comes a uniform draw of 0 to this many steps after `kidnap_delay`."""
     noise_start_prob: float = 0.003
     """Probability per step that a perturbation burst starts."""
     noise_min_len: int = 15
@@ -94,6 +102,9 @@ class SupervisorConfig:
         "arrive_radius": (0, 200, False),
         "goal_dwell_steps": (0, 2**62),
         "max_segment_steps": (1, 2**62),
+        "kidnap_share": (0, 1),
+        "kidnap_delay": (1, 2**31),
+        "kidnap_spread": (0, 2**31),
         "noise_start_prob": (0, 0.999),
         "noise_min_len": (1, 100_000),
         "noise_max_len": (1, 100_000),
@@ -381,6 +392,9 @@ def task_rules(config: SupervisorConfig) -> TaskRules:
         dwell=int(config.goal_dwell_steps),
         goal_set=config.goal_set,
         max_steps=int(config.max_segment_steps),
+        kidnap_delay=int(config.kidnap_delay) if config.kidnap_share > 0 else None,
+        kidnap_share=float(config.kidnap_share),
+        kidnap_spread=int(config.kidnap_spread),
     )
 
 
