@@ -102,6 +102,36 @@ def test_kidnapping_moves_a_scored_robot_elsewhere(e2):
         assert r.kidnapped_to and r.rooms[0] == r.kidnapped_to == r.start_room
 
 
+def test_a_share_of_segments_is_kidnapped_within_the_spread(e2):
+    delay, spread = 5, 40
+    rules = TaskRules(dwell=10, kidnap_delay=delay, kidnap_share=0.5, kidnap_spread=spread)
+    _, runs, log = drive(e2, rules, 6000, n_robots=16)
+    for k, (ev, _, _, _, start) in enumerate(log):
+        for b in np.flatnonzero(ev.kidnapped):
+            assert delay <= k + 1 - start[b] <= delay + spread
+    # runs reach their goal faster than the spread's end only now and then: count the runs
+    # that lasted past the latest kidnap step, each kidnapped with probability 0.5
+    long = [r for r in runs if r.steps > delay + spread]
+    kidnapped = sum(bool(r.kidnapped_to) for r in long)
+    assert len(long) >= 30 and 0.25 < kidnapped / len(long) < 0.75
+
+
+def test_recordings_with_kidnaps_jump_between_rooms_and_not_without(e2):
+    from rcnav.teacher.recording import record
+    from rcnav.teacher.supervisor import SupervisorConfig
+
+    graph = door_graph(e2)
+
+    def jumps(cfg):
+        room = record(e2, 8 * 3000, n_robots=8, seed=3, supervisor=cfg).room
+        a, b = room[:, :-1].ravel(), room[:, 1:].ravel()
+        moved = a != b
+        return sum(int(y) not in graph[int(x)] for x, y in zip(a[moved], b[moved], strict=True))
+
+    assert jumps(SupervisorConfig()) == 0
+    assert jumps(SupervisorConfig(kidnap_share=1.0, kidnap_spread=200)) >= 4
+
+
 def test_a_goal_sequence_is_followed_then_the_robot_is_done(e1):
     goals = np.array([[3, 1], [1, 4]])
     task, runs, log = drive(e1, TaskRules(dwell=5), 4000, n_robots=2, goals=goals)
@@ -126,6 +156,8 @@ def test_warm_up_segments_are_not_scored(e1):
         {"max_steps": 0},
         {"kidnap_delay": True},
         {"kidnap_to": "corridor"},
+        {"kidnap_share": 1.5},
+        {"kidnap_spread": -1},
     ],
 )
 def test_bad_rules_are_refused(kwargs):
