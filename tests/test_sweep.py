@@ -21,7 +21,7 @@ from rcnav.errors import ConfigError
 from rcnav.experiment import paired, sweep
 from rcnav.experiment.cells import TIMING_KEYS, run_cell
 from rcnav.experiment.config import ExperimentConfig, set_setting
-from rcnav.experiment.sweep_report import summarize
+from rcnav.experiment.sweep_report import summarize, summary_markdown
 
 #: a cell of seconds: tiny reservoirs and recordings, two runs a drive, no kidnapping
 TINY = [
@@ -289,3 +289,26 @@ def test_reproduce_takes_a_seed_range_too(tmp_path, capsys):
         d = tmp_path / "r"
         assert main(["reproduce", "--quick", "--out", str(d), *bad]) == 2
         assert len(capsys.readouterr().err.strip().splitlines()) == 1 and not d.exists()
+
+
+def test_the_summary_has_kidnapping_where_the_cells_drove_it(world):
+    chosen = sweep.variants(ExperimentConfig(), [("perturb", ["false"])])
+    cells = sweep.plan(world, chosen, [0, 1, 2], 10)
+
+    def row(c, k):
+        completed = 8 + c.seed + (c.variant.name != "defaults")
+        out = {"seed": c.seed, "runs": 10, "loc": [0.9, 0.8], "closed_loop_loc": 0.7}
+        out.update(dev=[completed, completed, 0], held_out=[[10, 10, 0], [10, 9, 1]])
+        return (
+            {**out, "key": c.key, "kidnapping": [k, 12]} if k is not None else {**out, "key": c.key}
+        )
+
+    done = {c.key: row(c, c.seed * 3 if c.variant.name == "defaults" else None) for c in cells}
+    s = summarize("e1", cells, done)
+    base, var = s["variants"]
+    assert base["kidnapping"]["mean"] == pytest.approx((0 + 3 + 6) / 12 / 3, abs=1e-4)
+    assert "kidnapping" not in var  # its cells drove none: absent, not zero
+    assert var["paired"]["diffs"] == [1, 1, 1] and var["paired"]["better"] == 3
+    assert base["collisions"]["mean"] == 1 and base["runs_per_seed"] == 30
+    text = summary_markdown(s)
+    assert "| defaults | 3 | 30 |" in text and "+1.00 +- 0.00 (3 / 0" in text
