@@ -216,12 +216,24 @@ def test_the_command_writes_summary_and_figure_and_takes_a_record_as_baseline(
     assert "completed a seed" in capsys.readouterr().out
     # against a record file: here the sweep's own cells of the baseline variant
     record = tmp_path / "record.jsonl"
-    rows = [r for r in sweep.done_cells(out).values() if r["variant"] == "defaults"]
+    rows = sorted(
+        (r for r in sweep.done_cells(out).values() if r["variant"] == "defaults"),
+        key=lambda r: r["seed"],
+    )
+    grid_rows = sorted(
+        (r for r in sweep.done_cells(out).values() if r["variant"] != "defaults"),
+        key=lambda r: r["seed"],
+    )
     record.write_text("".join(json.dumps(r) + "\n" for r in rows))
     assert main([*argv, "--baseline", str(record)]) == 0
     s = json.loads((d / "summary.json").read_text())
     assert s["baseline"] == "record.jsonl"
-    assert s["variants"][0]["paired"]["diffs"] == [0, 0]  # the baseline against itself
+    [v] = s["variants"]  # the record stands for the defaults variant
+    assert v["variant"] == f"{GRID[0]}=0.8"
+    want = [
+        paired.score(var)[0] - paired.score(r)[0] for r, var in zip(rows, grid_rows, strict=True)
+    ]
+    assert v["paired"]["diffs"] == want
 
 
 @pytest.mark.parametrize(

@@ -264,12 +264,15 @@ def _sweep(args: argparse.Namespace) -> int:
     check_common_sets(path for path, _ in getattr(args, "sets", None) or [])
     chosen = variants(experiment_config(args), [parse_grid(g) for g in args.grid or []])
     runs = args.runs or chosen[0].config.resolve(world).nav_runs
+    names = [v.name for v in chosen]
+    if args.baseline not in names:
+        if not Path(args.baseline).is_file():
+            raise ConfigError(
+                f"--baseline {args.baseline!r}: neither a variant ({', '.join(names)}) nor a file"
+            )
+        if len(chosen) > 1:  # the record stands for the defaults variant
+            chosen = chosen[1:]
     cells = plan(world, chosen, seeds, runs)
-    names = {v.name for v in chosen}
-    if args.baseline not in names and not Path(args.baseline).is_file():
-        raise ConfigError(
-            f"--baseline {args.baseline!r}: neither a variant ({', '.join(names)}) nor a file"
-        )
     choose_engine(args.engine, args.address)
     out = writable_dir(args.out)
     try:
@@ -480,7 +483,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         metavar="PATH=V1,V2,...",
         help="one variant a value (several --grid: every combination), on top of --set; the "
-        "variant 'defaults' (no grid value) runs too",
+        "variant 'defaults' (no grid value) runs too, unless --baseline is a record file",
     )
     sw.add_argument("--out", required=True, help="output folder (a sweep in it resumes)")
     sw.add_argument(
