@@ -12,14 +12,13 @@ from rcnav.cli_args import (
     Parser,
     add_config_options,
     add_eval_options,
+    add_sweep_options,
     experiment_config,
     frame_count,
     nonnegative_int,
-    positive_int,
     robot_count,
     sample_count,
     seed_count,
-    worker_count,
 )
 from rcnav.errors import ConfigError, FileFormatError, RcnavError
 
@@ -245,7 +244,6 @@ def _drive(args: argparse.Namespace) -> int:
 
 def _sweep(args: argparse.Namespace) -> int:
     from rcnav.env.world import load_world
-    from rcnav.experiment.plots import save_figure, sweep_figure
     from rcnav.experiment.sweep import (
         CELLS,
         check_common_sets,
@@ -256,8 +254,8 @@ def _sweep(args: argparse.Namespace) -> int:
         seed_range,
         variants,
     )
-    from rcnav.experiment.sweep_report import summarize, summary_markdown
-    from rcnav.fileio import atomic_write_bytes, atomic_write_json, writable_dir
+    from rcnav.experiment.sweep_report import summarize, write_summary
+    from rcnav.fileio import writable_dir
 
     world = load_world(args.world)
     seeds = seed_range(args.seeds)
@@ -282,9 +280,7 @@ def _sweep(args: argparse.Namespace) -> int:
         raise
     summary = summarize(world.name, cells, done, args.baseline)
     summary.update(seeds=seeds, runs=runs)
-    atomic_write_json(out / "summary.json", summary)
-    atomic_write_bytes(out / "summary.md", summary_markdown(summary).encode())
-    save_figure(sweep_figure(summary), out / "paired.png")
+    write_summary(out, summary)
     for v in summary["variants"]:
         p, c = v.get("paired"), v["completed"]
         vs = f", {p['per_seed_mean']:+.2f} a seed against the baseline" if p else " (baseline)"
@@ -322,6 +318,8 @@ examples:
   rcnav drive --model runs/e1 --world e1 --start 1 --goal 3 --out drive.gif
   # score the saved model in closed loop and animate its first 3 navigation runs
   rcnav evaluate --model runs/e1 --world e1 --quick --animate 3 --out runs/e1/drives
+  # a setting over seeds 0-5, each variant paired with the defaults seed by seed
+  rcnav sweep --world e1 --seeds 0-5 --grid hierarchy.nav.spectral_radius=0.4,0.6 --out sw
 
 Each command's options: rcnav COMMAND --help
 """
@@ -474,46 +472,7 @@ def build_parser() -> argparse.ArgumentParser:
         "development drive and the two held-out drives); cells already in OUT are not run "
         "again. Writes OUT/cells.jsonl, summary.md, summary.json and paired.png.",
     )
-    sw.add_argument("--world", default="e1", help="built-in name or TOML path (default e1)")
-    sw.add_argument(
-        "--seeds", required=True, metavar="K|A-B", help="seeds 0 to K-1, or seeds A to B"
-    )
-    sw.add_argument(
-        "--grid",
-        action="append",
-        metavar="PATH=V1,V2,...",
-        help="one variant a value (several --grid: every combination), on top of --set; the "
-        "variant 'defaults' (no grid value) runs too, unless --baseline is a record file",
-    )
-    sw.add_argument("--out", required=True, help="output folder (a sweep in it resumes)")
-    sw.add_argument(
-        "--runs", type=positive_int, default=None, help="runs a drive (default: the world's)"
-    )
-    sw.add_argument(
-        "--baseline",
-        default="defaults",
-        metavar="VARIANT|RECORD.jsonl",
-        help="what the paired comparison is against: a variant's name (default: defaults) "
-        "or a record file (benchmarks/records/*.jsonl, another sweep's cells.jsonl)",
-    )
-    sw.add_argument(
-        "--engine",
-        choices=("auto", "ray", "local"),
-        default="auto",
-        help='auto (default): Ray where installed (pip install "rcnav[sweep]"), else local '
-        "worker processes",
-    )
-    sw.add_argument(
-        "--address", default=None, help="a running Ray cluster's address (default: a local one)"
-    )
-    sw.add_argument(
-        "--workers",
-        type=worker_count,
-        default=None,
-        help="cells at once on this machine (default: one per core)",
-    )
-    sw.add_argument("--quiet", action="store_true", help="no progress bar")
-    add_config_options(sw)
+    add_sweep_options(sw)
     sw.set_defaults(func=_sweep)
 
     return p

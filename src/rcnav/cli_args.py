@@ -173,3 +173,48 @@ def add_eval_options(q: argparse.ArgumentParser) -> None:
         help="processes for the recordings and closed-loop drives (default: one per core; "
         "the results do not depend on it)",
     )
+
+
+def add_sweep_options(q: argparse.ArgumentParser) -> None:
+    """The options of `rcnav sweep`: the world, seeds, grid, output, baseline and engine, then
+    the configuration's (`add_config_options`)."""
+    q.add_argument("--world", default="e1", help="built-in name or TOML path (default e1)")
+    q.add_argument(
+        "--seeds", required=True, metavar="K|A-B", help="seeds 0 to K-1, or seeds A to B"
+    )
+    q.add_argument(
+        "--grid",
+        action="append",
+        metavar="PATH=V1,V2,...",
+        help="one variant a value (several --grid: every combination), on top of --set; the "
+        "variant 'defaults' (no grid value) runs too, unless --baseline is a record file",
+    )
+    q.add_argument("--out", required=True, help="output folder (a sweep in it resumes)")
+    q.add_argument(
+        "--runs", type=positive_int, default=None, help="runs a drive (default: the world's)"
+    )
+    q.add_argument(
+        "--baseline",
+        default="defaults",
+        metavar="VARIANT|RECORD.jsonl",
+        help="what the paired comparison is against: a variant's name (default: defaults) "
+        "or a record file (benchmarks/records/*.jsonl, another sweep's cells.jsonl)",
+    )
+    q.add_argument(
+        "--engine",
+        choices=("auto", "ray", "local"),
+        default="auto",
+        help='auto (default): Ray where installed (pip install "rcnav[sweep]"), else local '
+        "worker processes",
+    )
+    q.add_argument(
+        "--address", default=None, help="a running Ray cluster's address (default: a local one)"
+    )
+    q.add_argument(
+        "--workers",
+        type=worker_count,
+        default=None,
+        help="cells at once on this machine (default: one per core)",
+    )
+    q.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_config_options(q)

@@ -11,6 +11,7 @@ from typing import Any
 from rcnav.errors import ConfigError
 from rcnav.experiment import paired
 from rcnav.experiment.sweep import BASELINE, Cell
+from rcnav.fileio import atomic_write_bytes, atomic_write_json
 
 #: per-seed measures of a cell record: name -> (record -> value)
 MEASURES = {
@@ -132,3 +133,12 @@ def summary_markdown(summary: dict[str, Any]) -> str:
             f"{_kidnap_text(v)} | {vs} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def write_summary(out: Path, summary: dict[str, Any]) -> None:
+    """OUT/summary.json, OUT/summary.md and the figure OUT/paired.png, each written atomically."""
+    from rcnav.experiment.plots import save_figure, sweep_figure
+
+    atomic_write_json(out / "summary.json", summary)
+    atomic_write_bytes(out / "summary.md", summary_markdown(summary).encode())
+    save_figure(sweep_figure(summary), out / "paired.png")
