@@ -81,6 +81,43 @@ robot_count = int_from(1, "an integer in [1, 1024]", 1024)
 frame_count = int_from(0, "an integer in [0, 1000]", 1000)
 
 
+def _pair_of(text: str, what: str, example: str, kind: Callable[[str], Any]) -> tuple:
+    """'AxB' -> (kind(A), kind(B)); an argparse error naming `what` otherwise."""
+    parts = text.lower().split("x")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        return kind(parts[0]), kind(parts[1])
+    except ValueError:
+        shown = text if len(text) <= 40 else f"{text[:20]}...({len(text)} characters)"
+        raise argparse.ArgumentTypeError(
+            f"expected {what} such as {example}, got {shown!r}"
+        ) from None
+
+
+def grid_shape(text: str) -> tuple[int, int]:
+    """'RxC' (rows x columns of rooms, positive integers) -> (R, C)."""
+    r, c = _pair_of(text, "ROWSxCOLUMNS", "3x3", int)
+    if r < 1 or c < 1:
+        raise argparse.ArgumentTypeError(f"expected positive rows and columns, got {text!r}")
+    return r, c
+
+
+def world_size(text: str) -> tuple[float, float]:
+    """'WxH' (cm, positive finite numbers) -> (W, H)."""
+    w, h = _pair_of(text, "WIDTHxHEIGHT in cm", "300x300", float)
+    if not (0 < w < float("inf") and 0 < h < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a positive width and height, got {text!r}")
+    return w, h
+
+
+def goal_choice(text: str) -> str | int:
+    """'corners', 'all' or a number of goal rooms (an integer >= 2)."""
+    if text in ("corners", "all"):
+        return text
+    return int_from(2, "corners, all or a number of goal rooms >= 2")(text)
+
+
 #: short flags, each an alias of `--set PATH=VALUE`: (flag, path, type or choices, help)
 ALIASES = (
     ("--nav-runs", "nav_runs", positive_int, "scored navigation runs (default: the paper's)"),
