@@ -234,7 +234,8 @@ def room_signature(gen: GeneratedWorld, room_id: int) -> tuple[np.ndarray, np.nd
 
 
 def _alike(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> bool:
-    """Whether room signature a maps onto b by one of the rectangle's 8 symmetries (ALIKE_TOL)."""
+    """Whether room signature a maps onto b by one of the rectangle's 8 symmetries: sides and
+    doorways within ALIKE_TOL, a doorway's place along its side measured from either end."""
     (dims_a, pts_a), (dims_b, pts_b) = a, b
     if len(pts_a) != len(pts_b):
         return False
@@ -250,23 +251,32 @@ def _alike(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -
                     p[:, 0] = dims[0] - p[:, 0]
                 if fy:
                     p[:, 1] = dims[1] - p[:, 1]
-                d = np.abs(p[:, None, :] - pts_b[None, :, :]).max(-1)  # (k, k) L-inf distances
+                # (k, k) L-inf distances, measured from the lower-left corners or from the
+                # upper-right ones (a doorway's place along its side, from either end)
+                d = np.minimum(
+                    np.abs(p[:, None] - pts_b[None]).max(-1),
+                    np.abs((dims - p)[:, None] - (dims_b - pts_b)[None]).max(-1),
+                )
                 if np.all(d.min(1) <= ALIKE_TOL) and np.all(d.min(0) <= ALIKE_TOL):
                     return True
     return False
 
 
-def alike_rooms(gen: GeneratedWorld) -> list[tuple[int, int]]:
-    """Pairs of room ids (i < j) that are alike (`ALIKE_TOL`)."""
+def alike_rooms(gen: GeneratedWorld, among: set[int] | None = None) -> set[tuple[int, int]]:
+    """Pairs of room ids (i < j) that are alike (`ALIKE_TOL`); with `among`, only the pairs with
+    a room in it."""
     n = gen.shape[0] * gen.shape[1]
     sig = [room_signature(gen, i) for i in range(1, n + 1)]
     dims = np.sort([s[0] for s in sig], axis=1)
     count = np.array([len(s[1]) for s in sig])
     # only rooms of about the same sides and as many doorways can be alike
     near = (np.abs(dims[:, None] - dims[None]).max(-1) <= ALIKE_TOL) & (count[:, None] == count)
+    if among is not None:
+        mask = np.isin(np.arange(1, n + 1), list(among))
+        near &= mask[:, None] | mask[None]
     i, j = np.nonzero(np.triu(near, 1))
     pairs = zip(i.tolist(), j.tolist(), strict=True)
-    return [(a + 1, b + 1) for a, b in pairs if _alike(sig[a], sig[b])]
+    return {(a + 1, b + 1) for a, b in pairs if _alike(sig[a], sig[b])}
 
 
 def _layout(params: GenerateParams, name: str, rng: np.random.Generator) -> GeneratedWorld:
@@ -280,19 +290,25 @@ def _layout(params: GenerateParams, name: str, rng: np.random.Generator) -> Gene
         pairs, n_tree = _door_graph(rows, cols, params.extra_doors, rng)
         pairs = sorted(pairs, key=lambda p: (p[0] // cols != p[1] // cols, p))
         doors = tuple(_place_door(xs, ys, a, b, cols, rng) for a, b in pairs)
+        gen = GeneratedWorld(name, xs, ys, doors, (), (), n_tree_doors=n_tree)
+        alike = alike_rooms(gen)
         for _ in range(_DOOR_REDRAWS):
-            gen = GeneratedWorld(name, xs, ys, doors, (), (), n_tree_doors=n_tree)
-            alike = alike_rooms(gen)
             if not alike:
                 return gen
-            # redraw the doorways of one room of each alike pair
-            redo = {pair[k] for pair, k in zip(alike, rng.integers(0, 2, len(alike)), strict=True)}
+            # redraw the doorways of one room of each alike pair, then check the rooms they open
+            pick = rng.integers(0, 2, len(alike))
+            redo = {pair[k] for pair, k in zip(sorted(alike), pick, strict=True)}
             doors = tuple(
                 GenDoor(d.rooms, d.axis, d.start, d.length, _draw_offset(d.length, rng))
                 if redo.intersection(d.rooms)
                 else d
                 for d in doors
             )
+            changed = {i for d in doors if redo.intersection(d.rooms) for i in d.rooms}
+            gen = GeneratedWorld(name, xs, ys, doors, (), (), n_tree_doors=n_tree)
+            alike = {p for p in alike if not changed.intersection(p)} | alike_rooms(gen, changed)
+        if not alike:
+            return gen
     return gen
 
 
@@ -309,15 +325,15 @@ def _goal_rooms(params: GenerateParams, rng: np.random.Generator) -> tuple[int, 
 
 def _place_pillars(gen: GeneratedWorld, k: int, rng: np.random.Generator) -> tuple[Pillar, ...]:
     """k discs in rooms drawn at random, each PILLAR_CLEARANCE clear of every wall, doorway and
-    other pillar; ConfigError if they do not fit in _PILLAR_TRIES draws a pillar."""
+    other pillar; ConfigError once _PILLAR_TRIES draws in a row miss."""
     segs = gen.segments
     a, ab = segs[:, :2], segs[:, 2:] - segs[:, :2]
     doors = np.array([d.center for d in gen.doors]).reshape(-1, 2)
     n_rooms = gen.shape[0] * gen.shape[1]
     out: list[Pillar] = []
-    for _ in range(_PILLAR_TRIES * k):
-        if len(out) == k:
-            break
+    misses = 0
+    while len(out) < k and misses < _PILLAR_TRIES:
+        misses += 1
         x0, y0, x1, y1 = gen.room_rect(int(rng.integers(n_rooms)) + 1)
         r = float(np.round(2 * rng.uniform(*PILLAR_RADII)) / 2)
         m = r + PILLAR_CLEARANCE
@@ -330,6 +346,7 @@ def _place_pillars(gen: GeneratedWorld, k: int, rng: np.random.Generator) -> tup
         if any(np.hypot(*(c - p.center)) < m + p.radius for p in out):
             continue
         out.append(Pillar((float(c[0]), float(c[1])), r))
+        misses = 0
     if len(out) < k:
         raise ConfigError(
             f"--pillars {k}: only {len(out)} fit in this world {PILLAR_CLEARANCE:g} cm clear of "
