@@ -419,14 +419,15 @@ def describe(gen: GeneratedWorld) -> str:
     """A few lines on a generated world (its file's header after the command)."""
     (rows, cols), (w, h) = gen.shape, gen.size
     n_extra = len(gen.doors) - gen.n_tree_doors
+    k = len(gen.pillars)
+    pillars = f"{k} pillar{'s' * (k != 1)}" if k else "No pillars"
     text = (
         f"{rows} x {cols} rooms on {w:g} x {h:g} cm: column widths "
         f"{', '.join(f'{v:g}' for v in np.diff(gen.xs))}, row heights "
         f"{', '.join(f'{v:g}' for v in -np.diff(gen.ys))} from the top; rooms numbered row by "
         f"row from the top-left. {len(gen.doors)} doorways {DOOR_WIDTH:g} cm wide at drawn places "
         f"(a random spanning tree of the grid and {n_extra} more). Goal rooms "
-        f"{', '.join(map(str, gen.goals))}. {len(gen.pillars)} pillars. Lengths in cm, origin "
-        "lower-left, y up."
+        f"{', '.join(map(str, gen.goals))}. {pillars}. Lengths in cm, origin lower-left, y up."
     )
     return textwrap.fill(text, 98)
 
