@@ -281,7 +281,7 @@ def test_cli_writes_a_world_that_checks_and_its_header_repeats_it(tmp_path, caps
         (["--rooms", "3x"], "--rooms"),
         (["--rooms", "0x4"], "--rooms"),
         (["--rooms", "1x1"], "--rooms 1x1"),
-        (["--rooms", "21x3"], "--rooms 21x3"),
+        (["--rooms", "13x3"], "--rooms 13x3"),
         (["--rooms", "3x3", "--size", "100x300"], "--size 100x300"),
         (["--rooms", "3x3", "--size", "300xfoo"], "--size"),
         (["--rooms", "3x3", "--size", "-300x300"], "--size"),

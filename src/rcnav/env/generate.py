@@ -31,8 +31,9 @@ DOOR_END_MARGIN = 10.0
 SIDE_BOUNDS = (70.0, 160.0)
 DEFAULT_SIDES = (80.0, 130.0)
 SIDE_STEP = 5.0
-#: Most rows and most columns of a grid (the world file's vertex limits hold well below it).
-MAX_GRID_SIDE = 20
+#: Most rows and most columns of a grid: beyond it rooms alike become hard to avoid (and the
+#: world's checks slow).
+MAX_GRID_SIDE = 12
 #: Fraction of the grid's adjacencies outside the spanning tree that get a door as well.
 EXTRA_DOORS = 0.4
 #: Radii (cm) pillars are drawn from, and their least gap to walls, doorways and each other:
