@@ -86,6 +86,7 @@ REQUIRED = {
     "generate": ["--world", "e1", "--out", "OUT"],
     "dataset show": ["D.npz", "--out", "x.png"],
     "config show": [],
+    "world generate": ["--rooms", "2x2", "--out", "OUT"],
 }
 
 
