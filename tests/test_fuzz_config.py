@@ -86,6 +86,8 @@ REQUIRED = {
     "generate": ["--world", "e1", "--out", "OUT"],
     "dataset show": ["D.npz", "--out", "x.png"],
     "config show": [],
+    "world generate": ["--rooms", "2x2", "--out", "OUT"],
+    "sweep": ["--seeds", "1", "--out", "OUT"],
 }
 
 

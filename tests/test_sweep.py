@@ -86,6 +86,14 @@ def ray_sweep(tmp_path_factory, world, cells):
     return out, ran
 
 
+def exit_code(argv: list[str]) -> int:
+    """`rcnav ARGV`'s exit status (a parse error exits at once, 2)."""
+    try:
+        return main(argv)
+    except SystemExit as e:
+        return int(e.code)
+
+
 def _note(keys: list[str], cell, row) -> None:
     keys.append(cell.key)
 
@@ -239,7 +247,7 @@ def test_the_command_writes_summary_and_figure_and_takes_a_record_as_baseline(
 @pytest.mark.parametrize(
     "extra, message",
     [
-        (["--seeds", "3-1"], "--seeds"),
+        (["--seeds", "3-1"], "--seeds: expected K"),
         (["--seeds", "2", "--grid", "perturb"], "--grid"),
         (["--seeds", "2", "--set", "seed=4"], "--set seed: set by the sweep's --seeds"),
         (["--seeds", "2", "--nav-runs", "4"], "--runs"),
@@ -248,7 +256,7 @@ def test_the_command_writes_summary_and_figure_and_takes_a_record_as_baseline(
 )
 def test_bad_input_exits_2_with_one_line_and_writes_nothing(extra, message, tmp_path, capsys):
     d = tmp_path / "out"
-    assert main(["sweep", "--world", "e1", "--quick", "--out", str(d), *extra]) == 2
+    assert exit_code(["sweep", "--world", "e1", "--quick", "--out", str(d), *extra]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1
     assert not d.exists()
@@ -299,7 +307,7 @@ def test_reproduce_takes_a_seed_range_too(tmp_path, capsys):
         sweep.seed_span("4-6", 5)
     for bad in (["--seeds", "6-4"], ["--seeds", "0-2", "--seed", "1"]):
         d = tmp_path / "r"
-        assert main(["reproduce", "--quick", "--out", str(d), *bad]) == 2
+        assert exit_code(["reproduce", "--quick", "--out", str(d), *bad]) == 2
         assert len(capsys.readouterr().err.strip().splitlines()) == 1 and not d.exists()
 
 
