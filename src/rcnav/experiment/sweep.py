@@ -127,14 +127,15 @@ def cell_key(world: World, cfg: ExperimentConfig, seed: int, runs: int) -> str:
 
 
 def plan(world: World, chosen: Sequence[Variant], seeds: Sequence[int], runs: int) -> list[Cell]:
-    """Every (variant, seed) cell, variant by variant; each configuration is checked for the
-    world first (a bad combination is refused before any work)."""
+    """Every (variant, seed) cell, seed by seed (so that a sweep stopped early holds paired
+    seeds); each configuration is checked for the world first (a bad combination is refused
+    before any work)."""
     for v in chosen:
         try:
             v.config.resolve(world)
         except ConfigError as e:
             raise ConfigError(f"variant {v.name!r}: {e}") from None
-    return [Cell(v, s, runs, cell_key(world, v.config, s, runs)) for v in chosen for s in seeds]
+    return [Cell(v, s, runs, cell_key(world, v.config, s, runs)) for s in seeds for v in chosen]
 
 
 def done_cells(out: Path) -> dict[str, dict]:
