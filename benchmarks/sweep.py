@@ -1,6 +1,7 @@
 """How `rcnav sweep` scales: cells per hour with 1 and 2 workers, local processes and Ray.
 
-Usage: python benchmarks/sweep.py [WORLD] [CELLS]  (default e1, 4). The cells are `--quick`
+Usage: python benchmarks/sweep.py [WORLD] [CELLS] [REPEATS]  (default e1, 4, 2; medians over
+the repeats, the cases taken in turns). The cells are `--quick`
 cells (seeds 0 to CELLS-1 of the quick configuration, its runs a drive), run after one warm-up
 cell here; each (engine, workers) runs them from an empty folder (Ray's figures include starting
 the instance and its workers). Also, for a model of a
@@ -63,24 +64,29 @@ def _record_cell_s() -> dict[str, float]:
 def main() -> None:
     world = load_world(sys.argv[1] if len(sys.argv) > 1 else "e1")
     n = int(sys.argv[2]) if len(sys.argv) > 2 else 4
+    repeats = int(sys.argv[3]) if len(sys.argv) > 3 else 2
     cfg = ExperimentConfig.quick()
     runs = cfg.resolve(world).nav_runs
     cells = plan(world, variants(cfg, []), list(range(n)), runs)
     run_cell(world, cfg, 0, runs)  # JIT warm-up
-    wall, results = {}, {}
-    for engine in ("local", "ray"):
-        for workers in (1, 2):
-            with tempfile.TemporaryDirectory() as d:
-                t = time.perf_counter()
-                done = run_sweep(world, cells, Path(d), engine, workers, progress=False)
-                wall[f"{engine}/{workers}"] = time.perf_counter() - t
-                results[f"{engine}/{workers}"] = _untimed(done)
+    times: dict[str, list[float]] = {}
+    results = {}
+    for _ in range(repeats):  # the cases in turns
+        for engine in ("local", "ray"):
+            for workers in (1, 2):
+                with tempfile.TemporaryDirectory() as d:
+                    t = time.perf_counter()
+                    done = run_sweep(world, cells, Path(d), engine, workers, progress=False)
+                    times.setdefault(f"{engine}/{workers}", []).append(time.perf_counter() - t)
+                    results[f"{engine}/{workers}"] = _untimed(done)
+    wall = {k: statistics.median(v) for k, v in times.items()}
     init_s, overhead_ms = _ray_costs()
     print(
         json.dumps(
             {
                 "world": world.name,
                 "cells": n,
+                "repeats": repeats,
                 "cells_per_hour": {k: round(3600 * n / v, 1) for k, v in wall.items()},
                 "wall_s": {k: round(v, 1) for k, v in wall.items()},
                 "speedup": {e: round(wall[f"{e}/1"] / wall[f"{e}/2"], 2) for e in ("local", "ray")},
