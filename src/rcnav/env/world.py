@@ -6,6 +6,8 @@ Reading and validating the files is `rcnav.env.world_file`; its public names (`l
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -13,6 +15,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import shortest_path
 
+from rcnav.env.obstacles import Obstacle, check_obstacles, obstacle_arrays
 from rcnav.env.world_file import (
     BUILTIN_WORLDS,
     MAX_COORDINATE,
@@ -26,6 +29,7 @@ from rcnav.env.world_file import (
     load_world,
     parse_world,
 )
+from rcnav.errors import WorldError
 
 
 @dataclass(frozen=True)
@@ -47,7 +51,8 @@ class Door:
 
 @dataclass(frozen=True, eq=False)
 class World:
-    """A validated world; build it with `load_world` (a name or a path) or `parse_world`."""
+    """A validated world; build it with `load_world` (a name or a path) or `parse_world`, and add
+    obstacles with `with_obstacles`."""
 
     name: str
     size: tuple[float, float]
@@ -56,6 +61,29 @@ class World:
     doors: tuple[Door, ...] = field(repr=False)
     source: str = ""
     sha256: str = ""
+    obstacles: tuple[Obstacle, ...] = field(default=(), repr=False)
+
+    def with_obstacles(self, obstacles: Sequence[Obstacle]) -> World:
+        """This world with `obstacles` added to its own, checked as a world file's are (WorldError
+        naming the source and obstacles[i], counting its own first). The name, source and sha256
+        stay: they name the rooms and doors a model was trained in."""
+        every = (*self.obstacles, *obstacles)
+
+        def fail(where: str, msg: str) -> WorldError:
+            return WorldError(f"{self.source} (obstacles added): {where}: {msg}")
+
+        for i, o in enumerate(every):
+            if not isinstance(o, Obstacle):
+                raise fail(f"obstacles[{i}]", f"expected an Obstacle, got {type(o).__name__}")
+        world = dataclasses.replace(self, obstacles=every)
+        check_obstacles(world, every, fail)
+        return world
+
+    @cached_property
+    def obstacle_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The obstacles for kernels: spec (K, 7), waypoints (P, 2), initial state (K, 4)
+        (`rcnav.env.obstacles.obstacle_arrays`)."""
+        return obstacle_arrays(self.obstacles)
 
     @cached_property
     def segments(self) -> np.ndarray:
@@ -208,11 +236,13 @@ class World:
             f"{r.id}{'*' if r.goal else ''} ({polygon_area(r.polygon):.0f} cm2)" for r in self.rooms
         )
         doors = ", ".join(f"{a}-{b}" for a, b in (d.rooms for d in self.doors))
+        moving = sum(o.moving for o in self.obstacles)
+        obstacles = f", {len(self.obstacles)} obstacles ({moving} moving)" if self.obstacles else ""
         return (
             f"World {self.name!r} ({self.source}): {w:g} x {h:g} cm, {len(self.segments)} wall "
             f"segments, {self.n_rooms} rooms [{rooms}] (* = goal room), {len(self.doors)} doors "
             f"[{doors}], {len(self.routes)} routes between goal rooms, longest shortest path "
-            f"{int(self.hops.max())} doors. OK."
+            f"{int(self.hops.max())} doors{obstacles}. OK."
         )
 
 
@@ -231,6 +261,7 @@ __all__ = [
     "MAX_WORLD_VERTICES",
     "MIN_DOOR_CLEARANCE",
     "Door",
+    "Obstacle",
     "Room",
     "World",
     "builtin_world_path",

@@ -2,8 +2,9 @@
 
 `parse_world` checks every field (WorldError naming the file and the field), then the geometry as
 a whole: rooms that tile the free space without overlaps, doors on both rooms' boundaries and clear
-of the walls, walls that part the rooms as the doors say, and a connected door graph. The public
-names here are re-exported by `rcnav.env.world`.
+of the walls, walls that part the rooms as the doors say, a connected door graph, and obstacles in
+the free space clear of the doorways (`rcnav.env.obstacles.check_obstacles`). The public names here
+are re-exported by `rcnav.env.world`.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
+from rcnav.env.obstacles import Obstacle, check_obstacles
 from rcnav.errors import FileFormatError, WorldError
 
 if TYPE_CHECKING:
@@ -47,11 +49,24 @@ _MAX_GRID_POINTS = 2_000_000
 _BOM = "\ufeff"
 # the keys a world file may hold, at the top and in each table
 _KEYS = {
-    "": {"name", "size", "walls", "rooms", "doors"},
+    "": {"name", "size", "walls", "rooms", "doors", "obstacles"},
     "walls": {"points"},
     "rooms": {"id", "polygon", "goal"},
     "doors": {"rooms", "center"},
+    "obstacles": {
+        "shape",
+        "center",
+        "radius",
+        "size",
+        "velocity",
+        "waypoints",
+        "speed",
+        "may_block_door",
+    },
 }
+#: Most obstacles, and waypoints of one obstacle, a world file may give.
+MAX_OBSTACLES = 1_000
+MAX_WAYPOINTS = 100
 
 
 def _orient(ax, ay, bx, by, cx, cy) -> np.ndarray:
@@ -261,6 +276,8 @@ def parse_world(text: str, source: str = "<string>") -> World:
         check_inside(c[None], f"doors[{i}].center")
         doors.append(Door(rooms=(pair[0], pair[1]), center=(float(c[0]), float(c[1]))))
 
+    obstacles = _read_obstacles(r, r.table_list(doc, "obstacles"))
+
     for key in sorted(set(doc) - _KEYS[""]):
         raise r.fail(key, f"unknown key (a world file has {', '.join(sorted(_KEYS['']))})")
     for table in ("walls", "rooms", "doors"):
@@ -279,9 +296,75 @@ def parse_world(text: str, source: str = "<string>") -> World:
         doors=tuple(doors),
         source=source,
         sha256=hashlib.sha256(text.encode()).hexdigest(),
+        obstacles=obstacles,
     )
     _validate_geometry(world, r)
+    check_obstacles(world, obstacles, r.fail)
     return world
+
+
+def _read_obstacles(r: _Reader, tables: list) -> tuple[Obstacle, ...]:
+    """The [[obstacles]] tables, each field's type and presence checked (the geometry later)."""
+    if len(tables) > MAX_OBSTACLES:
+        raise r.fail("obstacles", f"{len(tables)} obstacles; at most {MAX_OBSTACLES} are allowed")
+    out = []
+    for i, t in enumerate(tables):
+        where = f"obstacles[{i}]"
+        for key in sorted(set(t) - _KEYS["obstacles"]):
+            raise r.fail(
+                f"{where}.{key}",
+                f"unknown key (an [[obstacles]] table has {', '.join(sorted(_KEYS['obstacles']))})",
+            )
+        shape = t.get("shape")
+        if shape not in ("disc", "box"):
+            raise r.fail(f"{where}.shape", f"expected 'disc' or 'box', got {_short(shape)}")
+        if "center" not in t:
+            raise r.fail(f"{where}.center", "missing (the centre [x, y] in cm)")
+        center = r.points([t["center"]], f"{where}.center", 1, count=False)[0]
+        need, other = ("radius", "size") if shape == "disc" else ("size", "radius")
+        if need not in t:
+            raise r.fail(f"{where}.{need}", f"missing (a {shape} needs its {need})")
+        if other in t:
+            raise r.fail(f"{where}.{other}", f"not for a {shape} (give its {need})")
+        radius, size = 0.0, (0.0, 0.0)
+        if shape == "disc":
+            radius = r.number(t["radius"], f"{where}.radius")
+        else:
+            size = tuple(r.points([t["size"]], f"{where}.size", 1, count=False)[0].tolist())
+        velocity = None
+        if "velocity" in t:
+            velocity = tuple(
+                r.points([t["velocity"]], f"{where}.velocity", 1, count=False)[0].tolist()
+            )
+        waypoints: tuple = ()
+        if "waypoints" in t:
+            wp = t["waypoints"]
+            if isinstance(wp, list) and len(wp) > MAX_WAYPOINTS:
+                raise r.fail(f"{where}.waypoints", f"at most {MAX_WAYPOINTS} points")
+            waypoints = tuple(
+                map(tuple, r.points(wp, f"{where}.waypoints", 2, count=False).tolist())
+            )
+        if "speed" in t and "waypoints" not in t:
+            raise r.fail(f"{where}.speed", "only with waypoints (a straight mover has velocity)")
+        if "waypoints" in t and "speed" not in t:
+            raise r.fail(f"{where}.speed", "missing (waypoints need a speed in cm/s)")
+        speed = r.number(t["speed"], f"{where}.speed") if "speed" in t else 0.0
+        block = t.get("may_block_door", False)
+        if not isinstance(block, bool):
+            raise r.fail(f"{where}.may_block_door", f"expected true or false, got {_short(block)}")
+        out.append(
+            Obstacle(
+                shape,
+                (float(center[0]), float(center[1])),
+                radius=radius,
+                size=size,
+                velocity=velocity,
+                waypoints=waypoints,
+                speed=speed,
+                may_block_door=block,
+            )
+        )
+    return tuple(out)
 
 
 def _validate_geometry(world: World, r: _Reader) -> None:
