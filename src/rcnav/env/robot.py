@@ -64,7 +64,8 @@ class SensorParams:
     Distances are measured from the body edge along each sensor's direction. `table` rows are
     (distance, response, relative noise sd) as in a Webots lookupTable: the response is linearly
     interpolated and Gaussian noise of sd = response * relative sd is added, then clipped to [0, 1].
-    With `n_rays` > 1 the responses of rays spread evenly over `aperture_deg` are averaged.
+    With `n_rays` > 1 the responses of rays spread evenly over `aperture_deg` are averaged. The
+    last four fields are test-time faults (sensors by index, 0..7 for ps0..ps7; one fault each).
     """
 
     angles_deg: tuple[float, ...] = EPUCK_SENSOR_ANGLES
@@ -74,6 +75,16 @@ class SensorParams:
     aperture_deg: float = 10.0
     noise: bool = True
     table: tuple[tuple[float, float, float], ...] = field(default_factory=_sharp_table)
+    relative_noise: float | None = None
+    """Relative sd of every reading's noise (0.03 = 3 %), in place of the table's; None: the
+    table's (3 %)."""
+    dead: tuple[int, ...] = ()
+    """Sensors that read 0."""
+    stuck: tuple[tuple[int, float], ...] = ()
+    """(sensor, value) pairs: the sensor reads this value in [0, 1], whatever it faces."""
+    offset: tuple[tuple[int, float], ...] = ()
+    """(sensor, offset) pairs: the offset is added to the sensor's noisy reading, then clipped to
+    [0, 1]."""
 
     def __post_init__(self) -> None:
         if len(self.angles_deg) < 1:
@@ -96,6 +107,42 @@ class SensorParams:
             raise ConfigError("SensorParams.table: distances must increase")
         if np.any((t[:, 1] < 0) | (t[:, 1] > 1)) or np.any(t[:, 2] < 0):
             raise ConfigError("SensorParams.table: responses in [0, 1], noise >= 0")
+        rel = self.relative_noise
+        if rel is not None and not (
+            isinstance(rel, int | float) and not isinstance(rel, bool) and 0 <= rel < math.inf
+        ):
+            raise ConfigError(f"SensorParams.relative_noise: must be >= 0 or None, got {rel!r}")
+        self.fault_array()
+
+    def fault_array(self) -> np.ndarray:
+        """Each sensor's fault as (n_sensors, 2) rows [kind, value]: kind 0 none, 1 dead,
+        2 stuck at value, 3 offset by value; ConfigError for a bad or doubled fault."""
+        out = np.zeros((self.n_sensors, 2))
+        faults = [("dead", (i, 0.0), 1) for i in self.dead]
+        faults += [("stuck", p, 2) for p in self.stuck] + [("offset", p, 3) for p in self.offset]
+        for name, pair, kind in faults:
+            try:
+                i, v = pair
+            except (TypeError, ValueError):
+                raise ConfigError(
+                    f"SensorParams.{name}: expected (sensor, value), got {pair!r}"
+                ) from None
+            if isinstance(i, bool) or not isinstance(i, int) or not 0 <= i < self.n_sensors:
+                raise ConfigError(
+                    f"SensorParams.{name}: sensor {i!r} is not 0..{self.n_sensors - 1}"
+                )
+            lo = -1.0 if kind == 3 else 0.0
+            if isinstance(v, bool) or not isinstance(v, int | float) or not lo <= v <= 1:
+                raise ConfigError(f"SensorParams.{name}: sensor {i}: {v!r} is not in [{lo:g}, 1]")
+            if out[i, 0] != 0:
+                raise ConfigError(f"SensorParams.{name}: sensor {i} has a fault already")
+            out[i] = kind, v
+        return out
+
+    @property
+    def faulty(self) -> bool:
+        """Whether any sensor has a fault."""
+        return bool(self.dead or self.stuck or self.offset)
 
     @property
     def n_sensors(self) -> int:
@@ -113,8 +160,11 @@ class SensorParams:
         return np.ascontiguousarray(base[:, None] + offs[None, :])
 
     def table_array(self) -> np.ndarray:
-        """The lookup table as a float64 array (rows, 3)."""
-        return np.ascontiguousarray(np.asarray(self.table, dtype=np.float64))
+        """The lookup table as a float64 array (rows, 3), `relative_noise` in its last column."""
+        t = np.ascontiguousarray(np.asarray(self.table, dtype=np.float64))
+        if self.relative_noise is not None:
+            t[:, 2] = self.relative_noise
+        return t
 
     def response(self, distance: np.ndarray) -> np.ndarray:
         """Noise-free normalised reading for distances from the body edge (cm), any shape."""
