@@ -59,8 +59,11 @@ def save_figure(fig: plt.Figure, path: str | Path) -> Path:
     return path
 
 
-def draw_world(ax: plt.Axes, world: World, labels: bool = True) -> None:
-    """Walls, room boundaries (dashed), room numbers (goal rooms bold) and door centres."""
+def draw_world(
+    ax: plt.Axes, world: World, labels: bool = True, obstacles: np.ndarray | None = None
+) -> None:
+    """Walls, room boundaries (dashed), room numbers (goal rooms bold), door centres, and the
+    obstacles (`draw_obstacles`) at their start or at `obstacles` (K, >= 2) [x, y, ...]."""
     for room in world.rooms:
         poly = np.vstack([room.polygon, room.polygon[:1]])
         ax.plot(poly[:, 0], poly[:, 1], ls="--", lw=0.6, color="0.7", zorder=1)
@@ -82,11 +85,45 @@ def draw_world(ax: plt.Axes, world: World, labels: bool = True) -> None:
     if labels:
         for d in world.doors:
             ax.plot(*d.center, marker="o", ms=3, color="tab:orange", zorder=3)
+    draw_obstacles(ax, world, obstacles)
     ax.set_xlim(-2, world.size[0] + 2)
     ax.set_ylim(-2, world.size[1] + 2)
     ax.set_aspect("equal")
     ax.set_xlabel("x (cm)")
     ax.set_ylabel("y (cm)")
+
+
+def draw_obstacles(ax: plt.Axes, world: World, at: np.ndarray | None = None) -> None:
+    """The world's obstacles at their start or at `at` (K, >= 2): static ones filled grey, moving
+    ones outlined, with an arrow for a straight mover's velocity (from its edge, two seconds'
+    travel) or the dotted loop of a waypoint mover's path."""
+    from matplotlib.patches import Circle, Rectangle
+
+    for k, o in enumerate(world.obstacles):
+        x, y = o.center if at is None else at[k, :2]
+        style = {"lw": 1.2, "zorder": 2.5}
+        if o.moving:
+            style |= {"fc": "none", "ec": "tab:purple"}
+        else:
+            style |= {"fc": "0.55", "ec": "0.3"}
+        if o.shape == "disc":
+            ax.add_patch(Circle((x, y), o.radius, **style))
+        else:
+            w, h = o.size
+            ax.add_patch(Rectangle((x - w / 2, y - h / 2), w, h, **style))
+        if o.waypoints:
+            loop = o.path()[1:]
+            ax.plot(loop[:, 0], loop[:, 1], ls=":", lw=0.8, color="tab:purple", zorder=2.5)
+        elif o.moving:
+            vx, vy = o.velocity if at is None or at.shape[1] < 4 else at[k, 2:4]
+            edge = max(o.half) / max(float(np.hypot(vx, vy)), 1e-12)
+            ax.annotate(
+                "",
+                xy=(x + (edge + 2.0) * vx, y + (edge + 2.0) * vy),
+                xytext=(x + edge * vx, y + edge * vy),
+                arrowprops={"arrowstyle": "->", "color": "tab:purple", "lw": 1.0},
+                zorder=2.5,
+            )
 
 
 def _label_point(poly: np.ndarray) -> tuple[float, float]:
