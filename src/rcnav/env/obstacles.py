@@ -285,6 +285,8 @@ def _bounce(st, k, spec, segs, dt):  # noqa: ANN001, ANN202
         if j == k:
             continue
         kj, jx, jy = int(spec[j, 0]), spec[j, 1], spec[j, 2]
+        if abs(px - st[j, 0]) >= hx + jx or abs(py - st[j, 1]) >= hy + jy:
+            continue
         d1, ax, ay = shape_depth(kind, px, py, hx, hy, kj, st[j, 0], st[j, 1], jx, jy)
         if d1 > worst:
             d0 = shape_depth(kind, x, y, hx, hy, kj, st[j, 0], st[j, 1], jx, jy)[0]
