@@ -79,7 +79,7 @@ class SensorParams:
     """Relative sd of every reading's noise (0.03 = 3 %), in place of the table's; None: the
     table's (3 %)."""
     dead: tuple[int, ...] = ()
-    """Sensors that read 0."""
+    """Dead sensors: they read 0."""
     stuck: tuple[tuple[int, float], ...] = ()
     """(sensor, value) pairs: the sensor reads this value in [0, 1], whatever it faces."""
     offset: tuple[tuple[int, float], ...] = ()
