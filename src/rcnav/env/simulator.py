@@ -210,11 +210,10 @@ def _read_sensors(
     faults: np.ndarray,
     idx: np.ndarray,
     near: np.ndarray,
-    cone: np.ndarray,
 ) -> None:
     """Normalised readings of one robot's sensors into out (n_sensors,): walls, obstacles at obs
     (K, 4), other robots at pose (B, 3) with `robots`; then each sensor's fault (n_sensors, 2).
-    idx (S,), near (K + B,) and cone (K + B, 3) are scratch space."""
+    idx (S,) and near (K + B, 4) are scratch space."""
     n_s, n_r = ray_angles.shape
     n_t = table.shape[0]
     reach = radius + max_range
@@ -229,11 +228,11 @@ def _read_sensors(
             ox, oy, ext = pose[k - n_obs, 0], pose[k - n_obs, 1], radius
         d = math.hypot(ox - x, oy - y)
         if k - n_obs != me and d < reach + ext:
-            # the cone of directions (unit vector, cosine of the half angle) that can meet the
-            # circle of radius ext around it
-            near[m] = k
-            cone[m, 0], cone[m, 1] = (ox - x) / max(d, 1e-300), (oy - y) / max(d, 1e-300)
-            cone[m, 2] = math.sqrt(1.0 - (ext / d) ** 2) if d > ext else -2.0
+            # its index, and the cone of directions (unit vector, cosine of the half angle) that
+            # can meet the circle of radius ext around it
+            near[m, 0] = k
+            near[m, 1], near[m, 2] = (ox - x) / max(d, 1e-300), (oy - y) / max(d, 1e-300)
+            near[m, 3] = math.sqrt(1.0 - (ext / d) ** 2) if d > ext else -2.0
             m += 1
     for i in range(n_s):
         acc = 0.0
@@ -243,7 +242,7 @@ def _read_sensors(
             ca, sa = math.cos(a), math.sin(a)
             t = ray_distance(x, y, ca, sa, segs, idx, n_near, reach)
             if m > 0:
-                t = min(t, _ray_bodies(x, y, ca, sa, obs, spec, pose, radius, near, cone, m))
+                t = min(t, _ray_bodies(x, y, ca, sa, obs, spec, pose, radius, near, m))
             t -= radius
             t = max(0.0, min(t, max_range))
             k = 0
@@ -279,18 +278,17 @@ def _ray_bodies(
     pose: np.ndarray,
     radius: float,
     near: np.ndarray,
-    cone: np.ndarray,
     m: int,
 ) -> float:
-    """Distance along the unit ray to the nearest of obstacles and robots near[:m] (k < K:
-    obstacle k at obs (K, 4), else robot k - K at pose (B, 3)), each tried only if the ray is in
-    its cone[q]; inf on a miss."""
+    """Distance along the unit ray to the nearest of the obstacles and robots near[:m] (rows
+    [k, cone]: k < K obstacle k at obs (K, 4), else robot k - K at pose (B, 3)), each tried only
+    if the ray is in its cone; inf on a miss."""
     n_obs = spec.shape[0]
     t = np.inf
     for q in range(m):
-        if dx * cone[q, 0] + dy * cone[q, 1] < cone[q, 2] - 1e-9:
+        if dx * near[q, 1] + dy * near[q, 2] < near[q, 3] - 1e-9:
             continue
-        k = near[q]
+        k = int(near[q, 0])
         if k < n_obs:
             kind, ox, oy, hx, hy = int(spec[k, 0]), obs[k, 0], obs[k, 1], spec[k, 1], spec[k, 2]
         else:
@@ -400,8 +398,7 @@ def _read_kernel(
 ):
     """Sensor readings of every robot without moving, (B, n_sensors) in place."""
     idx = np.empty(segs.shape[0], dtype=np.int64)
-    near = np.empty(spec.shape[0] + pose.shape[0], dtype=np.int64)
-    cone = np.empty((near.shape[0], 3))
+    near = np.empty((spec.shape[0] + pose.shape[0], 4))
     for b in range(pose.shape[0]):
         _read_sensors(
             pose[b, 0],
@@ -423,7 +420,6 @@ def _read_kernel(
             faults,
             idx,
             near,
-            cone,
         )
 
 
@@ -453,7 +449,6 @@ def _step_plain(
 ):
     """`_step_kernel` with no obstacles, no faults and the robots alone (fewer arguments to
     pass)."""
-    B = pose.shape[0]
     _step_kernel(
         pose,
         room,
@@ -476,8 +471,8 @@ def _step_plain(
         noise,
         use_noise,
         readings,
-        np.empty((B, 0, 4)),
-        np.empty((B, 0), dtype=np.int64),
+        np.empty((pose.shape[0], 0, 4)),
+        np.empty((pose.shape[0], 0), dtype=np.int64),
         _NO_SPEC,
         _NO_WAYPOINTS,
         False,
