@@ -143,6 +143,12 @@ def segments_within(x: float, y: float, segs: np.ndarray, reach: float, idx: np.
 
 
 @_jit
+def _norm(x: float, y: float) -> float:
+    """sqrt(x^2 + y^2), faster than hypot (for lengths far from overflow)."""
+    return math.sqrt(x * x + y * y)
+
+
+@_jit
 def ray_segment(
     x: float, y: float, dx: float, dy: float, ax: float, ay: float, ex: float, ey: float
 ) -> float:
@@ -199,11 +205,11 @@ def shape_segment_depth(
     """Penetration of a disc or box into the segment [x0, y0, x1, y1]."""
     if kind == 0:
         qx, qy = closest_on_segment(x, y, seg)
-        d = math.hypot(x - qx, y - qy)
+        d = _norm(x - qx, y - qy)
         if d > 0.0:
             return hx - d, (x - qx) / d, (y - qy) / d
         ex, ey = seg[2] - seg[0], seg[3] - seg[1]
-        n = math.hypot(ex, ey)
+        n = _norm(ex, ey)
         return hx, -ey / n, ex / n
     # separating axes: x, y and the segment's normal
     depth, nx = _axis_depth(x - hx, x + hx, min(seg[0], seg[2]), max(seg[0], seg[2]))
@@ -212,7 +218,7 @@ def shape_segment_depth(
     if dy_ < depth:
         depth, nx, ny = dy_, 0.0, sy
     ex, ey = seg[2] - seg[0], seg[3] - seg[1]
-    n = math.hypot(ex, ey)
+    n = _norm(ex, ey)
     ux, uy = -ey / n, ex / n
     rad = hx * abs(ux) + hy * abs(uy)
     off = (x - seg[0]) * ux + (y - seg[1]) * uy
@@ -239,7 +245,7 @@ def shape_depth(
     """Penetration of shape 1 into shape 2 (discs and boxes)."""
     if k1 == 0 and k2 == 0:
         dx, dy = x1 - x2, y1 - y2
-        d = math.hypot(dx, dy)
+        d = _norm(dx, dy)
         if d > 0.0:
             return hx1 + hx2 - d, dx / d, dy / d
         return hx1 + hx2, 1.0, 0.0
@@ -256,7 +262,7 @@ def shape_depth(
         flip = -1.0
     qx = min(x2 + hx2, max(x2 - hx2, x1))
     qy = min(y2 + hy2, max(y2 - hy2, y1))
-    d = math.hypot(x1 - qx, y1 - qy)
+    d = _norm(x1 - qx, y1 - qy)
     if d > 0.0:
         return hx1 - d, flip * (x1 - qx) / d, flip * (y1 - qy) / d
     ex, sx = _axis_depth(x1, x1, x2 - hx2, x2 + hx2)

@@ -223,10 +223,10 @@ def _read_sensors(
     m = 0
     for k in range(n_any):
         if k < n_obs:
-            ox, oy, ext = obs[k, 0], obs[k, 1], math.hypot(spec[k, 1], spec[k, 2])
+            ox, oy, ext = obs[k, 0], obs[k, 1], math.sqrt(spec[k, 1] ** 2 + spec[k, 2] ** 2)
         else:
             ox, oy, ext = pose[k - n_obs, 0], pose[k - n_obs, 1], radius
-        d = math.hypot(ox - x, oy - y)
+        d = math.sqrt((ox - x) ** 2 + (oy - y) ** 2)
         if k - n_obs != me and d < reach + ext:
             # its index, and the cone of directions (unit vector, cosine of the half angle) that
             # can meet the circle of radius ext around it
