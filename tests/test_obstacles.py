@@ -447,6 +447,10 @@ def test_with_obstacles_checks_as_a_file_does():
         )
     with pytest.raises(WorldError, match="expected an Obstacle"):
         e1.with_obstacles([(150, 150, 3.0)])
+    with pytest.raises(WorldError, match=r"obstacles\[0\]\.center: expected \[x, y\]"):
+        e1.with_obstacles([Obstacle("disc", [140.0], 3.0)])
+    listed = Obstacle("disc", [140, 120], 3, velocity=np.array([1, 2]))
+    assert listed == Obstacle.disc((140.0, 120.0), 3.0, (1.0, 2.0)) and hash(listed)
     w = e1.with_obstacles([Obstacle.disc((140, 120), 3.0)])
     assert (w.name, w.source, w.sha256) == (e1.name, e1.source, e1.sha256)
     assert e1.obstacles == () and len(w.obstacles) == 1

@@ -57,6 +57,17 @@ class Obstacle:
     speed: float = 0.0
     may_block_door: bool = False
 
+    def __post_init__(self) -> None:
+        # pairs of numbers as tuples of floats (hashable, as in a world file); anything else is
+        # left for `problem` to name
+        for name in ("center", "size", "velocity"):
+            v = _pair(getattr(self, name))
+            if v is not None:
+                object.__setattr__(self, name, v)
+        pts = tuple(_pair(p) for p in self.waypoints) if _is_seq(self.waypoints) else None
+        if pts is not None and None not in pts:
+            object.__setattr__(self, "waypoints", pts)
+
     @classmethod
     def disc(
         cls, center: Sequence[float], radius: float, velocity: Sequence[float] | None = None
@@ -95,6 +106,19 @@ class Obstacle:
         """The first bad field on its own, as (field, message), or None."""
         if self.shape not in SHAPES:
             return "shape", f"expected 'disc' or 'box', got {self.shape!r}"
+        for name in ("center", "size", "velocity"):
+            v = getattr(self, name)
+            if not (isinstance(v, tuple) and len(v) == 2) and (name != "velocity" or v is not None):
+                return name, f"expected [x, y] (two numbers), got {v!r}"
+        if not isinstance(self.waypoints, tuple) or not all(
+            isinstance(p, tuple) and len(p) == 2 for p in self.waypoints
+        ):
+            return "waypoints", "expected a list of [x, y] points"
+        if not all(
+            isinstance(v, int | float) and not isinstance(v, bool)
+            for v in (self.radius, self.speed)
+        ):
+            return "radius", "radius and speed must be numbers"
         nums = [*self.center, self.radius, *self.size, self.speed]
         nums += [*(self.velocity or ())] + [c for p in self.waypoints for c in p]
         if not all(math.isfinite(v) for v in nums):
@@ -120,6 +144,22 @@ class Obstacle:
         """The points it passes in order, (n, 2): start, the waypoints, the first one again."""
         pts = [self.center, *self.waypoints] + ([self.waypoints[0]] if self.waypoints else [])
         return np.array(pts, dtype=np.float64).reshape(-1, 2)
+
+
+def _is_seq(v: object) -> bool:
+    return isinstance(v, list | tuple | np.ndarray)
+
+
+def _pair(v: object) -> tuple[float, float] | None:
+    """(x, y) as floats if v is a sequence of two real numbers, else None."""
+    if not _is_seq(v) or len(v) != 2:
+        return None
+    try:
+        if any(isinstance(x, bool | str) for x in v):
+            return None
+        return float(v[0]), float(v[1])
+    except (TypeError, ValueError):
+        return None
 
 
 def check_obstacles(world: World, obstacles: Sequence[Obstacle], fail: Fail) -> None:
