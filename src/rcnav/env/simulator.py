@@ -2,59 +2,85 @@
 
 The layout follows gymnax: `SimParams` (world geometry and robot/sensor settings, fixed), `SimState`
 (arrays of shape (B, ...)), and a step function over them; `Simulator` bundles the three with a
-seeded noise generator for everyday use (a Gymnasium-like `reset` / `step`).
+seeded noise generator for everyday use (a Gymnasium-like `reset` / `step`). The compiled
+kernels are in `rcnav.env.sim_kernels`.
+
+The world's obstacles (`rcnav.env.obstacles`) are walls to the rays and bodies. Each robot has its
+own copy of the moving ones (`SimState.obstacles`, (B, K, 4)), moved on at every step before the
+robot: a robot's run then depends on its own time alone, not on when the others in its batch
+started, and `Simulator.reset_obstacles` can restart one robot's world. Obstacles ignore the
+robots, so the copies of robots reset together stay alike, and with `robots_are_obstacles` (the
+robots see and hit each other) every robot shares one obstacle world.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
-import numba as nb
 import numpy as np
 
-from rcnav.env.geometry import (
-    closest_on_segment,
-    locate_point,
-    min_distance_to_segments,
-    ray_distance,
-    segments_within,
-)
+from rcnav.env.geometry import min_distance_to_segments
+from rcnav.env.obstacles import obstacle_clearance
 from rcnav.env.robot import RobotParams, SensorParams
+from rcnav.env.sim_kernels import read_kernel, step_kernel, step_plain
 from rcnav.env.world import World
 from rcnav.errors import ConfigError
 
-_PUSH_ITERS = 4
 _NOISE_BLOCK = 256
 
 
 @dataclass(frozen=True, eq=False)
 class SimParams:
-    """Everything fixed during a simulation: world geometry, robot body, sensors."""
+    """Everything fixed during a simulation: world geometry and obstacles, robot body, sensors."""
 
     world: World
     robot: RobotParams = field(default_factory=RobotParams)
     sensors: SensorParams = field(default_factory=SensorParams)
+    robots_are_obstacles: bool = False
+    """Whether the robots see and hit each other, as moving discs (collisions counted as with the
+    walls); otherwise each robot is alone in its world."""
 
     def __post_init__(self) -> None:
         segs = self.world.segments
         verts, offsets = self.world.polygon_arrays
+        spec, waypoints, init = self.world.obstacle_arrays
         object.__setattr__(self, "segments", segs)
         object.__setattr__(self, "verts", verts)
         object.__setattr__(self, "offsets", offsets)
         object.__setattr__(self, "ray_angles", self.sensors.ray_angles())
         object.__setattr__(self, "table", self.sensors.table_array())
+        object.__setattr__(self, "faults", self.sensors.fault_array())
+        object.__setattr__(self, "obstacle_spec", spec)
+        object.__setattr__(self, "waypoints", waypoints)
+        object.__setattr__(self, "obstacle_start", init)
+        # nothing but walls and the sensors as they are: the kernels' shorter call
+        plain = not (len(spec) or self.robots_are_obstacles or self.sensors.faulty)
+        object.__setattr__(self, "plain", plain)
+
+    @property
+    def n_obstacles(self) -> int:
+        """Number of obstacles K."""
+        return self.obstacle_spec.shape[0]
+
+    def start_obstacles(self, n_robots: int) -> tuple[np.ndarray, np.ndarray]:
+        """The obstacles at the start, (B, K, 4) [x, y, vx, vy], and next waypoints (B, K)."""
+        obs = np.ascontiguousarray(np.repeat(self.obstacle_start[None], n_robots, axis=0))
+        return obs, np.zeros((n_robots, self.n_obstacles), dtype=np.int64)
 
 
 @dataclass
 class SimState:
-    """Per-robot state, batch-first: pose (B, 3) [x cm, y cm, heading rad], rooms, contacts."""
+    """Per-robot state, batch-first: pose (B, 3) [x cm, y cm, heading rad], rooms, contacts, and
+    each robot's copy of the obstacles, (B, K, 4) [x, y, vx, vy] and next waypoints (B, K) (None:
+    at their start, filled in at the first step)."""
 
     pose: np.ndarray
     room: np.ndarray
     prev_room: np.ndarray
     collisions: np.ndarray
     in_contact: np.ndarray
+    obstacles: np.ndarray | None = None
+    waypoint: np.ndarray | None = None
 
     @property
     def n_robots(self) -> int:
@@ -63,167 +89,11 @@ class SimState:
 
     def copy(self) -> SimState:
         """A deep copy."""
-        return SimState(*(np.array(getattr(self, f)) for f in self.__dataclass_fields__))
-
-
-@nb.njit(cache=True, nogil=True)
-def _resolve_contacts(
-    x: float, y: float, segs: np.ndarray, radius: float
-) -> tuple[float, float, bool, bool]:
-    """Push a disc at (x, y) out of every segment; returns new x, y, touched, still penetrating."""
-    touched = False
-    for _ in range(_PUSH_ITERS):
-        moved = False
-        for s in range(segs.shape[0]):
-            cx, cy = closest_on_segment(x, y, segs[s])
-            dx, dy = x - cx, y - cy
-            d = math.hypot(dx, dy)
-            if d < radius:
-                touched = True
-                if d > 1e-12:
-                    k = (radius - d) / d * (1.0 + 1e-9)
-                    x += dx * k
-                    y += dy * k
-                    moved = True
-        if not moved:
-            break
-    bad = False
-    if not touched:
-        return x, y, touched, bad
-    for s in range(segs.shape[0]):
-        cx, cy = closest_on_segment(x, y, segs[s])
-        if math.hypot(x - cx, y - cy) < radius - 1e-10:
-            bad = True
-    return x, y, touched, bad
-
-
-@nb.njit(cache=True, nogil=True)
-def _read_sensors(
-    x: float,
-    y: float,
-    th: float,
-    segs: np.ndarray,
-    ray_angles: np.ndarray,
-    table: np.ndarray,
-    radius: float,
-    max_range: float,
-    noise: np.ndarray,
-    use_noise: bool,
-    out: np.ndarray,
-) -> None:
-    """Normalised readings of one robot's sensors into out (n_sensors,)."""
-    n_s, n_r = ray_angles.shape
-    n_t = table.shape[0]
-    idx = np.empty(segs.shape[0], dtype=np.int64)
-    n_near = segments_within(x, y, segs, radius + max_range, idx)
-    for i in range(n_s):
-        acc = 0.0
-        sd = 0.0
-        for j in range(n_r):
-            a = th + ray_angles[i, j]
-            t = ray_distance(x, y, math.cos(a), math.sin(a), segs, idx, n_near, radius + max_range)
-            t -= radius
-            t = max(0.0, min(t, max_range))
-            k = 0
-            while k < n_t - 2 and table[k + 1, 0] < t:
-                k += 1
-            d0, d1 = table[k, 0], table[k + 1, 0]
-            w = min(1.0, max(0.0, (t - d0) / (d1 - d0)))
-            v = table[k, 1] + w * (table[k + 1, 1] - table[k, 1])
-            acc += v
-            sd += v * (table[k, 2] + w * (table[k + 1, 2] - table[k, 2]))
-        v = acc / n_r
-        if use_noise:
-            v += sd / n_r * noise[i]
-        out[i] = min(1.0, max(0.0, v))
-
-
-@nb.njit(cache=True, nogil=True)
-def _step_kernel(
-    pose,
-    room,
-    prev_room,
-    collisions,
-    in_contact,
-    commands,
-    segs,
-    verts,
-    offsets,
-    room_ids,
-    ray_angles,
-    table,
-    radius,
-    axle,
-    cm_per_step,
-    max_speed,
-    dt,
-    max_range,
-    noise,
-    use_noise,
-    readings,
-):
-    """Advance every robot one control step in place and read its sensors."""
-    for b in range(pose.shape[0]):
-        x, y, th = pose[b, 0], pose[b, 1], pose[b, 2]
-        vl = min(max_speed, max(-max_speed, commands[b, 0])) * cm_per_step
-        vr = min(max_speed, max(-max_speed, commands[b, 1])) * cm_per_step
-        v = 0.5 * (vl + vr)
-        w = (vr - vl) / axle
-        if abs(w) * dt > 1e-9:
-            nth = th + w * dt
-            nx = x + v / w * (math.sin(nth) - math.sin(th))
-            ny = y - v / w * (math.cos(nth) - math.cos(th))
-        else:
-            nth = th + w * dt
-            nx = x + v * dt * math.cos(th + 0.5 * w * dt)
-            ny = y + v * dt * math.sin(th + 0.5 * w * dt)
-        nx, ny, touched, bad = _resolve_contacts(nx, ny, segs, radius)
-        if bad:
-            nx, ny = x, y
-            touched = True
-        nth = math.atan2(math.sin(nth), math.cos(nth))
-        pose[b, 0], pose[b, 1], pose[b, 2] = nx, ny, nth
-        if touched and not in_contact[b]:
-            collisions[b] += 1
-        in_contact[b] = touched
-        r = locate_point(nx, ny, verts, offsets)
-        if r >= 0:
-            rid = room_ids[r]
-            if rid != room[b]:
-                if room[b] > 0:
-                    prev_room[b] = room[b]
-                room[b] = rid
-        _read_sensors(
-            nx,
-            ny,
-            nth,
-            segs,
-            ray_angles,
-            table,
-            radius,
-            max_range,
-            noise[b],
-            use_noise,
-            readings[b],
-        )
-
-
-@nb.njit(cache=True, nogil=True)
-def _read_kernel(pose, segs, ray_angles, table, radius, max_range, noise, use_noise, readings):
-    """Sensor readings of every robot without moving, (B, n_sensors) in place."""
-    for b in range(pose.shape[0]):
-        _read_sensors(
-            pose[b, 0],
-            pose[b, 1],
-            pose[b, 2],
-            segs,
-            ray_angles,
-            table,
-            radius,
-            max_range,
-            noise[b],
-            use_noise,
-            readings[b],
+        return SimState(
+            *(
+                None if getattr(self, f) is None else np.array(getattr(self, f))
+                for f in self.__dataclass_fields__
+            )
         )
 
 
@@ -235,7 +105,34 @@ def step_inplace(
     `noise` holds standard normals (B, n_sensors) for the sensor noise (ignored when it is off).
     """
     r, s = params.robot, params.sensors
-    _step_kernel(
+    if params.plain:
+        step_plain(
+            state.pose,
+            state.room,
+            state.prev_room,
+            state.collisions,
+            state.in_contact,
+            commands,
+            params.segments,
+            params.verts,
+            params.offsets,
+            params.world.room_ids,
+            params.ray_angles,
+            params.table,
+            r.radius,
+            r.axle,
+            r.cm_per_step,
+            r.max_speed,
+            r.dt,
+            s.max_range,
+            noise,
+            s.noise,
+            out,
+        )
+        return out
+    if state.obstacles is None or state.waypoint is None:
+        state.obstacles, state.waypoint = params.start_obstacles(state.n_robots)
+    step_kernel(
         state.pose,
         state.room,
         state.prev_room,
@@ -257,6 +154,12 @@ def step_inplace(
         noise,
         s.noise,
         out,
+        state.obstacles,
+        state.waypoint,
+        params.obstacle_spec,
+        params.waypoints,
+        params.robots_are_obstacles,
+        params.faults,
     )
     return out
 
@@ -272,14 +175,20 @@ def step(
 
 
 def read_sensors(
-    params: SimParams, pose: np.ndarray, noise: np.ndarray | None = None
+    params: SimParams,
+    pose: np.ndarray,
+    noise: np.ndarray | None = None,
+    obstacles: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Readings at poses (B, 3) -> (B, n_sensors); noise-free when `noise` is None."""
+    """Readings at poses (B, 3) -> (B, n_sensors) among obstacles (B, K, 4) (None: at their
+    start); noise-free when `noise` is None."""
     pose = np.ascontiguousarray(pose, dtype=np.float64).reshape(-1, 3)
     out = np.empty((pose.shape[0], params.sensors.n_sensors))
     use = noise is not None and params.sensors.noise
     nz = np.zeros_like(out) if noise is None else np.ascontiguousarray(noise, dtype=np.float64)
-    _read_kernel(
+    if obstacles is None:
+        obstacles = params.start_obstacles(pose.shape[0])[0]
+    read_kernel(
         pose,
         params.segments,
         params.ray_angles,
@@ -289,6 +198,10 @@ def read_sensors(
         nz,
         use,
         out,
+        np.ascontiguousarray(obstacles, dtype=np.float64),
+        params.obstacle_spec,
+        params.robots_are_obstacles,
+        params.faults,
     )
     return out
 
@@ -307,19 +220,48 @@ def initial_state(params: SimParams, pose: np.ndarray) -> SimState:
     if np.any(room == 0):
         raise ConfigError(f"pose[{int(np.argmin(room))}]: not inside any room")
     B = pose.shape[0]
+    obstacles, waypoint = params.start_obstacles(B)
+    _check_clear(params, pose)
     return SimState(
         pose=pose,
         room=room,
         prev_room=np.zeros(B, dtype=np.int64),
         collisions=np.zeros(B, dtype=np.int64),
         in_contact=np.zeros(B, dtype=np.bool_),
+        obstacles=obstacles,
+        waypoint=waypoint,
     )
+
+
+def _check_clear(params: SimParams, pose: np.ndarray) -> None:
+    """ConfigError if a body at poses (B, 3) overlaps an obstacle at its start or (with
+    `robots_are_obstacles`) another of the robots."""
+    radius = params.robot.radius
+    if params.n_obstacles:
+        gap = obstacle_clearance(
+            np.ascontiguousarray(pose[:, :2]), params.obstacle_spec, params.obstacle_start
+        )
+        if np.any(gap < radius):
+            b = int(np.argmin(gap))
+            raise ConfigError(
+                f"pose[{b}] = {pose[b].tolist()}: the body overlaps an obstacle ({gap[b]:.2f} cm "
+                f"from its centre, radius {radius:g})"
+            )
+    if params.robots_are_obstacles and len(pose) > 1:
+        d = np.hypot(*(pose[:, None, :2] - pose[None, :, :2]).transpose(2, 0, 1))
+        d[np.diag_indices(len(pose))] = np.inf
+        if d.min() < 2 * radius:
+            a, b = np.unravel_index(int(np.argmin(d)), d.shape)
+            raise ConfigError(
+                f"pose[{a}] and pose[{b}]: the robots overlap ({d[a, b]:.2f} cm apart)"
+            )
 
 
 def sample_poses(
     params: SimParams, rooms: np.ndarray, rng: np.random.Generator, margin: float = 3.0
 ) -> np.ndarray:
-    """Uniform random poses (B, 3) inside room ids (B,), at least `margin` cm off the walls."""
+    """Uniform random poses (B, 3) inside room ids (B,), at least `margin` cm off the walls and the
+    obstacles at their start (with `robots_are_obstacles`, off each other too)."""
     world = params.world
     rooms = np.asarray(rooms, dtype=np.int64).reshape(-1)
     out = np.empty((rooms.size, 3))
@@ -330,6 +272,12 @@ def sample_poses(
         for _ in range(10_000):
             p = rng.uniform(lo, hi, size=(64, 2))
             ok = (world.locate(p) == rid) & (min_distance_to_segments(p, params.segments) > need)
+            if params.n_obstacles:
+                start = params.obstacle_start
+                ok &= obstacle_clearance(p, params.obstacle_spec, start) > need
+            if params.robots_are_obstacles and b > 0:
+                gap = np.hypot(*(p[:, None] - out[None, :b, :2]).transpose(2, 0, 1)).min(1)
+                ok &= gap > need + params.robot.radius
             if ok.any():
                 out[b, :2] = p[np.argmax(ok)]
                 break
@@ -356,10 +304,13 @@ class Simulator:
         robot: RobotParams | None = None,
         sensors: SensorParams | None = None,
         seed: int | np.random.SeedSequence = 0,
+        robots_are_obstacles: bool = False,
     ):
         if not (isinstance(n_robots, int | np.integer) and n_robots >= 1):
             raise ConfigError(f"n_robots: must be a positive integer, got {n_robots!r}")
-        self.params = SimParams(world, robot or RobotParams(), sensors or SensorParams())
+        self.params = SimParams(
+            world, robot or RobotParams(), sensors or SensorParams(), robots_are_obstacles
+        )
         self.n_robots = int(n_robots)
         ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
         pose_ss, noise_ss = ss.spawn(2)
@@ -398,7 +349,18 @@ class Simulator:
 
     def observe(self) -> np.ndarray:
         """Fresh (noisy) readings at the current poses, (B, 8); draws noise."""
-        return read_sensors(self.params, self._state().pose, self._next_noise())
+        state = self._state()
+        return read_sensors(self.params, state.pose, self._next_noise(), state.obstacles)
+
+    def reset_obstacles(self, index: np.ndarray | None = None) -> None:
+        """Put robots `index`' (K,) copies of the obstacles (default all) back at their start."""
+        state = self._state()
+        idx = slice(None) if index is None else np.asarray(index, dtype=np.int64).reshape(-1)
+        start, _ = self.params.start_obstacles(1)
+        if state.obstacles is None or state.waypoint is None:
+            state.obstacles, state.waypoint = self.params.start_obstacles(self.n_robots)
+        state.obstacles[idx] = start[0]
+        state.waypoint[idx] = 0
 
     def _state(self) -> SimState:
         if self.state is None:
@@ -425,7 +387,8 @@ class Simulator:
         """Move robots `index` (K,) to poses (K, 3); labels follow the geometry.
 
         Kidnapping keeps the room it came from as the previous room; `fresh` (a restart) leaves
-        the previous room undefined, as at `reset`.
+        the previous room undefined, as at `reset`. The obstacles stay where they are (checked
+        only at their start; `reset_obstacles` puts them back).
         """
         state = self._state()
         index = np.asarray(index, dtype=np.int64).reshape(-1)
