@@ -318,3 +318,13 @@ def test_cli_bad_out_exit_2_with_one_line_and_no_file(tmp_path, capsys):
         assert "--out" in err and len(err.splitlines()) == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "folder.toml"]
     assert list((tmp_path / "folder.toml").iterdir()) == []
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_world_with_pillars_loads_with_them_as_static_obstacles(seed):
+    params = GenerateParams(3, 3, pillars=4)
+    gen, text = generate_file(params, seed)
+    world = parse_world(text)
+    assert len(world.obstacles) == 4
+    for o, p in zip(world.obstacles, _doc(text)["obstacles"], strict=True):
+        assert np.allclose(o.center, p["center"]) and o.radius == p["radius"]
