@@ -24,7 +24,8 @@ LAYERS = {
     "experiment": 5,
     "gym": 5,
     "cli_args": 6,
-    "cli": 7,
+    "cli_world": 7,
+    "cli": 8,
 }
 
 
