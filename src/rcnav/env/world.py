@@ -16,6 +16,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import shortest_path
 
 from rcnav.env.obstacles import Obstacle, check_obstacles, obstacle_arrays
+from rcnav.env.world_checks import MIN_DOOR_CLEARANCE
 from rcnav.env.world_file import (
     BUILTIN_WORLDS,
     MAX_COORDINATE,
@@ -23,7 +24,6 @@ from rcnav.env.world_file import (
     MAX_ROOM_ID,
     MAX_SIZE,
     MAX_WORLD_VERTICES,
-    MIN_DOOR_CLEARANCE,
     builtin_world_path,
     check_world_stamp,
     load_world,
